@@ -1,0 +1,157 @@
+"""Rigid-body geometry in torch (batched, differentiable) and numpy (float64, for file I/O).
+
+Conventions: quaternions are ``(w, x, y, z)``; a rigid transform is a pair ``(R, t)`` with
+``R`` of shape ``(..., 3, 3)`` and ``t`` of shape ``(..., 3)``, meaning ``x ↦ R x + t``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+__all__ = [
+    "normalize",
+    "skew",
+    "quat_to_matrix",
+    "so3_exp",
+    "rodrigues",
+    "compose",
+    "to_homogeneous",
+    "np_quat_to_matrix",
+    "np_matrix_to_quat",
+    "np_quat_mul",
+    "np_axis_angle_quat",
+]
+
+_SMALL_ANGLE_SQ = 1e-6
+
+
+def normalize(v: Tensor, dim: int = -1) -> Tensor:
+    """Return ``v`` scaled to unit length along ``dim`` (raw parameters never reach zero norm)."""
+    return v / torch.linalg.vector_norm(v, dim=dim, keepdim=True)
+
+
+def skew(v: Tensor) -> Tensor:
+    """Cross-product matrix ``[v]_x`` of shape ``(..., 3, 3)`` for ``v`` of shape ``(..., 3)``."""
+    zero = torch.zeros_like(v[..., 0])
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return torch.stack(
+        [
+            torch.stack([zero, -z, y], dim=-1),
+            torch.stack([z, zero, -x], dim=-1),
+            torch.stack([-y, x, zero], dim=-1),
+        ],
+        dim=-2,
+    )
+
+
+def quat_to_matrix(quat: Tensor) -> Tensor:
+    """Rotation matrix of a quaternion ``(..., 4)`` (w, x, y, z); it is normalised first."""
+    w, x, y, z = normalize(quat).unbind(-1)
+    return torch.stack(
+        [
+            torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        dim=-2,
+    )
+
+
+def so3_exp(rotvec: Tensor) -> Tensor:
+    """Rotation matrix ``exp([r]_x)`` of rotation vectors ``(..., 3)``.
+
+    Smooth everywhere, with finite gradients at the identity: near zero the coefficients
+    ``sin θ / θ`` and ``(1 - cos θ) / θ²`` use their Taylor series.
+    """
+    theta_sq = (rotvec * rotvec).sum(-1)
+    small = theta_sq < _SMALL_ANGLE_SQ
+    safe_sq = torch.where(small, torch.ones_like(theta_sq), theta_sq)
+    theta = torch.sqrt(safe_sq)
+    a = torch.where(small, 1 - theta_sq / 6 + theta_sq * theta_sq / 120, torch.sin(theta) / theta)
+    b = torch.where(
+        small, 0.5 - theta_sq / 24 + theta_sq * theta_sq / 720, (1 - torch.cos(theta)) / safe_sq
+    )
+    k = skew(rotvec)
+    eye = torch.eye(3, dtype=rotvec.dtype, device=rotvec.device)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def rodrigues(axis: Tensor, angle: Tensor) -> Tensor:
+    """Rotation by ``angle`` (shape ``(m,)``) about a unit ``axis`` (shape ``(3,)``): ``(m, 3, 3)``."""
+    k = skew(axis)
+    eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
+    s = torch.sin(angle)[:, None, None]
+    c = (1 - torch.cos(angle))[:, None, None]
+    return eye + s * k + c * (k @ k)
+
+
+def compose(r1: Tensor, t1: Tensor, r2: Tensor, t2: Tensor) -> tuple[Tensor, Tensor]:
+    """Product of two rigid transforms, ``(r1, t1) · (r2, t2)``; batch dims broadcast."""
+    return r1 @ r2, (r1 @ t2.unsqueeze(-1)).squeeze(-1) + t1
+
+
+def to_homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
+    """Stack ``(..., 3, 3)`` and ``(..., 3)`` into ``(..., 4, 4)`` homogeneous matrices."""
+    top = torch.cat([rot, trans.unsqueeze(-1)], dim=-1)
+    bottom = torch.zeros(top.shape[:-2] + (1, 4), dtype=rot.dtype, device=rot.device)
+    bottom[..., 0, 3] = 1.0
+    return torch.cat([top, bottom], dim=-2)
+
+
+# --- numpy float64 helpers for readers and writers -------------------------------------------
+
+
+def np_quat_to_matrix(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a (w, x, y, z) quaternion, float64; normalised first."""
+    w, x, y, z = np.asarray(quat, dtype=np.float64) / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def np_matrix_to_quat(rot: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with ``w >= 0`` of a rotation matrix (Shepperd's method)."""
+    m = np.asarray(rot, dtype=np.float64)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > max(m[0, 0], m[1, 1], m[2, 2]):
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] >= m[1, 1] and m[0, 0] >= m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] >= m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    quat = np.array(q)
+    quat /= np.linalg.norm(quat)
+    return quat if quat[0] >= 0 else -quat
+
+
+def np_quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def np_axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Quaternion of a rotation by ``angle`` radians about ``axis`` (normalised first)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])

@@ -1,0 +1,80 @@
+"""Prismatic joint (URDF ``prismatic``, MJCF ``slide``): ``T(q) = Trans(a · (q - ref))``.
+
+The unit axis ``a`` is learnable. MJCF's slide ``pos`` does not move anything (it only places the
+joint's anchor for drawing and constraints); it is kept and written back but not learned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+import kinid
+from kinid.geometry import normalize
+from kinid.io.fmt import fmt_float, fmt_vec, translation
+from kinid.joint import AXES, JointType, MjcfJoint, UrdfStep
+from kinid.spec import JointSpec
+
+
+class PrismaticJoint(JointType):
+    """One translational DOF along a learnable axis."""
+
+    type_name = "prismatic"
+    aliases = ("slide",)
+    mjcf_types = ("slide",)
+    urdf_types = ("prismatic",)
+    ndof = 1
+    parameter_groups = {"axis_raw": AXES}
+
+    def __init__(self, spec: JointSpec) -> None:
+        super().__init__(spec)
+        axis = spec.axis / np.linalg.norm(spec.axis)
+        self.axis_raw = torch.nn.Parameter(torch.tensor(axis, dtype=torch.float64))  # (3,)
+        self.register_buffer("anchor", torch.tensor(spec.pos, dtype=torch.float64))  # (3,)
+
+    @property
+    def axis(self) -> Tensor:
+        """Unit axis direction, shape ``(3,)``."""
+        return normalize(self.axis_raw)
+
+    def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        m = q.shape[0]
+        rot = torch.eye(3, dtype=q.dtype, device=q.device).expand(m, 3, 3)
+        trans = (q[:, :1] - self.ref) * self.axis  # (m, 3)
+        return rot, trans
+
+    def to_spec(self) -> JointSpec:
+        return JointSpec(
+            name=self.name,
+            type=self.type_name,
+            axis=self.axis.detach().cpu().double().numpy(),
+            pos=self.anchor.detach().cpu().double().numpy(),
+            ref=self.ref,
+            range=self.range,
+            attrs=self.attrs,
+        )
+
+    def to_mjcf(self) -> list[MjcfJoint]:
+        spec = self.to_spec()
+        attrs = {"name": self.name, "type": "slide", "pos": fmt_vec(spec.pos), "axis": fmt_vec(spec.axis)}
+        if self.ref != 0.0:
+            attrs["ref"] = fmt_float(self.ref)
+        if self.range is not None:
+            attrs["limited"] = "true"
+            attrs["range"] = fmt_vec(self.range)
+        return [MjcfJoint(attrs)]
+
+    def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
+        spec = self.to_spec()
+        limits = self.range if self.range is not None else (-1e3, 1e3)
+        step = UrdfStep(
+            origin=translation(-self.ref * spec.axis), type="prismatic", axis=spec.axis, limits=limits
+        )
+        return [step], np.eye(4)
+
+
+@kinid.hookimpl
+def register_joint_types(register):
+    """Register the prismatic joint type."""
+    register(PrismaticJoint)

@@ -1,0 +1,83 @@
+"""Revolute joint (URDF ``revolute``/``continuous``, MJCF ``hinge``).
+
+``T(q) = Trans(p) · Rot(a, q - ref) · Trans(-p)``: a rotation about the line through the point ``p``
+with unit direction ``a``, both learnable and expressed in the frame the joint acts in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+import kinid
+from kinid.geometry import normalize, rodrigues
+from kinid.io.fmt import fmt_float, fmt_vec, homogeneous, translation
+from kinid.joint import AXES, POSITIONS, JointType, MjcfJoint, UrdfStep
+from kinid.spec import JointSpec
+
+
+def _rotation_np(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+class RevoluteJoint(JointType):
+    """One rotational DOF about a learnable axis line."""
+
+    type_name = "revolute"
+    aliases = ("hinge", "continuous")
+    mjcf_types = ("hinge",)
+    urdf_types = ("revolute", "continuous")
+    ndof = 1
+    parameter_groups = {"axis_raw": AXES, "point": POSITIONS}
+
+    def __init__(self, spec: JointSpec) -> None:
+        super().__init__(spec)
+        axis = spec.axis / np.linalg.norm(spec.axis)
+        self.axis_raw = torch.nn.Parameter(torch.tensor(axis, dtype=torch.float64))  # (3,)
+        self.point = torch.nn.Parameter(torch.tensor(spec.pos, dtype=torch.float64))  # (3,)
+
+    @property
+    def axis(self) -> Tensor:
+        """Unit axis direction, shape ``(3,)``."""
+        return normalize(self.axis_raw)
+
+    def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        rot = rodrigues(self.axis, q[:, 0] - self.ref)  # (m, 3, 3)
+        trans = self.point - rot @ self.point  # (m, 3)
+        return rot, trans
+
+    def to_spec(self) -> JointSpec:
+        return JointSpec(
+            name=self.name,
+            type=self.type_name,
+            axis=self.axis.detach().cpu().double().numpy(),
+            pos=self.point.detach().cpu().double().numpy(),
+            ref=self.ref,
+            range=self.range,
+            attrs=self.attrs,
+        )
+
+    def to_mjcf(self) -> list[MjcfJoint]:
+        spec = self.to_spec()
+        attrs = {"name": self.name, "type": "hinge", "pos": fmt_vec(spec.pos), "axis": fmt_vec(spec.axis)}
+        if self.ref != 0.0:
+            attrs["ref"] = fmt_float(self.ref)
+        if self.range is not None:
+            attrs["limited"] = "true"
+            attrs["range"] = fmt_vec(self.range)
+        return [MjcfJoint(attrs)]
+
+    def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
+        spec = self.to_spec()
+        origin = homogeneous(_rotation_np(spec.axis, -self.ref), spec.pos)
+        kind = "continuous" if self.range is None else "revolute"
+        step = UrdfStep(origin=origin, type=kind, axis=spec.axis, limits=self.range)
+        return [step], translation(-spec.pos)
+
+
+@kinid.hookimpl
+def register_joint_types(register):
+    """Register the revolute joint type."""
+    register(RevoluteJoint)
