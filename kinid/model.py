@@ -104,9 +104,10 @@ class KinematicModel(torch.nn.Module):
             if joint.name in self._joint_index:
                 raise ModelStructureError(f"duplicate joint name {joint.name!r}", path=source, element=where)
             module: JointType = cls(joint)
-            if module.floating and (frame.parent is not None or len(frame.joints) != 1):
+            if module.floating and (len(frame.joints) != 1 or not self._fixed_to_world(index)):
                 raise ModelStructureError(
-                    f"{module.type_name} joint {joint.name!r} must be the only joint of a root body",
+                    f"{module.type_name} joint {joint.name!r} must be the only joint of a body "
+                    "that is fixed to the world (a root body)",
                     path=source,
                     element=where,
                 )
@@ -123,6 +124,15 @@ class KinematicModel(torch.nn.Module):
             self._joint_columns[joint.name] = columns
             slots.append(_JointSlot(module_index, columns, None))
         self._frame_joints.append(slots)
+
+    def _fixed_to_world(self, index: int) -> bool:
+        """True when no joint acts between the world and frame ``index``'s parent."""
+        parent = self._parents[index]
+        while parent >= 0:
+            if self._frame_joints[parent]:
+                return False
+            parent = self._parents[parent]
+        return True
 
     def _resolve_mimics(self, source: str | None) -> None:
         for frame_index, position, joint in self._pending_mimics:
@@ -196,6 +206,21 @@ class KinematicModel(torch.nn.Module):
     def joints(self) -> dict[str, JointType]:
         """Every joint module by name, in tree order."""
         return {name: self.joint_modules[i] for name, i in self._joint_index.items()}
+
+    def joint_columns(self, name: str) -> tuple[int, ...]:
+        """Columns of q owned by joint ``name`` (empty for fixed, floating and mimic joints)."""
+        self.joint(name)
+        return self._joint_columns.get(name, ())
+
+    def mimic_of(self, name: str) -> tuple[str, float, float] | None:
+        """``(leader, multiplier, offset)`` when joint ``name`` mimics another joint, else None."""
+        index = self._joint_index[self.joint(name).name]
+        for slots in self._frame_joints:
+            for slot in slots:
+                if slot.module_index == index and slot.mimic is not None:
+                    leader, gain, offset = slot.mimic
+                    return self._column_owner(leader), gain, offset
+        return None
 
     def parent(self, frame: str) -> str | None:
         """Name of a frame's parent (None at the world)."""
@@ -326,13 +351,15 @@ class KinematicModel(torch.nn.Module):
         transs: list[Tensor | None] = [None] * len(self.frame_names)
         for index in wanted:
             rot, trans = self.frame_transforms[index]()
+            absolute = False
             for slot in self._frame_joints[index]:
                 module = self.joint_modules[slot.module_index]
                 if module.floating:
                     pose = None if root_poses is None else root_poses.get(self.frame_names[index])
-                    if pose is not None:
+                    if pose is not None:  # a measured world pose: replaces the whole chain above
                         pose = torch.as_tensor(pose).to(dtype=ref.dtype, device=ref.device)
                         rot, trans = pose[..., :3, :3], pose[..., :3, 3]
+                        absolute = True
                     continue
                 if slot.mimic is not None:
                     leader, gain, offset = slot.mimic
@@ -342,7 +369,7 @@ class KinematicModel(torch.nn.Module):
                 rj, tj = module.transform(qj)
                 rot, trans = compose(rot, trans, rj, tj)
             parent = self._parents[index]
-            if parent >= 0:
+            if parent >= 0 and not absolute:
                 rot, trans = compose(rots[parent], transs[parent], rot, trans)
             rots[index], transs[index] = rot, trans
         names = self.frame_names if frames is None else list(frames)

@@ -70,6 +70,21 @@ class Registry(Generic[T]):
             raise UnknownNameError(self.kind, name, self._items, context=context)
         return self._items[key]
 
+    def for_format(self, attr: str, value: str, context: str = "") -> T:
+        """Return the class whose tuple attribute ``attr`` (``mjcf_types``, ``urdf_types``) holds
+        ``value``.
+
+        Raises:
+            UnknownNameError: No registered class reads that value; lists the values that work.
+        """
+        known: list[str] = []
+        for cls in self._items.values():
+            values = getattr(cls, attr, ())
+            if value in values:
+                return cls
+            known.extend(values)
+        raise UnknownNameError(self.kind, value, known, context=context)
+
     def origin(self, name: str) -> str:
         """Name of the plugin that registered ``name``."""
         return self._origin[self._aliases.get(name, name)]

@@ -1,0 +1,78 @@
+"""A third-party joint type for kinid's plugin tests: a helical (screw) joint.
+
+``T(q) = Trans(p) · Rot(a, θ) · Trans(h θ a) · Trans(-p)`` with ``θ = q - ref``: a rotation about the
+line through ``p`` along ``a`` coupled to a translation along it, ``h`` metres per radian. Axis,
+point and pitch ``h`` are learnable; the pitch forms its own parameter group ``pitch``. URDF has no
+screw joint, so it is written as a revolute joint followed by a prismatic joint that mimics it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+import kinid
+from kinid.errors import ExportError
+from kinid.geometry import normalize, rodrigues
+from kinid.io.fmt import homogeneous, translation
+from kinid.joint import AXES, POSITIONS, JointType, UrdfStep
+from kinid.spec import JointSpec
+
+
+class ScrewJoint(JointType):
+    """Helical joint with a learnable pitch (metres per radian)."""
+
+    type_name = "screw"
+    aliases = ("helical",)
+    mjcf_types = ("screw",)
+    urdf_types = ("screw",)
+    ndof = 1
+    parameter_groups = {"axis_raw": AXES, "point": POSITIONS, "pitch": "pitch"}
+
+    def __init__(self, spec: JointSpec) -> None:
+        super().__init__(spec)
+        self.axis_raw = torch.nn.Parameter(torch.tensor(spec.axis / np.linalg.norm(spec.axis)))
+        self.point = torch.nn.Parameter(torch.tensor(spec.pos))
+        pitch = spec.params.get("pitch", np.array(0.01))
+        self.pitch = torch.nn.Parameter(torch.tensor(float(pitch), dtype=torch.float64))
+
+    @classmethod
+    def read_spec(cls, spec: JointSpec, attrs: dict[str, str]) -> JointSpec:
+        if "pitch" in attrs:
+            spec.params["pitch"] = np.array(float(attrs["pitch"]))
+        return spec
+
+    def transform(self, q):
+        axis = normalize(self.axis_raw)
+        theta = q[:, 0] - self.ref
+        rot = rodrigues(axis, theta)
+        trans = self.point - rot @ self.point + (self.pitch * theta)[:, None] * axis
+        return rot, trans
+
+    def to_spec(self) -> JointSpec:
+        return JointSpec(
+            name=self.name, type=self.type_name, ref=self.ref, range=self.range,
+            axis=normalize(self.axis_raw).detach().double().numpy(),
+            pos=self.point.detach().double().numpy(),
+            params={"pitch": self.pitch.detach().double().numpy()},
+        )
+
+    def to_mjcf(self):
+        raise ExportError(f"joint {self.name!r}: MuJoCo has no screw joint")
+
+    def to_urdf(self):
+        spec = self.to_spec()
+        pitch = float(spec.params["pitch"])
+        k = np.array([[0, -spec.axis[2], spec.axis[1]], [spec.axis[2], 0, -spec.axis[0]],
+                      [-spec.axis[1], spec.axis[0], 0]])
+        unref = np.eye(3) - np.sin(self.ref) * k + (1 - np.cos(self.ref)) * (k @ k)
+        turn = UrdfStep(origin=homogeneous(unref, spec.pos), type="continuous", axis=spec.axis)
+        slide = UrdfStep(origin=np.eye(4), type="prismatic", axis=spec.axis, limits=(-1e3, 1e3),
+                         mimic=(self.name, pitch, -pitch * self.ref))
+        return [turn, slide], translation(-spec.pos)
+
+
+@kinid.hookimpl
+def register_joint_types(register):
+    """Register the screw joint type."""
+    register(ScrewJoint)

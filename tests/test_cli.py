@@ -1,0 +1,105 @@
+"""The ``kinid`` command line: version, plugins, show, convert, one-line errors."""
+
+from __future__ import annotations
+
+import click
+import pytest
+from click.testing import CliRunner
+
+import kinid
+from kinid.cli import cli
+
+from .conftest import REPO
+
+CHAIN = """<mujoco model="chain">
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="base">
+      <body name="arm" pos="0 0 0.2">
+        <joint name="shoulder" type="hinge" axis="0 1 0" pos="0 0 0.01" range="-1 1"/>
+        <joint name="wrist" type="ball"/>
+        <site name="tip" pos="0.3 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.fixture
+def chain_xml(tmp_path):
+    path = tmp_path / "chain.xml"
+    path.write_text(CHAIN)
+    return path
+
+
+def test_version():
+    result = CliRunner().invoke(cli, ["--version"])
+    assert result.exit_code == 0 and kinid.__version__ in result.output
+
+
+def test_plugins_lists_builtins_only_with_all():
+    runner = CliRunner()
+    plain = runner.invoke(cli, ["plugins"])
+    assert plain.exit_code == 0 and "kinid_plugins.revolute" not in plain.output
+    full = runner.invoke(cli, ["plugins", "--all"])
+    assert full.exit_code == 0
+    assert "kinid_plugins.revolute" in full.output and "register_joint_types" in full.output
+
+
+def test_show_prints_frames_joints_and_columns(chain_xml):
+    result = CliRunner().invoke(cli, ["show", str(chain_xml)])
+    assert result.exit_code == 0, result.output
+    assert "shoulder: revolute" in result.output
+    assert "q columns: shoulder, wrist.rx, wrist.ry, wrist.rz" in result.output
+    assert "tip (site)" in result.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["show", "missing.urdf"], "missing.urdf: no such file"),
+    (["show", "model.stl"], "unknown model file extension '.stl'"),
+])
+def test_bad_input_is_one_line_and_non_zero(tmp_path, args, message):
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code != 0
+    assert message in result.output
+    assert "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1
+
+
+def test_convert_round_trips_and_refuses_to_overwrite(chain_xml, tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "chain_out.xml"
+    first = runner.invoke(cli, ["convert", str(chain_xml), str(out)])
+    assert first.exit_code == 0, first.output
+    again = runner.invoke(cli, ["convert", str(chain_xml), str(out)])
+    assert again.exit_code != 0 and "exists; pass --force" in again.output
+    assert runner.invoke(cli, ["convert", str(chain_xml), str(out), "--force"]).exit_code == 0
+    bad = runner.invoke(cli, ["convert", str(chain_xml), str(tmp_path / "x.obj")])
+    assert bad.exit_code != 0 and "unknown extension '.obj'" in bad.output
+
+
+class _CommandPlugin:
+    @kinid.hookimpl
+    def register_commands(self, cli):
+        @cli.command(name="hello-plugin")
+        def hello():
+            """Say hello from a plugin."""
+            click.echo("hello from a plugin")
+
+
+def test_plugins_add_commands(register_plugin):
+    register_plugin(_CommandPlugin(), name="cmds")
+    runner = CliRunner()
+    assert "hello-plugin" in runner.invoke(cli, ["--help"]).output
+    result = runner.invoke(cli, ["hello-plugin"])
+    assert result.exit_code == 0 and "hello from a plugin" in result.output
+
+
+def test_bundled_hand_model_shows(tmp_path):
+    hand = REPO / "models" / "hand.urdf"
+    if not hand.exists():
+        pytest.skip("models/hand.urdf not written yet")
+    result = CliRunner().invoke(cli, ["show", str(hand)])
+    assert result.exit_code == 0, result.output
+    assert len(result.output.split("q columns: ")[1].split(",")) == 7

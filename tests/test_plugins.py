@@ -1,0 +1,231 @@
+"""The plugin system: hooks, registries, entry points, environment switches."""
+
+from __future__ import annotations
+
+import inspect
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import kinid
+from kinid import hookspecs
+from kinid.errors import DuplicateNameError, PluginError, UnknownNameError
+from kinid.plugins import (
+    BUILTIN_PLUGINS,
+    encoders,
+    get_plugin_manager,
+    joint_types,
+    list_plugins,
+    regularizers,
+    reset_plugin_manager,
+)
+
+from .conftest import PLUGIN_PKG, REPO
+
+
+class _Encoder:
+    name = "throwaway-encoder"
+
+
+class _Regularizer:
+    name = "throwaway-reg"
+
+
+class _Plugin:
+    @kinid.hookimpl
+    def register_encoders(self, register):
+        register(_Encoder)
+
+    @kinid.hookimpl
+    def register_regularizers(self, register):
+        register(_Regularizer)
+
+
+def test_builtin_joint_types_come_from_plugins():
+    registry = joint_types()
+    assert registry.names() == ["ball", "fixed", "free", "prismatic", "revolute"]
+    assert registry.origin("hinge") == "kinid_plugins.revolute"
+    assert registry.get("continuous") is registry.get("revolute")
+    names = {info.name for info in list_plugins(include_builtin=True)}
+    assert set(BUILTIN_PLUGINS) <= names
+
+
+def test_encoder_and_regularizer_hooks_fill_their_registries(register_plugin):
+    register_plugin(_Plugin(), name="throwaway")
+    assert encoders().get("throwaway-encoder") is _Encoder
+    assert regularizers().get("throwaway-reg") is _Regularizer
+    assert regularizers().origin("throwaway-reg") == "throwaway"
+
+
+def test_unknown_name_lists_available(register_plugin):
+    register_plugin(_Plugin(), name="throwaway")
+    with pytest.raises(UnknownNameError) as info:
+        regularizers().get("vae2")
+    assert str(info.value) == "unknown regularizer 'vae2'; available: throwaway-reg"
+    assert info.value.available == ["throwaway-reg"]
+
+
+def test_duplicate_names_are_rejected(register_plugin):
+    revolute = joint_types().get("revolute")
+
+    class Again:
+        @kinid.hookimpl
+        def register_joint_types(self, register):
+            register(revolute)
+
+    register_plugin(Again(), name="again")
+    with pytest.raises(DuplicateNameError, match="duplicate joint type name 'revolute'"):
+        joint_types()
+
+
+def test_registering_a_non_joint_type_fails(register_plugin):
+    class Bad:
+        @kinid.hookimpl
+        def register_joint_types(self, register):
+            class NotAJoint:
+                type_name = "nope"
+
+            register(NotAJoint)
+
+    register_plugin(Bad(), name="bad")
+    with pytest.raises(PluginError, match="plugin 'bad' registered joint type 'nope', which is not"):
+        joint_types()
+
+
+def _fake_distribution(root: Path, name: str, module_source: str) -> None:
+    """An installed-looking distribution (dist-info with an entry point) under ``root``."""
+    (root / f"{name}.py").write_text(textwrap.dedent(module_source))
+    info = root / f"{name}-1.2.3.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.2.3\n")
+    (info / "entry_points.txt").write_text(f"[kinid]\n{name} = {name}\n")
+
+
+@pytest.fixture
+def fresh_manager(monkeypatch, tmp_path):
+    """A plugin manager rebuilt from scratch, with ``tmp_path`` importable; restored afterwards."""
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reset_plugin_manager()
+    yield tmp_path
+    reset_plugin_manager()
+
+
+GOOD = """
+import kinid
+
+class Enc:
+    name = "fake-encoder"
+
+@kinid.hookimpl
+def register_encoders(register):
+    register(Enc)
+"""
+
+
+def test_entry_point_plugins_load_and_can_be_filtered(fresh_manager, monkeypatch):
+    _fake_distribution(fresh_manager, "kinid_fake", GOOD)
+    assert "fake-encoder" in encoders()
+    info = {i.name: i for i in list_plugins()}["kinid_fake"]
+    assert info.version == "1.2.3" and info.hooks == ("register_encoders",) and not info.builtin
+
+    monkeypatch.setenv("KINID_LOAD_PLUGINS", "")
+    reset_plugin_manager()
+    assert "fake-encoder" not in encoders()
+    assert "revolute" in joint_types()  # built-ins are not third-party plugins
+
+    monkeypatch.setenv("KINID_LOAD_PLUGINS", "kinid_fake")
+    reset_plugin_manager()
+    assert "fake-encoder" in encoders()
+
+    monkeypatch.delenv("KINID_LOAD_PLUGINS")
+    monkeypatch.setenv("KINID_DISABLE_PLUGINS", "kinid_fake,kinid_plugins.ball")
+    reset_plugin_manager()
+    assert "fake-encoder" not in encoders()
+    assert "ball" not in joint_types() and "revolute" in joint_types()
+
+
+def test_misspelled_hook_is_caught(fresh_manager):
+    _fake_distribution(
+        fresh_manager,
+        "kinid_typo",
+        """
+        import kinid
+
+        @kinid.hookimpl
+        def register_joint_typez(register):
+            pass
+        """,
+    )
+    with pytest.raises(PluginError, match="register_joint_typez"):
+        get_plugin_manager()
+
+
+def test_broken_plugin_import_names_the_plugin(fresh_manager):
+    _fake_distribution(fresh_manager, "kinid_broken", "raise RuntimeError('boom')\n")
+    with pytest.raises(PluginError, match="plugin 'kinid_broken' failed to load: boom"):
+        get_plugin_manager()
+
+
+def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_path):
+    """pip-installs tests/plugin_pkg into a target dir and uses it from a fresh interpreter."""
+    target = tmp_path / "site"
+    source = tmp_path / "plugin_pkg"  # build from a copy: a build writes metadata into the source
+    shutil.copytree(PLUGIN_PKG, source, ignore=shutil.ignore_patterns("*.egg-info", "build"))
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+         "--no-index", "--target", str(target), str(source)],
+        check=True,
+        capture_output=True,
+        cwd=tmp_path,
+    )
+    model = tmp_path / "screw.xml"
+    model.write_text(
+        """<mujoco model="screwdriver">
+          <compiler angle="radian"/>
+          <worldbody>
+            <body name="handle">
+              <body name="bit" pos="0 0 0.1">
+                <joint name="turn" type="screw" axis="0 0 1" pitch="0.002"/>
+              </body>
+            </body>
+          </worldbody>
+        </mujoco>"""
+    )
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    env.pop("KINID_LOAD_PLUGINS", None)
+    listing = subprocess.run(
+        [sys.executable, "-m", "kinid", "plugins"], capture_output=True, text=True, env=env, cwd=tmp_path
+    )
+    assert listing.returncode == 0, listing.stderr
+    assert "screw" in listing.stdout and "0.3.1" in listing.stdout
+    assert "register_joint_types" in listing.stdout
+    shown = subprocess.run(
+        [sys.executable, "-m", "kinid", "show", str(model)], capture_output=True, text=True, env=env,
+        cwd=tmp_path,
+    )
+    assert shown.returncode == 0, shown.stderr
+    assert "turn: screw" in shown.stdout
+    blocked = subprocess.run(
+        [sys.executable, "-m", "kinid", "show", str(model)], capture_output=True, text=True,
+        env={**env, "KINID_DISABLE_PLUGINS": "screw"}, cwd=tmp_path,
+    )
+    assert blocked.returncode != 0
+    assert "unknown joint type 'screw'" in blocked.stderr and "Traceback" not in blocked.stderr
+
+
+def test_every_hook_is_documented_and_tested():
+    specs = [
+        name
+        for name, fn in inspect.getmembers(hookspecs, inspect.isfunction)
+        if hasattr(fn, f"{hookspecs.PROJECT_NAME}_spec")
+    ]
+    assert set(specs) >= {"register_joint_types", "register_encoders", "register_regularizers"}
+    tests_text = "".join(p.read_text() for p in (REPO / "tests").rglob("*.py"))
+    for name in specs:
+        assert inspect.getdoc(getattr(hookspecs, name)), f"hook {name} has no docstring"
+        assert f"def {name}(" in tests_text, f"hook {name} is not exercised by a test plugin"
