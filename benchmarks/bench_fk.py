@@ -12,8 +12,8 @@ gradients reaching the geometry:
   joint angles only and none for the geometry).
 
 Both gradients are checked to be non-zero, and the flange poses of both are checked to agree to
-1e-9 in float64 before timing. Each cell is the median of N repeats after a warm-up, with N chosen
-so that a cell takes about ``--seconds`` seconds.
+1e-9 in float64 before timing. Each cell is the median of N repeats after a warm-up, the two
+libraries timed in alternation, with N chosen so that a cell takes about ``--seconds`` seconds.
 
 Usage::
 
@@ -133,20 +133,28 @@ def check_agreement() -> float:
     return error
 
 
-def time_step(step: Callable[[], torch.Tensor], seconds: float, warmup: int = 3) -> float:
-    """Median wall time of ``step()`` in milliseconds, repeated to fill about ``seconds``."""
-    for _ in range(warmup):
-        step()
-    start = time.perf_counter()
-    step()
-    first = time.perf_counter() - start
-    repeats = int(min(200, max(5, seconds / max(first, 1e-6))))
-    times = []
-    for _ in range(repeats):
+def time_steps(steps: list[Callable[[], torch.Tensor]], seconds: float, warmup: int = 3) -> list[float]:
+    """Median wall time of each step in milliseconds, repeated to fill about ``seconds`` in all.
+
+    The steps are timed in alternation (a, b, a, b, ...), so that load from other processes on the
+    machine affects them alike.
+    """
+    for step in steps:
+        for _ in range(warmup):
+            step()
+    first = 0.0
+    for step in steps:
         start = time.perf_counter()
         step()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+        first += time.perf_counter() - start
+    repeats = int(min(200, max(5, seconds / max(first, 1e-6))))
+    times: list[list[float]] = [[] for _ in steps]
+    for _ in range(repeats):
+        for step, out in zip(steps, times):
+            start = time.perf_counter()
+            step()
+            out.append(time.perf_counter() - start)
+    return [1e3 * statistics.median(out) for out in times]
 
 
 def run(batches: list[int], dtypes: list[torch.dtype], seconds: float) -> list[dict]:
@@ -157,8 +165,7 @@ def run(batches: list[int], dtypes: list[torch.dtype], seconds: float) -> list[d
         chain = _pk_chain(dtype)
         for batch in batches:
             q = _random_q(model, batch, dtype)
-            ours = time_step(_kinid_step(model, q), seconds)
-            theirs = time_step(_pk_step(chain, q), seconds)
+            ours, theirs = time_steps([_kinid_step(model, q), _pk_step(chain, q)], seconds)
             row = {
                 "batch": batch,
                 "dtype": str(dtype).replace("torch.", ""),
@@ -182,8 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     args = parser.parse_args(argv)
 
-    import pytorch_kinematics as pk  # noqa: F401  (fail early when it is missing)
     from importlib.metadata import version
+
+    import pytorch_kinematics as pk  # noqa: F401  (fail early when it is missing)
 
     torch.set_num_threads(args.threads)
     batches = [1_000, 10_000] if args.quick else [1_000, 10_000, 100_000]

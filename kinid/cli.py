@@ -20,7 +20,8 @@ __all__ = ["cli"]
 
 class _KinidGroup(click.Group):
     """A click group that reports kinid errors as one line and a non-zero exit, and takes extra
-    commands from plugins' ``register_commands`` hook."""
+    commands from plugins' ``register_commands`` hook.
+    """
 
     def invoke(self, ctx: click.Context):
         try:

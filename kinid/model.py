@@ -17,7 +17,7 @@ import torch
 from torch import Tensor
 
 from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
-from kinid.geometry import compose, to_homogeneous
+from kinid.geometry import to_homogeneous
 from kinid.joint import AXES, POSITIONS, JointType
 from kinid.rigid import RigidTransform
 from kinid.spec import FrameSpec, JointSpec, ModelSpec
@@ -126,11 +126,13 @@ class KinematicModel(torch.nn.Module):
         self._frame_joints.append(slots)
 
     def _fixed_to_world(self, index: int) -> bool:
-        """True when no joint acts between the world and frame ``index``'s parent."""
+        """True when no moving joint acts between the world and frame ``index``'s parent."""
         parent = self._parents[index]
         while parent >= 0:
-            if self._frame_joints[parent]:
-                return False
+            for slot in self._frame_joints[parent]:
+                module = self.joint_modules[slot.module_index]
+                if module.ndof or module.floating:
+                    return False
             parent = self._parents[parent]
         return True
 
@@ -271,7 +273,8 @@ class KinematicModel(torch.nn.Module):
 
     def parameter_groups(self) -> dict[str, list[torch.nn.Parameter]]:
         """Learnable parameters by group: ``axes``, ``positions``, ``body_transforms``,
-        ``tracker_offsets`` and any group a joint-type plugin declares."""
+        ``tracker_offsets`` and any group a joint-type plugin declares.
+        """
         groups: dict[str, list[torch.nn.Parameter]] = {
             AXES: [], POSITIONS: [], BODY_TRANSFORMS: [], TRACKER_OFFSETS: []
         }
@@ -347,11 +350,26 @@ class KinematicModel(torch.nn.Module):
             )
         m = q.shape[0]
         wanted = self._needed_frames(frames)
+        # The fixed rotations of all needed frames in one batched call: (k, 3, 3).
+        from kinid.geometry import quat_to_matrix
+
+        transforms = [self.frame_transforms[index] for index in wanted]
+        if all(type(t) is RigidTransform for t in transforms):
+            fixed = list(quat_to_matrix(torch.stack([t.quat_raw for t in transforms])).unbind(0))
+            fixed_t = [t.pos for t in transforms]
+        else:
+            fixed, fixed_t = map(list, zip(*(t() for t in transforms)))
         rots: list[Tensor | None] = [None] * len(self.frame_names)
         transs: list[Tensor | None] = [None] * len(self.frame_names)
-        for index in wanted:
-            rot, trans = self.frame_transforms[index]()
-            absolute = False
+        for position, index in enumerate(wanted):
+            # world(child) = world(parent) · fixed · J_1(q_1) · J_2(q_2) ...; composing from the
+            # left keeps the (m, 3, 3) @ (3, 3) products foldable into one matrix product.
+            rot, trans = fixed[position], fixed_t[position]
+            parent = self._parents[index]
+            if parent >= 0:
+                prot = rots[parent]
+                trans = torch.matmul(prot, trans) + transs[parent]
+                rot = torch.matmul(prot, rot)
             for slot in self._frame_joints[index]:
                 module = self.joint_modules[slot.module_index]
                 if module.floating:
@@ -359,7 +377,6 @@ class KinematicModel(torch.nn.Module):
                     if pose is not None:  # a measured world pose: replaces the whole chain above
                         pose = torch.as_tensor(pose).to(dtype=ref.dtype, device=ref.device)
                         rot, trans = pose[..., :3, :3], pose[..., :3, 3]
-                        absolute = True
                     continue
                 if slot.mimic is not None:
                     leader, gain, offset = slot.mimic
@@ -367,10 +384,8 @@ class KinematicModel(torch.nn.Module):
                 else:
                     qj = q[:, slot.columns[0] : slot.columns[-1] + 1] if slot.columns else q[:, :0]
                 rj, tj = module.transform(qj)
-                rot, trans = compose(rot, trans, rj, tj)
-            parent = self._parents[index]
-            if parent >= 0 and not absolute:
-                rot, trans = compose(rots[parent], transs[parent], rot, trans)
+                trans = torch.matmul(rot, tj.unsqueeze(-1)).squeeze(-1) + trans
+                rot = torch.matmul(rot, rj)
             rots[index], transs[index] = rot, trans
         names = self.frame_names if frames is None else list(frames)
         out_r: dict[str, Tensor] = {}

@@ -11,7 +11,7 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.geometry import normalize, rodrigues
+from kinid.geometry import normalize, skew
 from kinid.io.fmt import fmt_float, fmt_vec, homogeneous, translation
 from kinid.joint import AXES, POSITIONS, JointType, MjcfJoint, UrdfStep
 from kinid.spec import JointSpec
@@ -44,9 +44,20 @@ class RevoluteJoint(JointType):
         return normalize(self.axis_raw)
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        rot = rodrigues(self.axis, q[:, 0] - self.ref)  # (m, 3, 3)
-        trans = self.point - rot @ self.point  # (m, 3)
-        return rot, trans
+        # R = I + sin(θ) K + (1 - cos(θ)) K² and t = p - R p = -sin(θ) K p - (1 - cos(θ)) K² p are
+        # linear in (sin θ, 1 - cos θ): one matrix product gives [R | t] for the whole batch.
+        k = skew(self.axis)  # (3, 3)
+        kk = k @ k
+        point = self.point
+        basis = torch.stack(
+            [torch.cat([k.reshape(9), -(k @ point)]), torch.cat([kk.reshape(9), -(kk @ point)])]
+        )  # (2, 12)
+        eye = torch.eye(3, dtype=point.dtype, device=point.device)
+        base = torch.cat([eye.reshape(9), point.new_zeros(3)])  # (12,): R = I, t = 0
+        angle = q[:, 0] - self.ref
+        coeffs = torch.stack([torch.sin(angle), 1 - torch.cos(angle)], dim=-1)  # (m, 2)
+        rt = torch.addmm(base, coeffs, basis)  # (m, 12): R row-major, then t
+        return rt[:, :9].view(-1, 3, 3), rt[:, 9:]
 
     def to_spec(self) -> JointSpec:
         return JointSpec(

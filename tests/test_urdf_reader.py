@@ -34,7 +34,7 @@ def yourdfpy_poses(path: Path, joint_names: list[str], q: np.ndarray) -> dict[st
     """
     urdf = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False,
                               build_collision_scene_graph=False, load_collision_meshes=False)
-    urdf.update_cfg({name: float(value) for name, value in zip(joint_names, q)})
+    urdf.update_cfg({name: float(value) for name, value in zip(joint_names, q, strict=True)})
     return {link: urdf.get_transform(link, urdf.base_link) for link in urdf.link_map}
 
 
@@ -94,9 +94,9 @@ def test_origin_full_precision(tmp_path: Path) -> None:
     xyz = (0.123456789012345678, -9.87654321098765e-3, 1.0000000000000002)
     rpy = (0.31415926535897931, 1.5707963267948966, -2.718281828459045)
     path = tmp_path / "precise.urdf"
+    origin = f'<origin xyz="{" ".join(map(repr, xyz))}" rpy="{" ".join(map(repr, rpy))}"/>'
     path.write_text(f"""<robot name="p"><link name="a"/><link name="b"/>
-      <joint name="j" type="fixed"><parent link="a"/><child link="b"/>
-      <origin xyz="{' '.join(map(repr, xyz))}" rpy="{' '.join(map(repr, rpy))}"/></joint></robot>""")
+      <joint name="j" type="fixed"><parent link="a"/><child link="b"/>{origin}</joint></robot>""")
     frame = read_urdf(path).frame("b")
     np.testing.assert_array_equal(frame.pos, xyz)
     pose = kinid.load_robot(path).forward(torch.zeros(0))["b"].detach().numpy()
@@ -133,10 +133,14 @@ BAD = {
     "loop": (f'<robot name="r">{LINKS}<link name="d"/>{_joint("j1", "a", "b")}'
              f'{_joint("j2", "c", "d")}{_joint("j3", "d", "c")}</robot>',
              ModelStructureError, ["loop", "c", "d"], None),
+    "loop_no_root": (f'<robot name="r"><link name="a"/><link name="b"/>{_joint("j1", "a", "b")}'
+                     f'{_joint("j2", "b", "a")}</robot>', ModelStructureError, ["loop", "a, b"],
+                     None),
     "two_roots": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}</robot>',
                   ModelStructureError, ["several root links", "a, c"], None),
     "two_parents": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{_joint("j2", "c", "b")}'
-                    '</robot>', ModelStructureError, ["two parent joints", "'b'", "j1", "j2"], None),
+                    '</robot>', ModelStructureError, ["two parent joints", "'b'", "j1", "j2"],
+                    None),
     "bad_number": (f'<robot name="r">{LINKS}{BAD_ORIGIN}{_joint("j2", "b", "c")}</robot>',
                    ModelFileError, ["j1", "<origin>", "xyz"], None),
     "short_vector": (f'<robot name="r">{LINKS}{SHORT_RPY}{_joint("j2", "b", "c")}</robot>',
@@ -146,7 +150,8 @@ BAD = {
     "mimic_missing": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{GHOST_MIMIC}</robot>',
                       ModelStructureError, ["j2", "ghost"], None),
     "no_joint_name": (f'<robot name="r">{LINKS}<joint type="fixed"><parent link="a"/>'
-                      '<child link="b"/></joint></robot>', ModelFileError, ["<joint>", "no name"], None),
+                      '<child link="b"/></joint></robot>', ModelFileError, ["<joint>", "no name"],
+                      None),
 }
 
 

@@ -19,9 +19,9 @@ from pathlib import Path
 from lxml import etree
 
 from kinid.errors import ModelFileError, ModelStructureError
-from kinid.io.mjcf_orientation import Where
+from kinid.io.mjcf_orientation import Compiler, Where, parse_floats
 
-__all__ = ["MjcfSource", "DefaultClasses", "describe"]
+__all__ = ["MjcfSource", "DefaultClasses", "describe", "joint_limits", "parse_bool"]
 
 _PARSER = etree.XMLParser(remove_comments=True, remove_pis=True, resolve_entities=False)
 
@@ -158,3 +158,48 @@ class DefaultClasses:
     def attrs(self, tag: str, class_name: str) -> dict[str, str]:
         """Default attributes of element ``tag`` in class ``class_name`` (a copy)."""
         return dict(self.classes.get(class_name, {}).get(tag, {}))
+
+
+def parse_bool(text: str | None, name: str, where: Where) -> bool:
+    """Read an MJCF boolean (``true``/``false``).
+
+    Raises:
+        ModelFileError: Any other value.
+    """
+    if text not in ("true", "false"):
+        raise where.error(f"{name}={text!r}; expected 'true' or 'false'")
+    return text == "true"
+
+
+def joint_limits(
+    attrs: dict[str, str], compiler: Compiler, where: Where, angular: bool
+) -> tuple[float, float] | None:
+    """A joint's limits after defaults, or None when it is not limited.
+
+    ``limited="auto"`` (the default) means limited when a ``range`` is given, here or in the
+    joint's class, provided ``<compiler autolimits="true">`` (MuJoCo's default; with autolimits
+    off MuJoCo refuses the combination, and so does this reader). Angular ranges are converted to
+    radians.
+
+    Raises:
+        ModelFileError: A bad ``limited`` value, a range without limited under
+            ``autolimits="false"``, a limited joint with ``range[0] >= range[1]``.
+    """
+    limited = attrs.get("limited", "auto")
+    if limited not in ("true", "false", "auto"):
+        raise where.error(f"limited={limited!r}; expected 'true', 'false' or 'auto'")
+    if limited == "auto":
+        if "range" in attrs and not compiler.autolimits:
+            raise where.error(
+                'joint has range but not limited; set <compiler autolimits="true"> or '
+                'limited="true"/"false"'
+            )
+        limited = "true" if "range" in attrs else "false"
+    if limited == "false":
+        return None
+    lo, hi = parse_floats(attrs.get("range", "0 0"), 2, "range", where)
+    if not lo < hi:
+        raise where.error(f"limited joint needs range[0] < range[1]; got {lo} {hi}")
+    if angular:
+        lo, hi = compiler.angle(float(lo)), compiler.angle(float(hi))
+    return float(lo), float(hi)

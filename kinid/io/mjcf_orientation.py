@@ -17,6 +17,7 @@ import numpy as np
 
 from kinid.errors import ModelFileError
 from kinid.geometry import np_matrix_to_quat, np_quat_mul, np_quat_to_matrix
+from kinid.io.fmt import fmt_vec
 
 __all__ = [
     "Where",
@@ -27,12 +28,19 @@ __all__ = [
     "z_to_quat",
     "compose",
     "rotate",
+    "placement",
+    "geom_attrs",
+    "inertial_attrs",
+    "IDENTITY",
 ]
 
 ORIENTATION_ATTRS = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
 """The alternative rotation attributes; one element may use one of them."""
 
 _EPS = 1e-14
+IDENTITY = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+"""The identity pose ``(pos, quat)``."""
+Pose = tuple[np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,26 @@ class Compiler:
     """Euler sequence, three letters of ``xyzXYZ``."""
     autolimits: bool = True
     """True when a given ``range`` makes a joint limited (MuJoCo's default)."""
+
+    def updated(self, attrs: dict[str, str], where: Where) -> Compiler:
+        """These settings changed by the attributes of a ``<compiler>`` element.
+
+        Raises:
+            ModelFileError: A bad ``angle``, ``eulerseq`` or ``autolimits`` value.
+        """
+        degree, seq, auto = self.degree, attrs.get("eulerseq", self.eulerseq), self.autolimits
+        angle = attrs.get("angle")
+        if angle is not None:
+            if angle not in ("degree", "radian"):
+                raise where.error(f"angle={angle!r}; expected 'degree' or 'radian'")
+            degree = angle == "degree"
+        if len(seq) != 3 or any(c not in "xyzXYZ" for c in seq):
+            raise where.error(f"eulerseq={seq!r}; expected three letters of x, y, z, X, Y, Z")
+        if "autolimits" in attrs:
+            if attrs["autolimits"] not in ("true", "false"):
+                raise where.error(f"autolimits={attrs['autolimits']!r}; expected 'true' or 'false'")
+            auto = attrs["autolimits"] == "true"
+        return Compiler(degree, seq, auto)
 
     def angle(self, value: float) -> float:
         """``value`` in radians."""
@@ -180,3 +208,53 @@ def compose(
     """The pose ``a · b`` of two (pos, quat) poses."""
     quat = np_quat_mul(quat_a, quat_b)
     return pos_a + rotate(quat_a, pos_b), quat / np.linalg.norm(quat)
+
+
+def placement(own: dict, default: dict, compiler: Compiler, where: Where, frame: Pose) -> Pose:
+    """Pose of a site or geom in its body's frame.
+
+    Args:
+        own: The element's own attributes (without ``class``).
+        default: Its class's attributes.
+        compiler: Angle settings.
+        where: The element, for errors.
+        frame: Pose of the enclosing ``<frame>`` elements in the body frame.
+    """
+    merged = {**default, **own}
+    if "fromto" in merged:
+        ends = parse_floats(merged["fromto"], 6, "fromto", where)
+        if np.linalg.norm(ends[3:] - ends[:3]) < _EPS:
+            raise where.error("attribute fromto has zero length")
+        # MuJoCo turns +z towards the *from* end
+        pos, quat = (ends[:3] + ends[3:]) / 2, z_to_quat(ends[:3] - ends[3:])
+    else:
+        pos = parse_floats(merged.get("pos", "0 0 0"), 3, "pos", where)
+        quat = orientation(own, compiler, where, fallback=default)
+        quat = IDENTITY[1] if quat is None else quat
+    return compose(*frame, pos, quat)
+
+
+def geom_attrs(own: dict, default: dict, compiler: Compiler, where: Where, frame: Pose) -> dict:
+    """A geom's attributes after defaults; ``pos``/``quat`` (or ``fromto``) in the body frame."""
+    merged = {**default, **own}
+    pos, quat = placement(own, default, compiler, where, frame)
+    out = {k: v for k, v in merged.items() if k not in ("pos", "fromto", *ORIENTATION_ATTRS)}
+    if "fromto" in merged:
+        ends = parse_floats(merged["fromto"], 6, "fromto", where)
+        ends = np.concatenate([frame[0] + rotate(frame[1], e) for e in (ends[:3], ends[3:])])
+        out["fromto"] = fmt_vec(ends)
+    else:
+        out["pos"], out["quat"] = fmt_vec(pos), fmt_vec(quat)
+    return out
+
+
+def inertial_attrs(own: dict, compiler: Compiler, where: Where, frame: Pose) -> dict:
+    """``<inertial>`` attributes; ``pos`` and ``quat`` (unless ``fullinertia``) in the body."""
+    out = {k: v for k, v in own.items() if k not in ("pos", *ORIENTATION_ATTRS)}
+    pos = parse_floats(own.get("pos", "0 0 0"), 3, "pos", where)
+    quat = orientation(own, compiler, where)
+    pos, quat = compose(*frame, pos, IDENTITY[1] if quat is None else quat)
+    out["pos"] = fmt_vec(pos)
+    if "fullinertia" not in own:
+        out["quat"] = fmt_vec(quat)
+    return out

@@ -26,8 +26,10 @@ constraints are ignored.
 
 Kept for the writer: ``FrameSpec.attrs["mjcf_inertial"]`` (the ``<inertial>`` attributes, a
 rotation as ``quat``), ``FrameSpec.attrs["mjcf_geoms"]`` (geom attributes after defaults, without
-``class``, ``pos``/``quat`` or ``fromto`` in the body frame) and ``JointSpec.attrs`` (the other
-joint attributes after defaults).
+``class``, ``pos``/``quat`` or ``fromto`` in the body frame), ``FrameSpec.attrs["mjcf_body"]``
+(other body attributes), ``FrameSpec.attrs["mjcf_site"]`` of a site (its attributes after
+defaults but its name and pose) and ``JointSpec.attrs`` (the other joint attributes after
+defaults).
 """
 
 from __future__ import annotations
@@ -38,22 +40,25 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinid.errors import ModelFileError, ModelStructureError
-from kinid.io.fmt import fmt_float, fmt_vec
-from kinid.io.mjcf_defaults import DefaultClasses, MjcfSource
+from kinid.errors import ModelStructureError
+from kinid.io.fmt import fmt_float
+from kinid.io.mjcf_defaults import DefaultClasses, MjcfSource, joint_limits, parse_bool
 from kinid.io.mjcf_orientation import (
+    IDENTITY,
     ORIENTATION_ATTRS,
     Compiler,
     Where,
     compose,
+    geom_attrs,
+    inertial_attrs,
     orientation,
     parse_floats,
+    placement,
     rotate,
-    z_to_quat,
 )
 from kinid.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 
-__all__ = ["read_mjcf", "MJCF_GEOMS", "MJCF_INERTIAL", "MJCF_BODY"]
+__all__ = ["read_mjcf", "MJCF_GEOMS", "MJCF_INERTIAL", "MJCF_BODY", "MJCF_SITE"]
 
 MJCF_GEOMS = "mjcf_geoms"
 """``FrameSpec.attrs`` key: list of geom attribute dicts in the body frame."""
@@ -61,11 +66,13 @@ MJCF_INERTIAL = "mjcf_inertial"
 """``FrameSpec.attrs`` key: the body's ``<inertial>`` attributes."""
 MJCF_BODY = "mjcf_body"
 """``FrameSpec.attrs`` key: other ``<body>`` attributes (``mocap``, ``gravcomp``...)."""
+MJCF_SITE = "mjcf_site"
+"""``FrameSpec.attrs`` key of a site: its attributes after defaults other than name and pose."""
 
 _JOINT_OWN = {"name", "type", "pos", "axis", "ref", "range", "limited", "class"}
 _BODY_OWN = {"name", "pos", "childclass", *ORIENTATION_ATTRS}
+_SITE_OWN = {"name", "pos", "fromto", "class", *ORIENTATION_ATTRS}
 _UNSUPPORTED = {"replicate", "attach", "composite", "flexcomp"}
-_IDENTITY = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
 
 
 @dataclass
@@ -138,40 +145,29 @@ class _Reader:
         sections = list(self.source.children(root, self.path))
         for element, path in sections:
             if element.tag == "compiler":
-                self._compiler(element, path)
+                where = self.where(element, path)
+                self.compiler = self.compiler.updated(dict(element.attrib), where)
         for element, path in sections:
             if element.tag == "default":
                 self.defaults.add_section(element, path, self.source)
         worlds = [(el, p) for el, p in sections if el.tag == "worldbody"]
         if not worlds:
             raise ModelStructureError("no <worldbody> element", path=self.path, element="<mujoco>")
-        world = _Body(0, None, "world", self.where(worlds[0][0], worlds[0][1]), *_IDENTITY)
+        world = _Body(0, None, "world", self.where(worlds[0][0], worlds[0][1]), *IDENTITY)
         self.bodies.append(world)
         pending: list[tuple[etree._Element, Path, np.ndarray, np.ndarray, str | None]] = []
         for element, path in worlds:
-            self._content(world, element, path, _IDENTITY, None, pending)
+            childclass = element.get("childclass")
+            if childclass:
+                self.defaults.check(childclass, self.where(element, path))
+            self._content(world, element, path, IDENTITY, childclass or None, pending)
         self._bodies(pending, world)
         self._name_all()
         joints = self._joint_specs()
         for element, path in sections:
             if element.tag == "equality":
                 self._equalities(element, path, joints)
-        return self._spec(root, joints)
-
-    def _compiler(self, element: etree._Element, path: Path) -> None:
-        where = self.where(element, path)
-        degree, seq, auto = self.compiler.degree, self.compiler.eulerseq, self.compiler.autolimits
-        angle = element.get("angle")
-        if angle is not None:
-            if angle not in ("degree", "radian"):
-                raise where.error(f"angle={angle!r}; expected 'degree' or 'radian'")
-            degree = angle == "degree"
-        seq = element.get("eulerseq", seq)
-        if len(seq) != 3 or any(c not in "xyzXYZ" for c in seq):
-            raise where.error(f"eulerseq={seq!r}; expected three letters of x, y, z, X, Y, Z")
-        if "autolimits" in element.attrib:
-            auto = _bool(element.get("autolimits"), "autolimits", where)
-        self.compiler = Compiler(degree, seq, auto)
+        return self._spec(root)
 
     # --- bodies ------------------------------------------------------------------------------
 
@@ -184,7 +180,7 @@ class _Reader:
         return own, self.defaults.attrs(element.tag, cls), where
 
     def _content(self, body: _Body, element, path, frame, childclass, pending) -> None:
-        """Read the children of a body/frame/worldbody into ``body``; child bodies go to ``pending``."""
+        """Read the children of a body, frame or worldbody; child bodies go to ``pending``."""
         for child, child_path in self.source.children(element, path):
             tag = child.tag
             if tag in ("body", "frame"):
@@ -192,7 +188,7 @@ class _Reader:
                 own = dict(child.attrib)
                 quat = orientation(own, self.compiler, where)
                 pos = parse_floats(own.get("pos", "0 0 0"), 3, "pos", where)
-                pose = compose(*frame, pos, _IDENTITY[1] if quat is None else quat)
+                pose = compose(*frame, pos, IDENTITY[1] if quat is None else quat)
                 inner = own.get("childclass")
                 inner = self.defaults.check(inner, where) if inner else childclass
                 if tag == "body":
@@ -203,13 +199,16 @@ class _Reader:
                 self._joint(body, child, child_path, frame, childclass)
             elif tag == "site":
                 own, default, where = self._resolve(child, child_path, childclass)
-                pos, quat = self._placement(own, default, where, frame)
+                pos, quat = placement(own, default, self.compiler, where, frame)
                 body.sites.append(_Item({**default, **own}, where, pos, quat))
             elif tag == "geom" and body.id > 0:
                 own, default, where = self._resolve(child, child_path, childclass)
-                body.attrs.setdefault(MJCF_GEOMS, []).append(self._geom(own, default, where, frame))
+                geom = geom_attrs(own, default, self.compiler, where, frame)
+                body.attrs.setdefault(MJCF_GEOMS, []).append(geom)
             elif tag == "inertial" and body.id > 0:
-                body.attrs[MJCF_INERTIAL] = self._inertial(child, child_path, frame)
+                where = self.where(child, child_path)
+                inertial = inertial_attrs(dict(child.attrib), self.compiler, where, frame)
+                body.attrs[MJCF_INERTIAL] = inertial
             elif tag in _UNSUPPORTED:
                 raise self.where(child, child_path).error(
                     f"<{tag}> is not supported by kinid's MJCF reader; expand it first "
@@ -219,52 +218,14 @@ class _Reader:
     def _bodies(self, pending, parent: _Body) -> None:
         for element, path, pos, quat, childclass in pending:
             where = self.where(element, path)
-            body = _Body(len(self.bodies), parent.id, element.get("name"), where, pos, quat)
+            body = _Body(len(self.bodies), parent.id, element.get("name") or None, where, pos, quat)
             extra = {k: v for k, v in element.attrib.items() if k not in _BODY_OWN}
             if extra:
                 body.attrs[MJCF_BODY] = extra
             self.bodies.append(body)
             inner: list = []
-            self._content(body, element, path, _IDENTITY, childclass, inner)
+            self._content(body, element, path, IDENTITY, childclass, inner)
             self._bodies(inner, body)
-
-    def _placement(self, own, default, where, frame) -> tuple[np.ndarray, np.ndarray]:
-        """Pose of a site or geom in its body's frame."""
-        merged = {**default, **own}
-        if "fromto" in merged:
-            ends = parse_floats(merged["fromto"], 6, "fromto", where)
-            if np.linalg.norm(ends[3:] - ends[:3]) < 1e-14:
-                raise where.error("attribute fromto has zero length")
-            pos, quat = (ends[:3] + ends[3:]) / 2, z_to_quat(ends[3:] - ends[:3])
-        else:
-            pos = parse_floats(merged.get("pos", "0 0 0"), 3, "pos", where)
-            quat = orientation(own, self.compiler, where, fallback=default)
-            quat = _IDENTITY[1] if quat is None else quat
-        return compose(*frame, pos, quat)
-
-    def _geom(self, own, default, where, frame) -> dict[str, str]:
-        merged = {**default, **own}
-        pos, quat = self._placement(own, default, where, frame)
-        out = {k: v for k, v in merged.items() if k not in ("pos", "fromto", *ORIENTATION_ATTRS)}
-        if "fromto" in merged:
-            ends = parse_floats(merged["fromto"], 6, "fromto", where)
-            ends = np.concatenate([compose(*frame, e, _IDENTITY[1])[0] for e in (ends[:3], ends[3:])])
-            out["fromto"] = fmt_vec(ends)
-        else:
-            out["pos"], out["quat"] = fmt_vec(pos), fmt_vec(quat)
-        return out
-
-    def _inertial(self, element, path, frame) -> dict[str, str]:
-        where = self.where(element, path)
-        own = dict(element.attrib)
-        out = {k: v for k, v in own.items() if k not in ("pos", *ORIENTATION_ATTRS)}
-        pos = parse_floats(own.get("pos", "0 0 0"), 3, "pos", where)
-        quat = orientation(own, self.compiler, where)
-        pos, quat = compose(*frame, pos, _IDENTITY[1] if quat is None else quat)
-        out["pos"] = fmt_vec(pos)
-        if "fullinertia" not in own:
-            out["quat"] = fmt_vec(quat)
-        return out
 
     # --- joints ------------------------------------------------------------------------------
 
@@ -299,9 +260,11 @@ class _Reader:
             axis = axis / np.linalg.norm(axis)
         axis = rotate(item.quat, axis)
         ref = float(parse_floats(attrs.get("ref", "0"), 1, "ref", where)[0])
-        if mjcf_type == "hinge":
+        if mjcf_type in ("ball", "free"):  # MuJoCo ignores ref for these
+            ref = 0.0
+        elif mjcf_type == "hinge":
             ref = self.compiler.angle(ref)
-        limits = None if cls.floating else self._limits(attrs, where, angular)
+        limits = None if cls.floating else joint_limits(attrs, self.compiler, where, angular)
         extra = {k: v for k, v in attrs.items() if k not in _JOINT_OWN}
         if mjcf_type == "hinge" and "springref" in extra and self.compiler.degree:
             springref = parse_floats(extra["springref"], 1, "springref", where)[0]
@@ -309,26 +272,6 @@ class _Reader:
         spec = JointSpec(name=item.name, type=cls.type_name, axis=axis, pos=item.pos, ref=ref,
                          range=limits, attrs=extra)
         return cls.read_spec(spec, attrs)
-
-    def _limits(self, attrs, where: Where, angular: bool) -> tuple[float, float] | None:
-        limited = attrs.get("limited", "auto")
-        if limited not in ("true", "false", "auto"):
-            raise where.error(f"limited={limited!r}; expected 'true', 'false' or 'auto'")
-        if limited == "auto":
-            if "range" in attrs and not self.compiler.autolimits:
-                raise where.error(
-                    "joint has range but not limited; set <compiler autolimits=\"true\"> or "
-                    "limited=\"true\"/\"false\""
-                )
-            limited = "true" if "range" in attrs else "false"
-        if limited == "false":
-            return None
-        lo, hi = parse_floats(attrs.get("range", "0 0"), 2, "range", where)
-        if not lo < hi:
-            raise where.error(f"limited joint needs range[0] < range[1]; got {lo} {hi}")
-        if angular:
-            lo, hi = self.compiler.angle(float(lo)), self.compiler.angle(float(hi))
-        return float(lo), float(hi)
 
     def _joint_specs(self) -> dict[str, tuple[_Body, JointSpec, Where]]:
         out = {}
@@ -344,7 +287,8 @@ class _Reader:
                 continue
             own, default, where = self._resolve(child, child_path, None)
             attrs = {**default, **own}
-            if not _bool(attrs.get("active", "true"), "active", where) or "joint2" not in attrs:
+            active = parse_bool(attrs.get("active", "true"), "active", where)
+            if not active or "joint2" not in attrs:
                 continue
             coef = parse_floats(attrs.get("polycoef", "0 1 0 0 0"), 5, "polycoef", where)
             if np.any(coef[2:] != 0):
@@ -357,10 +301,16 @@ class _Reader:
                         ModelStructureError,
                     )
             follower, leader = joints[names[0]][1], joints[names[1]][1]
+            for spec in (follower, leader):
+                if self.registry.get(spec.type).ndof != 1 or self.registry.get(spec.type).floating:
+                    raise where.error(
+                        f"joint {spec.name!r} is a {spec.type} joint; a joint coupling needs "
+                        "one-DOF joints", ModelStructureError
+                    )
             if follower.mimic is not None:
                 raise where.error(f"joint {names[0]!r} is coupled twice", ModelStructureError)
             offset = follower.ref + coef[0] - coef[1] * leader.ref
-            follower.mimic = MimicSpec(leader=names[1], multiplier=float(coef[1]), offset=float(offset))
+            follower.mimic = MimicSpec(names[1], multiplier=float(coef[1]), offset=float(offset))
 
     # --- names and output --------------------------------------------------------------------
 
@@ -370,12 +320,12 @@ class _Reader:
         frame_names: dict[str, str] = {}  # name -> kind, across bodies and sites
         for kind, items in (("body", self.bodies[1:]), ("site", sites)):
             for item in items:
-                name = item.explicit if kind == "body" else item.attrs.get("name")
+                name = (item.explicit if kind == "body" else item.attrs.get("name")) or None
                 if name is None:
                     continue
                 if name in frame_names:
                     other = frame_names[name]
-                    note = "" if other == kind else " (kinid keeps bodies and sites in one namespace)"
+                    note = "" if other == kind else " (bodies and sites share kinid's frame names)"
                     raise item.where.error(f"duplicate name {name!r}: a {other} has it{note}",
                                            ModelStructureError)
                 frame_names[name] = kind
@@ -383,7 +333,7 @@ class _Reader:
         joint_names: set[str] = set()
         for item in joints:
             name = item.attrs.get("name")
-            if name is not None:
+            if name:
                 if name in joint_names:
                     raise item.where.error(f"duplicate joint name {name!r}", ModelStructureError)
                 joint_names.add(name)
@@ -397,7 +347,7 @@ class _Reader:
                     names.add(item.name)
         self.bodies[0].name = "world"
 
-    def _spec(self, root: etree._Element, joints) -> ModelSpec:
+    def _spec(self, root: etree._Element) -> ModelSpec:
         frames = []
         for body in self.bodies:
             if body.id > 0:
@@ -406,8 +356,9 @@ class _Reader:
                                         joints=body.specs, kind="body", attrs=body.attrs))
             parent = body.name if body.id > 0 else None
             for site in body.sites:
+                extra = {k: v for k, v in site.attrs.items() if k not in _SITE_OWN}
                 frames.append(FrameSpec(name=site.name, parent=parent, pos=site.pos, quat=site.quat,
-                                        kind="site"))
+                                        kind="site", attrs={MJCF_SITE: extra}))
         name = root.get("model") or self.path.stem
         return ModelSpec(name=name, frames=frames, source=str(self.path))
 
@@ -420,8 +371,3 @@ def _fresh(name: str, taken: set[str]) -> str:
         k += 1
     return f"{name}_{k}"
 
-
-def _bool(text: str | None, name: str, where: Where) -> bool:
-    if text not in ("true", "false"):
-        raise where.error(f"{name}={text!r}; expected 'true' or 'false'")
-    return text == "true"

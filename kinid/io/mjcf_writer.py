@@ -5,8 +5,8 @@ The XML is written here with :func:`kinid.io.fmt.fmt_vec` (full float64 precisio
 
 - ``<compiler angle="radian"/>``; frames become ``<body name pos quat>`` nested under
   ``<worldbody>``, parentless frames directly in it. A URDF root link is such a body, at the
-  identity; a bare frame named ``world`` (a URDF ``world`` link) is not written, as MuJoCo reserves
-  that name for its world body, which is at the same place.
+  identity; a joint-free parentless frame named ``world`` (a URDF ``world`` link) is not written,
+  as MuJoCo reserves that name for its world body: its pose is composed into its children's.
 - Joints come from each joint plugin's :meth:`~kinid.joint.JointType.to_mjcf`; the MJCF attributes
   the MJCF reader kept in ``JointSpec.attrs`` (damping, armature...; keys without ``:``, so not
   the URDF reader's ``urdf:...``) and ``FrameSpec.attrs["mjcf_body"]`` are written back.
@@ -32,6 +32,7 @@ from lxml import etree
 
 from kinid.errors import ExportError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
+from kinid.io.atomic import atomic_write_text
 from kinid.io.fmt import fmt_float, fmt_vec
 from kinid.io.urdf_reader import URDF_ELEMENTS, rpy_to_matrix
 from kinid.spec import FrameSpec, ModelSpec
@@ -103,8 +104,7 @@ class _Writer:
         self.refs = {j.name: j.ref for _f, j in self.spec.joints()}
 
     def skipped_world(self, frame: FrameSpec) -> bool:
-        return (frame.parent is None and frame.name == "world" and not frame.joints
-                and np.array_equal(_matrix(frame.pos, frame.quat), np.eye(4)))
+        return frame.parent is None and frame.name == "world" and not frame.joints
 
     def write(self) -> etree._Element:
         root = etree.Element("mujoco", model=self.spec.name)
@@ -143,7 +143,8 @@ class _Writer:
             return
         if frame.kind in _SITE_KINDS and not frame.joints:
             pos, quat = _pos_quat(pose)
-            etree.SubElement(parent_el, "site", name=frame.name, pos=fmt_vec(pos), quat=fmt_vec(quat))
+            etree.SubElement(parent_el, "site", name=frame.name, pos=fmt_vec(pos),
+                             quat=fmt_vec(quat))
             for child in children:  # frames on a site hang off the body the site is on
                 self.place(parent_el, child, pose, top=top)
             return
@@ -160,7 +161,8 @@ class _Writer:
         for geom in frame.attrs.get(MJCF_GEOMS, []) or []:
             if any(key in geom for key in ("mesh", "hfield")) or geom.get("type") in _ASSET_GEOMS:
                 continue
-            etree.SubElement(body, "geom", {k: str(v) for k, v in geom.items() if k not in _GEOM_SKIP})
+            kept = {k: str(v) for k, v in geom.items() if k not in _GEOM_SKIP}
+            etree.SubElement(body, "geom", kept)
         for child in children:
             self.place(body, child, np.eye(4), top=False)
 
@@ -169,8 +171,7 @@ class _Writer:
         try:
             elements = module.to_mjcf()
         except ExportError as exc:
-            raise ExportError(f"{self.spec.name}: joint {joint.name!r} of {frame.name!r}: "
-                              f"{exc}") from exc
+            raise ExportError(f"{self.spec.name}: body {frame.name!r}: {exc}") from exc
         for mj in elements:
             attrs = dict(mj.attrs)
             if len(elements) == 1:  # attributes the MJCF reader kept (damping, armature...)
@@ -206,5 +207,5 @@ def write_mjcf(model, path: str | Path) -> None:
     """
     root = mjcf_tree(model)
     etree.indent(root, space="  ")
-    Path(path).write_bytes(etree.tostring(root, xml_declaration=True, encoding="utf-8",
-                                          pretty_print=True))
+    text = etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
+    atomic_write_text(path, text.decode("utf-8"))

@@ -96,7 +96,7 @@ def _describe(element) -> str | None:
 
 def _parse(path: Path):
     try:
-        tree = etree.parse(str(path), etree.XMLParser(remove_comments=True))
+        tree = etree.parse(str(path), etree.XMLParser(remove_comments=True, remove_blank_text=True))
     except etree.XMLSyntaxError as exc:
         raise ModelFileError(f"malformed XML: {exc.msg}", path=path, line=exc.lineno) from exc
     except OSError as exc:
@@ -223,7 +223,9 @@ def _topological(reader: _Reader, links: dict, children: dict) -> list[str]:
     return order
 
 
-def _frame(reader: _Reader, joint, parent: str, child: str, attrs: dict, joint_names: set) -> FrameSpec:
+def _frame(
+    reader: _Reader, joint, parent: str, child: str, attrs: dict, joint_names: set
+) -> FrameSpec:
     name = joint.get("name")
     where = f"<joint name={name!r}>"
     kind = joint.get("type")

@@ -13,8 +13,12 @@ the same q, every frame's name and pose, every joint's name and the meaning of q
   it; a frame without joints (sites, trackers, welded bodies) hangs off its parent by the fixed
   joint ``F__fixed``.
 - The root link is the model's only parentless frame when it is a joint-free frame at the
-  identity (a URDF root link); otherwise a link named ``model.world_name or "world"`` carries every
-  parentless frame (MJCF top-level bodies and world sites), and a free joint becomes ``floating``.
+  identity (a URDF root link); otherwise a new link named ``model.world_name`` (or ``"world"``
+  when that is unset or taken; ``_`` appended while taken) carries every parentless frame (MJCF
+  top-level bodies and world sites) by fixed joints.
+- A free joint becomes a ``floating`` joint from the root link whose origin is the frame's world
+  pose (the joint-free frames above it composed), as kinid requires floating joints on bodies
+  fixed to the world.
 - Mimic joints become ``<mimic>``; links keep the XML kept by the URDF reader.
 
 Raises :class:`kinid.errors.ExportError` when a joint type has no URDF form (ball joints).
@@ -29,6 +33,7 @@ from lxml import etree
 
 from kinid.errors import ExportError
 from kinid.geometry import np_quat_to_matrix
+from kinid.io.atomic import atomic_write_text
 from kinid.io.fmt import fmt_float, fmt_vec
 from kinid.io.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.joint import UrdfStep
@@ -113,21 +118,29 @@ class _Writer:
         if len(roots) == 1 and not roots[0].joints and np.allclose(_pose(roots[0]), np.eye(4),
                                                                    rtol=0, atol=0):
             return roots[0].name, roots[0]
-        name = self.spec.world_name or "world"
+        name = self.spec.world_name if self.spec.world_name not in (None, *self.names) else "world"
         while name in self.names:
             name += "_"
         return name, None
 
-    def frame(self, frame: FrameSpec, parent: str) -> None:
-        pending = _pose(frame)
+    def fixed_world_pose(self, name: str | None) -> np.ndarray:
+        """World pose of a frame whose ancestors are all joint-free."""
+        pose = np.eye(4)
+        while name is not None:
+            frame = self.spec.frame(name)
+            pose = _pose(frame) @ pose
+            name = frame.parent
+        return pose
+
+    def frame(self, frame: FrameSpec, parent: str, above: np.ndarray) -> None:
+        pending = above @ _pose(frame)
         steps: list[tuple[str, UrdfStep, dict, object]] = []
         for joint in frame.joints:
             module = self.model.joint(joint.name)
             try:
                 joint_steps, tail = module.to_urdf()
             except ExportError as exc:
-                raise ExportError(f"{self.spec.name}: joint {joint.name!r} of {frame.name!r}: "
-                                  f"{exc}") from exc
+                raise ExportError(f"{self.spec.name}: body {frame.name!r}: {exc}") from exc
             for k, step in enumerate(joint_steps):
                 name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
                 mimic = step.mimic
@@ -158,7 +171,11 @@ class _Writer:
         for frame in self.spec.frames:
             if frame is root_frame:
                 continue
-            self.frame(frame, frame.parent if frame.parent is not None else root)
+            if any(self.model.joint(j.name).floating for j in frame.joints):
+                # a floating joint hangs off the root link; its joint-free ancestors are composed
+                self.frame(frame, root, self.fixed_world_pose(frame.parent))
+            else:
+                self.frame(frame, frame.parent if frame.parent is not None else root, np.eye(4))
         for text in self.spec.attrs.get(URDF_ELEMENTS, []):
             self.robot.append(etree.fromstring(text))
         for element in self.links + self.joints:
@@ -187,5 +204,5 @@ def write_urdf(model, path: str | Path) -> None:
     """
     robot = urdf_tree(model)
     etree.indent(robot, space="  ")
-    Path(path).write_bytes(etree.tostring(robot, xml_declaration=True, encoding="utf-8",
-                                          pretty_print=True))
+    text = etree.tostring(robot, xml_declaration=True, encoding="utf-8", pretty_print=True)
+    atomic_write_text(path, text.decode("utf-8"))

@@ -56,6 +56,7 @@
         <frame euler="0 90 0" pos="0.01 0 0">
           <joint name="tj_b" axis="1 0 0" pos="0 0 0.02"/>
           <geom pos="0.02 0 0" euler="0 0 30"/>
+          <geom class="tilted"/>
         </frame>
         <joint name="tj_c" type="slide" axis="0 1 1" ref="-0.01"/>
         <site/>

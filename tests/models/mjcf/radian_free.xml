@@ -12,7 +12,7 @@
       <body name="b1" pos="0.1 0 0" axisangle="1 1 0 0.7">
         <geom/>
         <joint name="h1" axis="0 0 2" pos="0.01 -0.02 0.03" ref="0.3" range="-2 2"/>
-        <body name="b2" pos="0 0.1 0" xyaxes="1 1 0 -1 1 1">
+        <body name="b2" pos="0 0.1 0" xyaxes="1 1 0 -0.5 1 1">
           <geom/>
           <joint name="h2" axis="1 0 0" ref="-0.2"/>
           <joint name="s2" type="slide" axis="0 1 0" pos="0.5 0 0" ref="0.05" range="-0.1 0.1"/>
