@@ -76,6 +76,9 @@ class JointType(torch.nn.Module, abc.ABC):
     """Suffix per DOF appended to the joint name to name q's columns (``""`` for 1-DOF joints)."""
     parameter_groups: ClassVar[dict[str, str]] = {}
     """Maps each parameter attribute name to its group (``axes``, ``positions``, or a new one)."""
+    angular: ClassVar[bool] = False
+    """True when q (and ``ref``/``range``) is an angle: readers convert it from degrees where the
+    file says so (MJCF ``<compiler angle="degree">``)."""
     floating: ClassVar[bool] = False
     """True for a floating-base joint: it owns no columns of q; a measured pose drives it."""
 

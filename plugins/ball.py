@@ -28,6 +28,7 @@ class BallJoint(JointType):
     aliases = ("spherical",)
     mjcf_types = ("ball",)
     ndof = 3
+    angular = True
     dof_suffixes = (".rx", ".ry", ".rz")
     parameter_groups = {"point": POSITIONS}
 

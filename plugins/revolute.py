@@ -30,6 +30,7 @@ class RevoluteJoint(JointType):
     mjcf_types = ("hinge",)
     urdf_types = ("revolute", "continuous")
     ndof = 1
+    angular = True
     parameter_groups = {"axis_raw": AXES, "point": POSITIONS}
 
     def __init__(self, spec: JointSpec) -> None:

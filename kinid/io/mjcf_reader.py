@@ -15,8 +15,9 @@ joint ``joint_<id>`` and an unnamed site ``site_<id>`` with MuJoCo's joint / sit
 in body order, world sites first); should such a name be taken, ``_2``, ``_3``... is appended.
 Bodies and sites share kinid's frame namespace, so a site named like a body is refused.
 
-Units: with ``angle="degree"`` (MuJoCo's default) hinge ``ref``/``range``/``springref`` and ball
-``range`` are converted to radians. Plugin joint types get ``ref``/``range`` as written.
+Units: with ``angle="degree"`` (MuJoCo's default) the ``ref``/``range``/``springref`` of joint
+types whose ``angular`` flag is set (hinge, ball, and plugin types that say so) are converted to
+radians; other types get them as written.
 
 ``<equality><joint joint1="A" joint2="B" polycoef="c0 c1 0 0 0">`` (active, linear) makes A a
 mimic of B: MuJoCo's ``qA - refA = c0 + c1 (qB - refB)`` becomes ``qA = c1 qB + (refA + c0 -
@@ -253,20 +254,20 @@ class _Reader:
                 "<worldbody>)", ModelStructureError
             )
         axis = item.axis
-        angular = mjcf_type in ("hinge", "ball")
+        angular = cls.angular
         if mjcf_type not in ("ball", "free"):
             if np.linalg.norm(axis) < 1e-14:
                 raise where.error("attribute axis has zero length")
             axis = axis / np.linalg.norm(axis)
         axis = rotate(item.quat, axis)
         ref = float(parse_floats(attrs.get("ref", "0"), 1, "ref", where)[0])
-        if mjcf_type in ("ball", "free"):  # MuJoCo ignores ref for these
+        if cls.ndof != 1:  # MuJoCo ignores ref for ball and free joints
             ref = 0.0
-        elif mjcf_type == "hinge":
+        elif angular:
             ref = self.compiler.angle(ref)
         limits = None if cls.floating else joint_limits(attrs, self.compiler, where, angular)
         extra = {k: v for k, v in attrs.items() if k not in _JOINT_OWN}
-        if mjcf_type == "hinge" and "springref" in extra and self.compiler.degree:
+        if angular and cls.ndof == 1 and "springref" in extra and self.compiler.degree:
             springref = parse_floats(extra["springref"], 1, "springref", where)[0]
             extra["springref"] = fmt_float(self.compiler.angle(float(springref)))
         spec = JointSpec(name=item.name, type=cls.type_name, axis=axis, pos=item.pos, ref=ref,

@@ -27,6 +27,7 @@ class ScrewJoint(JointType):
     mjcf_types = ("screw",)
     urdf_types = ("screw",)
     ndof = 1
+    angular = True
     parameter_groups = {"axis_raw": AXES, "point": POSITIONS, "pitch": "pitch"}
 
     def __init__(self, spec: JointSpec) -> None:
