@@ -1,4 +1,4 @@
-"""Benchmark: forward kinematics + backward into the learnable geometry, kinid vs pytorch-kinematics.
+"""Benchmark: FK + backward into the learnable geometry, kinid vs pytorch-kinematics.
 
 Both libraries evaluate the same 7-DOF arm (``models/arm_7dof.urdf``) in the same process. The timed
 step is one forward pass to the flange pose, ``loss = pose.sum()`` and ``loss.backward()`` with
@@ -98,7 +98,9 @@ def _kinid_model(dtype: torch.dtype) -> kinid.KinematicModel:
     return kinid.load_robot(MODEL).to(dtype)
 
 
-def _random_q(model: kinid.KinematicModel, batch: int, dtype: torch.dtype, seed: int = 0) -> torch.Tensor:
+def _random_q(
+    model: kinid.KinematicModel, batch: int, dtype: torch.dtype, seed: int = 0
+) -> torch.Tensor:
     gen = torch.Generator().manual_seed(seed)
     limits = model.joint_ranges()
     limits = torch.where(torch.isfinite(limits), limits, torch.sign(limits) * torch.pi)
@@ -115,7 +117,9 @@ def check_agreement() -> float:
     model = _kinid_model(torch.float64)
     chain = _pk_chain(torch.float64)
     if chain.get_joint_parameter_names() != model.joint_names:
-        raise SystemExit(f"joint order differs: {chain.get_joint_parameter_names()} vs {model.joint_names}")
+        raise SystemExit(
+            f"joint order differs: {chain.get_joint_parameter_names()} vs {model.joint_names}"
+        )
     q = _random_q(model, 1000, torch.float64, seed=1)
     ours = model.forward(q, frames=[FLANGE])[FLANGE]
     theirs = chain.forward_kinematics_tensor(q, analytical_grad=False)[chain.frame_to_idx[FLANGE]]
@@ -133,7 +137,9 @@ def check_agreement() -> float:
     return error
 
 
-def time_steps(steps: list[Callable[[], torch.Tensor]], seconds: float, warmup: int = 3) -> list[float]:
+def time_steps(
+    steps: list[Callable[[], torch.Tensor]], seconds: float, warmup: int = 3
+) -> list[float]:
     """Median wall time of each step in milliseconds, repeated to fill about ``seconds`` in all.
 
     The steps are timed in alternation (a, b, a, b, ...), so that load from other processes on the
@@ -150,7 +156,7 @@ def time_steps(steps: list[Callable[[], torch.Tensor]], seconds: float, warmup: 
     repeats = int(min(200, max(5, seconds / max(first, 1e-6))))
     times: list[list[float]] = [[] for _ in steps]
     for _ in range(repeats):
-        for step, out in zip(steps, times):
+        for step, out in zip(steps, times, strict=True):
             start = time.perf_counter()
             step()
             out.append(time.perf_counter() - start)
@@ -175,7 +181,8 @@ def run(batches: list[int], dtypes: list[torch.dtype], seconds: float) -> list[d
             }
             rows.append(row)
             print(
-                f"{row['batch']:>8d}  {row['dtype']:>8s}  {ours:10.2f}  {theirs:10.2f}  {row['speedup']:7.2f}x",
+                f"{batch:>8d}  {row['dtype']:>8s}  {ours:10.2f}  {theirs:10.2f}  "
+                f"{row['speedup']:7.2f}x",
                 flush=True,
             )
     return rows
@@ -198,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     seconds = args.seconds if args.seconds is not None else (0.5 if args.quick else 2.0)
     error = check_agreement()
     print(
-        f"FK + backward to the flange of {MODEL.name}, {args.threads} threads, torch {torch.__version__}, "
-        f"pytorch-kinematics {version('pytorch-kinematics')}; float64 flange poses agree to {error:.1e}"
+        f"FK + backward to the flange of {MODEL.name}, {args.threads} threads, "
+        f"torch {torch.__version__}, pytorch-kinematics {version('pytorch-kinematics')}; "
+        f"float64 flange poses agree to {error:.1e}"
     )
     print(f"{'batch':>8s}  {'dtype':>8s}  {'kinid ms':>10s}  {'pk ms':>10s}  {'speedup':>8s}")
     rows = run(batches, [torch.float32, torch.float64], seconds)

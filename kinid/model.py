@@ -350,23 +350,31 @@ class KinematicModel(torch.nn.Module):
             )
         m = q.shape[0]
         wanted = self._needed_frames(frames)
-        # The fixed rotations of all needed frames in one batched call: (k, 3, 3).
         from kinid.geometry import quat_to_matrix
 
-        transforms = [self.frame_transforms[index] for index in wanted]
-        if all(type(t) is RigidTransform for t in transforms):
-            fixed = list(quat_to_matrix(torch.stack([t.quat_raw for t in transforms])).unbind(0))
-            fixed_t = [t.pos for t in transforms]
+        # The fixed rotations of all needed frames in one batched call, except those of root
+        # bodies whose measured pose replaces them (their parameters get no gradient).
+        measured = set() if not root_poses else {
+            i for i in wanted if root_poses.get(self.frame_names[i]) is not None
+            and any(self.joint_modules[s.module_index].floating for s in self._frame_joints[i])
+        }
+        transforms = {i: self.frame_transforms[i] for i in wanted if i not in measured}
+        fixed: dict[int, tuple[Tensor, Tensor]] = {}
+        if transforms and all(type(t) is RigidTransform for t in transforms.values()):
+            quats = torch.stack([t.quat_raw for t in transforms.values()])  # (k, 4)
+            rots_fixed = quat_to_matrix(quats).unbind(0)  # k x (3, 3)
+            for (i, t), rot in zip(transforms.items(), rots_fixed, strict=True):
+                fixed[i] = (rot, t.pos)
         else:
-            fixed, fixed_t = map(list, zip(*(t() for t in transforms)))
+            fixed = {i: t() for i, t in transforms.items()}
         rots: list[Tensor | None] = [None] * len(self.frame_names)
         transs: list[Tensor | None] = [None] * len(self.frame_names)
-        for position, index in enumerate(wanted):
+        for index in wanted:
             # world(child) = world(parent) · fixed · J_1(q_1) · J_2(q_2) ...; composing from the
             # left keeps the (m, 3, 3) @ (3, 3) products foldable into one matrix product.
-            rot, trans = fixed[position], fixed_t[position]
+            rot, trans = fixed.get(index, (None, None))
             parent = self._parents[index]
-            if parent >= 0:
+            if parent >= 0 and rot is not None:
                 prot = rots[parent]
                 trans = torch.matmul(prot, trans) + transs[parent]
                 rot = torch.matmul(prot, rot)
@@ -384,8 +392,13 @@ class KinematicModel(torch.nn.Module):
                 else:
                     qj = q[:, slot.columns[0] : slot.columns[-1] + 1] if slot.columns else q[:, :0]
                 rj, tj = module.transform(qj)
-                trans = torch.matmul(rot, tj.unsqueeze(-1)).squeeze(-1) + trans
-                rot = torch.matmul(rot, rj)
+                if rot.ndim == 2 and rj.ndim == 3:  # constant · batch: one (m, 9) @ (9, 9) product
+                    trans = tj @ rot.T + trans
+                    lift = torch.kron(rot, torch.eye(3, dtype=rot.dtype, device=rot.device))
+                    rot = (rj.reshape(-1, 9) @ lift.T).view(-1, 3, 3)
+                else:
+                    trans = torch.matmul(rot, tj.unsqueeze(-1)).squeeze(-1) + trans
+                    rot = torch.matmul(rot, rj)
             rots[index], transs[index] = rot, trans
         names = self.frame_names if frames is None else list(frames)
         out_r: dict[str, Tensor] = {}

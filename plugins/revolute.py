@@ -57,8 +57,8 @@ class RevoluteJoint(JointType):
         base = torch.cat([eye.reshape(9), point.new_zeros(3)])  # (12,): R = I, t = 0
         angle = q[:, 0] - self.ref
         coeffs = torch.stack([torch.sin(angle), 1 - torch.cos(angle)], dim=-1)  # (m, 2)
-        rt = torch.addmm(base, coeffs, basis)  # (m, 12): R row-major, then t
-        return rt[:, :9].view(-1, 3, 3), rt[:, 9:]
+        rot, trans = torch.addmm(base, coeffs, basis).split((9, 3), dim=1)  # (m, 9), (m, 3)
+        return rot.view(-1, 3, 3), trans
 
     def to_spec(self) -> JointSpec:
         return JointSpec(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import click
 import pytest
 from click.testing import CliRunner
@@ -103,3 +105,48 @@ def test_bundled_hand_model_shows(tmp_path):
     result = CliRunner().invoke(cli, ["show", str(hand)])
     assert result.exit_code == 0, result.output
     assert len(result.output.split("q columns: ")[1].split(",")) == 7
+
+
+BAD_FILES = {
+    "malformed.xml": ("<mujoco>\n<worldbody>\n<body name='a'>\n</worldbody>\n</mujoco>\n",
+                      r"malformed\.xml:\d+"),
+    "unknown_type.urdf": (
+        """<robot name="r"><link name="a"/><link name="b"/>
+        <joint name="j" type="hinje"><parent link="a"/><child link="b"/></joint></robot>""",
+        r"unknown_type\.urdf.*<joint name='j'>.*unknown joint type 'hinje'; available: .*revolute",
+    ),
+    "missing_child.urdf": (
+        """<robot name="r"><link name="a"/>
+        <joint name="j" type="fixed"><parent link="a"/><child link="zz"/></joint></robot>""",
+        r"missing_child\.urdf.*joint.*'j'.*zz",
+    ),
+    "loop.urdf": (
+        """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+        <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+        <joint name="bc" type="fixed"><parent link="b"/><child link="c"/></joint>
+        <joint name="cb" type="fixed"><parent link="c"/><child link="b"/></joint></robot>""",
+        r"loop\.urdf.*",
+    ),
+    "two_roots.urdf": (
+        """<robot name="r"><link name="a"/><link name="b"/></robot>""",
+        r"two_roots\.urdf.*several root links.*: a, b",
+    ),
+    "missing_include.xml": (
+        """<mujoco><include file="nothere.xml"/><worldbody/></mujoco>""",
+        r"missing_include\.xml:1.*<include.*nothere\.xml",
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_FILES))
+def test_bad_model_files_fail_with_one_line(tmp_path, name):
+    text, pattern = BAD_FILES[name]
+    path = tmp_path / name
+    path.write_text(text)
+    result = CliRunner().invoke(cli, ["show", str(path)])
+    assert result.exit_code == 1
+    assert "Traceback" not in result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1, result.output
+    assert re.search(pattern, lines[0]), lines[0]
+    assert lines[0].startswith("Error: ")

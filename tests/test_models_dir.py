@@ -95,10 +95,8 @@ def test_mjcf_model_matches_mujoco(name):
     model = kinid.load_robot(path)
     assert mj_model.njnt == model.n_dof
     columns = [mj_model.jnt_qposadr[mj_model.joint(joint).id] for joint in model.joint_names]
-    np.testing.assert_allclose(
-        model.joint_ranges().numpy(), mj_model.jnt_range[[mj_model.joint(j).id for j in model.joint_names]],
-        atol=1e-12,
-    )
+    ids = [mj_model.joint(joint).id for joint in model.joint_names]
+    np.testing.assert_allclose(model.joint_ranges().numpy(), mj_model.jnt_range[ids], atol=1e-12)
     q = _random_q(model, 16, seed=1)
     poses = model.forward(q)
     bodies = [mj_model.body(i).name for i in range(1, mj_model.nbody)]
@@ -133,7 +131,8 @@ def test_urdf_model_matches_yourdfpy(name):
         urdf.update_cfg(q[row, order].numpy())
         for link in urdf.link_map:
             expected = urdf.get_transform(link, root)
-            np.testing.assert_allclose(poses[link][row].detach().numpy(), expected, atol=TOL, err_msg=link)
+            pose = poses[link][row].detach().numpy()
+            np.testing.assert_allclose(pose, expected, atol=TOL, err_msg=link)
 
 
 def test_hand_urdf_and_mjcf_are_the_same_hand():
