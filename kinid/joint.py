@@ -123,6 +123,16 @@ class JointType(torch.nn.Module, abc.ABC):
             joint acts in to the frame after the joint.
         """
 
+    def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor] | None:
+        """Optional fast path: the motion as ``[R | t] = base + Σ_k coeffs[:, k] · basis[k]``.
+
+        Joints whose motion is linear in a few per-frame coefficients (revolute: ``sin θ`` and
+        ``1 - cos θ``; prismatic: ``q - ref``) return ``(coeffs (m, k), basis (k, 3, 4),
+        base (3, 4))`` so the kernel can fold the fixed transform before the joint into ``basis``.
+        The default, None, means "use :meth:`transform`".
+        """
+        return None
+
     @abc.abstractmethod
     def to_spec(self) -> JointSpec:
         """The joint's current (learned) geometry as a spec."""

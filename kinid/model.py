@@ -17,7 +17,7 @@ import torch
 from torch import Tensor
 
 from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
-from kinid.geometry import to_homogeneous
+from kinid import kernel
 from kinid.joint import AXES, POSITIONS, JointType
 from kinid.rigid import RigidTransform
 from kinid.spec import FrameSpec, JointSpec, ModelSpec
@@ -328,8 +328,13 @@ class KinematicModel(torch.nn.Module):
             Frame name → ``(m, 4, 4)`` world pose (``(4, 4)`` for 1-D ``q``). For MJCF the world is
             MuJoCo's world body; for URDF it is the root link.
         """
-        rot, trans = self.forward_rt(q, root_poses, frames)
-        return {name: to_homogeneous(rot[name], trans[name]) for name in rot}
+        out = self.forward_affine(q, root_poses, frames)
+        if not out:
+            return {}
+        sample = next(iter(out.values()))
+        bottom = torch.zeros(sample.shape[:-2] + (1, 4), dtype=sample.dtype, device=sample.device)
+        bottom[..., 0, 3] = 1.0
+        return {name: torch.cat([pose, bottom], dim=-2) for name, pose in out.items()}
 
     def forward_rt(
         self,
@@ -338,6 +343,16 @@ class KinematicModel(torch.nn.Module):
         frames: Sequence[str] | None = None,
     ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         """Like :meth:`forward` but returns rotations ``(m, 3, 3)`` and translations ``(m, 3)``."""
+        out = self.forward_affine(q, root_poses, frames)
+        return ({n: p[..., :3] for n, p in out.items()}, {n: p[..., 3] for n, p in out.items()})
+
+    def forward_affine(
+        self,
+        q: Tensor,
+        root_poses: Mapping[str, Tensor] | None = None,
+        frames: Sequence[str] | None = None,
+    ) -> dict[str, Tensor]:
+        """Like :meth:`forward` but returns affine ``(m, 3, 4)`` poses ``[R | t]``."""
         ref = self.frame_transforms[0].pos
         q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device)
         single = q.ndim == 1
@@ -348,68 +363,12 @@ class KinematicModel(torch.nn.Module):
                 f"{self.name}: q must have shape (m, {self.n_dof}) for joints {self.joint_names}; "
                 f"got {tuple(q.shape)}"
             )
-        m = q.shape[0]
-        wanted = self._needed_frames(frames)
-        from kinid.geometry import quat_to_matrix
-
-        # The fixed rotations of all needed frames in one batched call, except those of root
-        # bodies whose measured pose replaces them (their parameters get no gradient).
-        measured = set() if not root_poses else {
-            i for i in wanted if root_poses.get(self.frame_names[i]) is not None
-            and any(self.joint_modules[s.module_index].floating for s in self._frame_joints[i])
-        }
-        transforms = {i: self.frame_transforms[i] for i in wanted if i not in measured}
-        fixed: dict[int, tuple[Tensor, Tensor]] = {}
-        if transforms and all(type(t) is RigidTransform for t in transforms.values()):
-            quats = torch.stack([t.quat_raw for t in transforms.values()])  # (k, 4)
-            rots_fixed = quat_to_matrix(quats).unbind(0)  # k x (3, 3)
-            for (i, t), rot in zip(transforms.items(), rots_fixed, strict=True):
-                fixed[i] = (rot, t.pos)
-        else:
-            fixed = {i: t() for i, t in transforms.items()}
-        rots: list[Tensor | None] = [None] * len(self.frame_names)
-        transs: list[Tensor | None] = [None] * len(self.frame_names)
-        for index in wanted:
-            # world(child) = world(parent) · fixed · J_1(q_1) · J_2(q_2) ...; composing from the
-            # left keeps the (m, 3, 3) @ (3, 3) products foldable into one matrix product.
-            rot, trans = fixed.get(index, (None, None))
-            parent = self._parents[index]
-            if parent >= 0 and rot is not None:
-                prot = rots[parent]
-                trans = torch.matmul(prot, trans) + transs[parent]
-                rot = torch.matmul(prot, rot)
-            for slot in self._frame_joints[index]:
-                module = self.joint_modules[slot.module_index]
-                if module.floating:
-                    pose = None if root_poses is None else root_poses.get(self.frame_names[index])
-                    if pose is not None:  # a measured world pose: replaces the whole chain above
-                        pose = torch.as_tensor(pose).to(dtype=ref.dtype, device=ref.device)
-                        rot, trans = pose[..., :3, :3], pose[..., :3, 3]
-                    continue
-                if slot.mimic is not None:
-                    leader, gain, offset = slot.mimic
-                    qj = gain * q[:, leader : leader + 1] + offset
-                else:
-                    qj = q[:, slot.columns[0] : slot.columns[-1] + 1] if slot.columns else q[:, :0]
-                rj, tj = module.transform(qj)
-                if rot.ndim == 2 and rj.ndim == 3:  # constant · batch: one (m, 9) @ (9, 9) product
-                    trans = tj @ rot.T + trans
-                    lift = torch.kron(rot, torch.eye(3, dtype=rot.dtype, device=rot.device))
-                    rot = (rj.reshape(-1, 9) @ lift.T).view(-1, 3, 3)
-                else:
-                    trans = torch.matmul(rot, tj.unsqueeze(-1)).squeeze(-1) + trans
-                    rot = torch.matmul(rot, rj)
-            rots[index], transs[index] = rot, trans
-        names = self.frame_names if frames is None else list(frames)
-        out_r: dict[str, Tensor] = {}
-        out_t: dict[str, Tensor] = {}
-        for name in names:
-            index = self._frame_index[name]
-            rot, trans = rots[index], transs[index]
-            rot = rot.expand(m, 3, 3)
-            trans = trans.expand(m, 3)
-            out_r[name], out_t[name] = (rot[0], trans[0]) if single else (rot, trans)
-        return out_r, out_t
+        world = kernel.run(self, q, root_poses, self._needed_frames(frames))
+        out: dict[str, Tensor] = {}
+        for name in self.frame_names if frames is None else frames:
+            pose = world[self._frame_index[name]].expand(q.shape[0], 3, 4)
+            out[name] = pose[0] if single else pose
+        return out
 
     def _needed_frames(self, frames: Sequence[str] | None) -> list[int]:
         if frames is None:

@@ -38,6 +38,13 @@ class PrismaticJoint(JointType):
         """Unit axis direction, shape ``(3,)``."""
         return normalize(self.axis_raw)
 
+    def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        axis = self.axis.unsqueeze(-1)  # (3, 1)
+        eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
+        basis = torch.cat([eye * 0, axis], 1).unsqueeze(0)  # (1, 3, 4): t = (q - ref) a
+        base = torch.cat([eye, axis * 0], 1)  # (3, 4): R = I
+        return q[:, :1] - self.ref, basis, base
+
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         m = q.shape[0]
         rot = torch.eye(3, dtype=q.dtype, device=q.device).expand(m, 3, 3)

@@ -44,21 +44,22 @@ class RevoluteJoint(JointType):
         """Unit axis direction, shape ``(3,)``."""
         return normalize(self.axis_raw)
 
-    def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        # R = I + sin(θ) K + (1 - cos(θ)) K² and t = p - R p = -sin(θ) K p - (1 - cos(θ)) K² p are
-        # linear in (sin θ, 1 - cos θ): one matrix product gives [R | t] for the whole batch.
+    def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        # R = I + sin θ K + (1 - cos θ) K² and t = p - R p = -sin θ K p - (1 - cos θ) K² p are
+        # linear in (sin θ, 1 - cos θ).
         k = skew(self.axis)  # (3, 3)
         kk = k @ k
-        point = self.point
-        basis = torch.stack(
-            [torch.cat([k.reshape(9), -(k @ point)]), torch.cat([kk.reshape(9), -(kk @ point)])]
-        )  # (2, 12)
-        eye = torch.eye(3, dtype=point.dtype, device=point.device)
-        base = torch.cat([eye.reshape(9), point.new_zeros(3)])  # (12,): R = I, t = 0
+        point = self.point.unsqueeze(-1)  # (3, 1)
+        basis = torch.stack([torch.cat([k, -(k @ point)], 1), torch.cat([kk, -(kk @ point)], 1)])
+        base = torch.cat([torch.eye(3, dtype=point.dtype, device=point.device), point * 0], 1)
         angle = q[:, 0] - self.ref
         coeffs = torch.stack([torch.sin(angle), 1 - torch.cos(angle)], dim=-1)  # (m, 2)
-        rot, trans = torch.addmm(base, coeffs, basis).split((9, 3), dim=1)  # (m, 9), (m, 3)
-        return rot.view(-1, 3, 3), trans
+        return coeffs, basis, base
+
+    def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        coeffs, basis, base = self.linear_terms(q)
+        motion = torch.addmm(base.reshape(12), coeffs, basis.reshape(2, 12)).view(-1, 3, 4)
+        return motion[..., :3], motion[..., 3]
 
     def to_spec(self) -> JointSpec:
         return JointSpec(

@@ -1,0 +1,101 @@
+"""The batched forward-kinematics kernel behind :meth:`kinid.KinematicModel.forward`.
+
+Poses are affine ``(..., 3, 4)`` matrices ``[R | t]``; a pose without a batch dimension is a
+constant of the batch (a fixed chain from the world). Constants are folded together before they
+meet the batch, and a joint whose motion is linear in a few per-frame coefficients
+(:meth:`kinid.JointType.linear_terms`: revolute, prismatic) has the fixed transform before it folded
+into its basis, so a body below a moving parent costs one ``addmm`` and one ``baddbmm``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from kinid.geometry import quat_to_matrix
+
+__all__ = ["compose", "affine", "run"]
+
+
+def affine(rot: Tensor, trans: Tensor) -> Tensor:
+    """``[R | t]`` of shape ``(..., 3, 4)``."""
+    return torch.cat([rot, trans.unsqueeze(-1)], dim=-1)
+
+
+def compose(a: Tensor, b: Tensor) -> Tensor:
+    """Product of affine poses ``a · b`` (batch dimensions broadcast)."""
+    if a.ndim == 3 and b.ndim == 3:
+        return torch.baddbmm(F.pad(a[..., 3:], (3, 0)), a[..., :3], b)
+    out = torch.matmul(a[..., :3], b)
+    return torch.cat([out[..., :3], out[..., 3:] + a[..., 3:]], dim=-1)
+
+
+def _apply_joint(pose: Tensor, module, qj: Tensor) -> Tensor:
+    terms = module.linear_terms(qj)
+    if terms is None:
+        return compose(pose, affine(*module.transform(qj)))
+    coeffs, basis, base = terms  # (m, k), (k, 3, 4), (3, 4)
+    if pose.ndim == 2:  # constant pose: fold it into the joint's terms
+        base = compose(pose, base)
+        basis = torch.matmul(pose[:, :3], basis)
+        return torch.addmm(base.reshape(12), coeffs, basis.reshape(-1, 12)).view(-1, 3, 4)
+    motion = torch.addmm(base.reshape(12), coeffs, basis.reshape(-1, 12)).view(-1, 3, 4)
+    return compose(pose, motion)
+
+
+def run(model, q: Tensor, root_poses, wanted: list[int]) -> list[Tensor | None]:
+    """World poses ``(3, 4)`` or ``(m, 3, 4)`` of the frames ``wanted`` (parents first).
+
+    Args:
+        model: The :class:`kinid.KinematicModel`.
+        q: ``(m, n_dof)`` coordinates in the model's dtype and device.
+        root_poses: Frame name → measured ``(m, 4, 4)`` world pose of floating roots, or None.
+        wanted: Frame indices to compute, every ancestor included, in increasing order.
+
+    Returns:
+        One entry per frame of the model; None for frames not wanted.
+    """
+    names = model.frame_names
+    measured: dict[int, Tensor] = {}
+    if root_poses:
+        for index in wanted:
+            pose = root_poses.get(names[index])
+            floating = any(model.joint_modules[s.module_index].floating
+                           for s in model._frame_joints[index])
+            if pose is not None and floating:
+                pose = torch.as_tensor(pose).to(dtype=q.dtype, device=q.device)
+                measured[index] = pose[..., :3, :]
+    # every fixed rotation in one call (measured roots excluded: their transform gets no gradient)
+    fixed_ids = [i for i in wanted if i not in measured]
+    fixed: dict[int, Tensor] = {}
+    if fixed_ids:
+        transforms = [model.frame_transforms[i] for i in fixed_ids]
+        rots = quat_to_matrix(torch.stack([t.quat_raw for t in transforms]))  # (k, 3, 3)
+        poses = affine(rots, torch.stack([t.pos for t in transforms]))  # (k, 3, 4)
+        fixed = dict(zip(fixed_ids, poses.unbind(0), strict=True))
+    world: list[Tensor | None] = [None] * len(names)
+    for index in wanted:
+        if index in measured:
+            world[index] = measured[index]  # replaces the whole chain above it
+            continue
+        parent = model._parents[index]
+        parent_pose = world[parent] if parent >= 0 else None
+        pose = fixed[index]
+        if parent_pose is not None and parent_pose.ndim == 2:  # constant chain: fold now
+            pose, parent_pose = compose(parent_pose, pose), None
+        for slot in model._frame_joints[index]:
+            module = model.joint_modules[slot.module_index]
+            if module.floating:
+                continue
+            if not slot.columns and slot.mimic is None:  # no DOF: a constant transform
+                pose = compose(pose, affine(*module.transform(q[:1, :0]))[0])
+                continue
+            if slot.mimic is not None:
+                leader, gain, offset = slot.mimic
+                qj = gain * q[:, leader : leader + 1] + offset
+            else:
+                qj = q[:, slot.columns[0] : slot.columns[-1] + 1]
+            pose = _apply_joint(pose, module, qj)
+        world[index] = pose if parent_pose is None else compose(parent_pose, pose)
+    return world
