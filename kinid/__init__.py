@@ -1,4 +1,4 @@
-"""kinid: identify kinematic models (joint axes, joint positions, tracker offsets) from motion data."""
+"""kinid: identify kinematic models (joint axes and positions, tracker offsets) from motion data."""
 
 from __future__ import annotations
 

@@ -19,8 +19,9 @@ __all__ = ["cli"]
 
 
 class _KinidGroup(click.Group):
-    """A click group that reports kinid errors as one line and a non-zero exit, and takes extra
-    commands from plugins' ``register_commands`` hook.
+    """A click group that shows kinid errors as one line with a non-zero exit.
+
+    It also takes extra commands from plugins' ``register_commands`` hook.
     """
 
     def invoke(self, ctx: click.Context):
@@ -83,8 +84,10 @@ def show(model_path: Path) -> None:
     from kinid.loader import load_robot
 
     model = load_robot(model_path)
-    click.echo(f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
-               f"{model.n_dof} DOF")
+    click.echo(
+        f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
+        f"{model.n_dof} DOF"
+    )
     click.echo("frames:")
     for name in model.frame_names:
         depth = 0
@@ -104,8 +107,10 @@ def show(model_path: Path) -> None:
         columns = [model.joint_names[c] for c in model.joint_columns(name)]
         axis = " ".join(f"{v:+.4f}" for v in spec.axis)
         point = " ".join(f"{v:+.4f}" for v in spec.pos)
-        click.echo(f"  {name}: {joint.type_name}{mimic} axis=({axis}) point=({point}){limits}"
-                   + (f" q columns: {', '.join(columns)}" if len(columns) > 1 else ""))
+        click.echo(
+            f"  {name}: {joint.type_name}{mimic} axis=({axis}) point=({point}){limits}"
+            + (f" q columns: {', '.join(columns)}" if len(columns) > 1 else "")
+        )
     click.echo("q columns: " + (", ".join(model.joint_names) or "(none)"))
 
 
@@ -121,7 +126,8 @@ def convert(model_path: Path, out_path: Path, force: bool) -> None:
     kind = MODEL_SUFFIXES.get(out_path.suffix.lower())
     if kind is None:
         raise click.BadParameter(
-            f"unknown extension {out_path.suffix!r}; use one of {', '.join(sorted(MODEL_SUFFIXES))}",
+            f"unknown extension {out_path.suffix!r}; "
+            f"use one of {', '.join(sorted(MODEL_SUFFIXES))}",
             param_hint="OUT",
         )
     check_output_file(out_path, force)

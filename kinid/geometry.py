@@ -79,7 +79,7 @@ def so3_exp(rotvec: Tensor) -> Tensor:
 
 
 def rodrigues(axis: Tensor, angle: Tensor) -> Tensor:
-    """Rotation by ``angle`` (shape ``(m,)``) about a unit ``axis`` (shape ``(3,)``): ``(m, 3, 3)``."""
+    """Rotations ``(m, 3, 3)`` by ``angle`` ``(m,)`` about a unit ``axis`` ``(3,)``."""
     k = skew(axis)
     eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
     s = torch.sin(angle)[:, None, None]

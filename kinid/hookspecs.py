@@ -31,7 +31,7 @@ def register_encoders(register: Callable[[type], None]) -> None:
 
 @hookspec
 def register_regularizers(register: Callable[[type], None]) -> None:
-    """Register regularizers of the identification loss: call ``register(cls)``; key ``cls.name``."""
+    """Register loss regularizers: call ``register(cls)``; ``cls.name`` is the key."""
 
 
 @hookspec

@@ -167,4 +167,5 @@ class JointType(torch.nn.Module, abc.ABC):
         return out
 
     def extra_repr(self) -> str:
+        """The joint's name, shown in the module's repr."""
         return f"name={self.name!r}"

@@ -61,8 +61,9 @@ def run(model, q: Tensor, root_poses, wanted: list[int]) -> list[Tensor | None]:
     if root_poses:
         for index in wanted:
             pose = root_poses.get(names[index])
-            floating = any(model.joint_modules[s.module_index].floating
-                           for s in model._frame_joints[index])
+            floating = any(
+                model.joint_modules[s.module_index].floating for s in model._frame_joints[index]
+            )
             if pose is not None and floating:
                 pose = torch.as_tensor(pose).to(dtype=q.dtype, device=q.device)
                 measured[index] = pose[..., :3, :]

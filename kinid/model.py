@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
 from kinid import kernel
+from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
 from kinid.joint import AXES, POSITIONS, JointType
 from kinid.rigid import RigidTransform
 from kinid.spec import FrameSpec, JointSpec, ModelSpec
@@ -27,7 +27,7 @@ __all__ = ["KinematicModel", "BODY_TRANSFORMS", "TRACKER_OFFSETS", "TRACKER"]
 BODY_TRANSFORMS = "body_transforms"
 """Parameter group of the fixed transforms of bodies, links and sites."""
 TRACKER_OFFSETS = "tracker_offsets"
-"""Parameter group of the fixed offsets of trackers added with :meth:`KinematicModel.add_tracker`."""
+"""Parameter group of the offsets of trackers added with :meth:`KinematicModel.add_tracker`."""
 TRACKER = "tracker"
 """``FrameSpec.kind`` of a tracker frame."""
 
@@ -85,7 +85,9 @@ class KinematicModel(torch.nn.Module):
     def _add_frame(self, frame: FrameSpec, registry, source: str | None) -> None:
         where = f"<{frame.kind} name={frame.name!r}>"
         if frame.name in self._frame_index:
-            raise ModelStructureError(f"duplicate body name {frame.name!r}", path=source, element=where)
+            raise ModelStructureError(
+                f"duplicate body name {frame.name!r}", path=source, element=where
+            )
         if frame.parent is not None and frame.parent not in self._frame_index:
             raise ModelStructureError(
                 f"parent {frame.parent!r} does not exist (or is not above this body)",
@@ -100,9 +102,13 @@ class KinematicModel(torch.nn.Module):
         self.frame_transforms.append(RigidTransform(frame.pos, frame.quat))
         slots = []
         for position, joint in enumerate(frame.joints):
-            cls = registry.get(joint.type, context=f"{source or self.name}: <joint name={joint.name!r}>")
+            cls = registry.get(
+                joint.type, context=f"{source or self.name}: <joint name={joint.name!r}>"
+            )
             if joint.name in self._joint_index:
-                raise ModelStructureError(f"duplicate joint name {joint.name!r}", path=source, element=where)
+                raise ModelStructureError(
+                    f"duplicate joint name {joint.name!r}", path=source, element=where
+                )
             module: JointType = cls(joint)
             if module.floating and (len(frame.joints) != 1 or not self._fixed_to_world(index)):
                 raise ModelStructureError(
@@ -181,14 +187,21 @@ class KinematicModel(torch.nn.Module):
         if name in self._frame_index:
             raise DuplicateNameError("body", name, context=self.name)
         ref = self.frame_transforms[0].pos
-        frame = FrameSpec(name=name, parent=body, pos=np.asarray(list(pos)), quat=np.asarray(list(quat)),
-                          kind=TRACKER)
+        frame = FrameSpec(
+            name=name,
+            parent=body,
+            pos=np.asarray(list(pos)),
+            quat=np.asarray(list(quat)),
+            kind=TRACKER,
+        )
         index = len(self.frame_names)
         self._frame_index[name] = index
         self.frame_names.append(name)
         self._frames.append(frame)
         self._parents.append(self._frame_index[body])
-        self.frame_transforms.append(RigidTransform(frame.pos, frame.quat).to(ref.dtype).to(ref.device))
+        self.frame_transforms.append(
+            RigidTransform(frame.pos, frame.quat).to(ref.dtype).to(ref.device)
+        )
         self._frame_joints.append([])
         return name
 
@@ -272,13 +285,18 @@ class KinematicModel(torch.nn.Module):
     # --- parameter groups --------------------------------------------------------------------
 
     def parameter_groups(self) -> dict[str, list[torch.nn.Parameter]]:
-        """Learnable parameters by group: ``axes``, ``positions``, ``body_transforms``,
-        ``tracker_offsets`` and any group a joint-type plugin declares.
+        """Learnable parameters by group.
+
+        Groups: ``axes``, ``positions``, ``body_transforms``, ``tracker_offsets`` and any group a
+        joint-type plugin declares.
         """
         groups: dict[str, list[torch.nn.Parameter]] = {
-            AXES: [], POSITIONS: [], BODY_TRANSFORMS: [], TRACKER_OFFSETS: []
+            AXES: [],
+            POSITIONS: [],
+            BODY_TRANSFORMS: [],
+            TRACKER_OFFSETS: [],
         }
-        for frame, transform in zip(self._frames, self.frame_transforms):
+        for frame, transform in zip(self._frames, self.frame_transforms, strict=True):
             key = TRACKER_OFFSETS if frame.kind == TRACKER else BODY_TRANSFORMS
             groups[key].extend(transform.parameters())
         for module in self.joint_modules:
@@ -386,7 +404,8 @@ class KinematicModel(torch.nn.Module):
     def to_spec(self) -> ModelSpec:
         """The current (learned) geometry as a :class:`ModelSpec`."""
         frames = []
-        for frame, transform, slots in zip(self._frames, self.frame_transforms, self._frame_joints):
+        items = zip(self._frames, self.frame_transforms, self._frame_joints, strict=True)
+        for frame, transform, slots in items:
             pos, quat = transform.numpy()
             joints = []
             for slot in slots:
@@ -399,11 +418,23 @@ class KinematicModel(torch.nn.Module):
                     joint.mimic = MimicSpec(self._column_owner(leader_col), gain, offset)
                 joints.append(joint)
             frames.append(
-                FrameSpec(name=frame.name, parent=frame.parent, pos=pos, quat=quat, joints=joints,
-                          kind=frame.kind, attrs=frame.attrs)
+                FrameSpec(
+                    name=frame.name,
+                    parent=frame.parent,
+                    pos=pos,
+                    quat=quat,
+                    joints=joints,
+                    kind=frame.kind,
+                    attrs=frame.attrs,
+                )
             )
-        return ModelSpec(name=self.name, frames=frames, source=self.source,
-                         world_name=self.world_name, attrs=self._spec_attrs)
+        return ModelSpec(
+            name=self.name,
+            frames=frames,
+            source=self.source,
+            world_name=self.world_name,
+            attrs=self._spec_attrs,
+        )
 
     def _column_owner(self, column: int) -> str:
         for name, columns in self._joint_columns.items():
@@ -432,4 +463,5 @@ class KinematicModel(torch.nn.Module):
         write_mjcf(self, path)
 
     def extra_repr(self) -> str:
+        """Name, frame count and q's columns, shown in the module's repr."""
         return f"name={self.name!r}, frames={len(self.frame_names)}, joints={self.joint_names}"

@@ -1,4 +1,4 @@
-"""Name → class registries filled by plugins; duplicates are refused, unknown names list the rest."""
+"""Name → class registries filled by plugins; duplicates are refused, unknown names list others."""
 
 from __future__ import annotations
 
@@ -52,7 +52,9 @@ class Registry(Generic[T]):
             if key in self._items or key in self._aliases:
                 owner = self._origin.get(key) or self._origin.get(self._aliases.get(key, ""), "?")
                 raise DuplicateNameError(
-                    self.kind, key, context=f"plugin {self.current_plugin!r} (already from {owner!r})"
+                    self.kind,
+                    key,
+                    context=f"plugin {self.current_plugin!r} (already from {owner!r})",
                 )
         self._items[name] = cls
         self._origin[name] = self.current_plugin
@@ -71,8 +73,9 @@ class Registry(Generic[T]):
         return self._items[key]
 
     def for_format(self, attr: str, value: str, context: str = "") -> T:
-        """Return the class whose tuple attribute ``attr`` (``mjcf_types``, ``urdf_types``) holds
-        ``value``.
+        """Return the class that reads format name ``value``.
+
+        ``attr`` names the tuple class attribute searched (``mjcf_types``, ``urdf_types``).
 
         Raises:
             UnknownNameError: No registered class reads that value; lists the values that work.

@@ -88,7 +88,7 @@ class FrameSpec:
     kind: str = "body"
     """``body``, ``site`` (a fixed marker frame) or ``link``."""
     attrs: dict[str, Any] = field(default_factory=dict)
-    """Format data kept for writing back (geoms, inertials, URDF visuals), not used by kinematics."""
+    """Format data kept for writing back (geoms, inertials, visuals); unused by kinematics."""
 
     def __post_init__(self) -> None:
         self.pos = _vec(self.pos, 3)

@@ -64,7 +64,12 @@ class PrismaticJoint(JointType):
 
     def to_mjcf(self) -> list[MjcfJoint]:
         spec = self.to_spec()
-        attrs = {"name": self.name, "type": "slide", "pos": fmt_vec(spec.pos), "axis": fmt_vec(spec.axis)}
+        attrs = {
+            "name": self.name,
+            "type": "slide",
+            "pos": fmt_vec(spec.pos),
+            "axis": fmt_vec(spec.axis),
+        }
         if self.ref != 0.0:
             attrs["ref"] = fmt_float(self.ref)
         if self.range is not None:
@@ -76,7 +81,10 @@ class PrismaticJoint(JointType):
         spec = self.to_spec()
         limits = self.range if self.range is not None else (-1e3, 1e3)
         step = UrdfStep(
-            origin=translation(-self.ref * spec.axis), type="prismatic", axis=spec.axis, limits=limits
+            origin=translation(-self.ref * spec.axis),
+            type="prismatic",
+            axis=spec.axis,
+            limits=limits,
         )
         return [step], np.eye(4)
 

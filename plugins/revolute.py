@@ -74,7 +74,12 @@ class RevoluteJoint(JointType):
 
     def to_mjcf(self) -> list[MjcfJoint]:
         spec = self.to_spec()
-        attrs = {"name": self.name, "type": "hinge", "pos": fmt_vec(spec.pos), "axis": fmt_vec(spec.axis)}
+        attrs = {
+            "name": self.name,
+            "type": "hinge",
+            "pos": fmt_vec(spec.pos),
+            "axis": fmt_vec(spec.axis),
+        }
         if self.ref != 0.0:
             attrs["ref"] = fmt_float(self.ref)
         if self.range is not None:

@@ -15,7 +15,6 @@ PLUGIN_PKG = REPO / "tests" / "plugin_pkg"
 SHARED_DATA = REPO.parent / "shared" / "data"
 
 
-
 def import_screw_plugin():
     """Import the test package's plugin module in-process without installing it.
 

@@ -57,10 +57,13 @@ def test_show_prints_frames_joints_and_columns(chain_xml):
     assert "tip (site)" in result.output
 
 
-@pytest.mark.parametrize("args, message", [
-    (["show", "missing.urdf"], "missing.urdf: no such file"),
-    (["show", "model.stl"], "unknown model file extension '.stl'"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["show", "missing.urdf"], "missing.urdf: no such file"),
+        (["show", "model.stl"], "unknown model file extension '.stl'"),
+    ],
+)
 def test_bad_input_is_one_line_and_non_zero(tmp_path, args, message):
     result = CliRunner().invoke(cli, args)
     assert result.exit_code != 0
@@ -108,8 +111,10 @@ def test_bundled_hand_model_shows(tmp_path):
 
 
 BAD_FILES = {
-    "malformed.xml": ("<mujoco>\n<worldbody>\n<body name='a'>\n</worldbody>\n</mujoco>\n",
-                      r"malformed\.xml:\d+"),
+    "malformed.xml": (
+        "<mujoco>\n<worldbody>\n<body name='a'>\n</worldbody>\n</mujoco>\n",
+        r"malformed\.xml:\d+",
+    ),
     "unknown_type.urdf": (
         """<robot name="r"><link name="a"/><link name="b"/>
         <joint name="j" type="hinje"><parent link="a"/><child link="b"/></joint></robot>""",

@@ -27,46 +27,126 @@ def _quat(axis, angle) -> np.ndarray:
 
 def floating_model() -> kinid.KinematicModel:
     """MJCF-like tree: free root, hinge pos/ref, three joints in a body, slide, sites, trackers."""
-    spec = ModelSpec(name="floating_spec", frames=[
-        FrameSpec("world_site", None, pos=(0.3, -0.1, 0.2), quat=_quat((1, 2, 3), 0.4),
-                  kind="site"),
-        FrameSpec("torso", None, pos=(0.1, 0.2, 0.5), quat=_quat((0.2, -1, 0.3), 1.1),
-                  joints=[JointSpec("root", "free")]),
-        FrameSpec("upper", "torso", pos=(0.1, 0.0, 0.02), quat=_quat((1, 1, 0), 0.7), joints=[
-            JointSpec("h1", "revolute", axis=(0, 0, 2), pos=(0.01, -0.02, 0.03), ref=0.3,
-                      range=(-2.0, 2.0))]),
-        FrameSpec("multi", "upper", pos=(0.0, 0.1, 0.0), quat=_quat((0, 1, 1), -0.5), joints=[
-            JointSpec("a", "revolute", axis=(1, 0, 0), pos=(0.02, 0.0, 0.01), ref=-0.2),
-            JointSpec("s", "prismatic", axis=(0, 1, 0), pos=(0.5, 0, 0), ref=0.05,
-                      range=(-0.1, 0.1)),
-            JointSpec("b", "revolute", axis=(1, 1, 0), pos=(0.0, 0.0, 0.02))]),
-        FrameSpec("multi_site", "multi", pos=(0.01, 0.0, 0.0), quat=_quat((0, 0, 1), 2.5),
-                  kind="site"),
-        FrameSpec("welded", None, pos=(1.0, 1.0, 1.0), quat=_quat((3, 2, 1), 2.0)),
-        FrameSpec("slider", "welded", pos=(0, 0, 0.1), joints=[
-            JointSpec("s2", "prismatic", axis=(1, 2, 2), ref=-0.03)]),
-    ])
+    spec = ModelSpec(
+        name="floating_spec",
+        frames=[
+            FrameSpec(
+                "world_site", None, pos=(0.3, -0.1, 0.2), quat=_quat((1, 2, 3), 0.4), kind="site"
+            ),
+            FrameSpec(
+                "torso",
+                None,
+                pos=(0.1, 0.2, 0.5),
+                quat=_quat((0.2, -1, 0.3), 1.1),
+                joints=[JointSpec("root", "free")],
+            ),
+            FrameSpec(
+                "upper",
+                "torso",
+                pos=(0.1, 0.0, 0.02),
+                quat=_quat((1, 1, 0), 0.7),
+                joints=[
+                    JointSpec(
+                        "h1",
+                        "revolute",
+                        axis=(0, 0, 2),
+                        pos=(0.01, -0.02, 0.03),
+                        ref=0.3,
+                        range=(-2.0, 2.0),
+                    )
+                ],
+            ),
+            FrameSpec(
+                "multi",
+                "upper",
+                pos=(0.0, 0.1, 0.0),
+                quat=_quat((0, 1, 1), -0.5),
+                joints=[
+                    JointSpec("a", "revolute", axis=(1, 0, 0), pos=(0.02, 0.0, 0.01), ref=-0.2),
+                    JointSpec(
+                        "s",
+                        "prismatic",
+                        axis=(0, 1, 0),
+                        pos=(0.5, 0, 0),
+                        ref=0.05,
+                        range=(-0.1, 0.1),
+                    ),
+                    JointSpec("b", "revolute", axis=(1, 1, 0), pos=(0.0, 0.0, 0.02)),
+                ],
+            ),
+            FrameSpec(
+                "multi_site", "multi", pos=(0.01, 0.0, 0.0), quat=_quat((0, 0, 1), 2.5), kind="site"
+            ),
+            FrameSpec("welded", None, pos=(1.0, 1.0, 1.0), quat=_quat((3, 2, 1), 2.0)),
+            FrameSpec(
+                "slider",
+                "welded",
+                pos=(0, 0, 0.1),
+                joints=[JointSpec("s2", "prismatic", axis=(1, 2, 2), ref=-0.03)],
+            ),
+        ],
+    )
     model = kinid.KinematicModel(spec)
     model.add_tracker("multi", pos=(0.03, 0.01, -0.02), quat=_quat((1, 0, 1), 0.3))
-    model.add_tracker("multi_site", name="site_tracker", pos=(0.0, 0.02, 0.0),
-                      quat=_quat((0, 1, 0), -0.8))
+    model.add_tracker(
+        "multi_site", name="site_tracker", pos=(0.0, 0.02, 0.0), quat=_quat((0, 1, 0), -0.8)
+    )
     return model
 
 
 def mimic_model() -> kinid.KinematicModel:
     """A fixed-base tree with mimic joints (a hinge and a slide following a hinge with ref)."""
-    spec = ModelSpec(name="mimic_spec", frames=[
-        FrameSpec("base", None, pos=(0.0, 0.0, 0.3), quat=_quat((0, 0, 1), 0.3)),
-        FrameSpec("lead_link", "base", pos=(0.05, 0, 0), joints=[
-            JointSpec("lead", "revolute", axis=(0, 1, 0), pos=(0.01, 0, 0.02), ref=0.2,
-                      range=(-1.0, 1.0))]),
-        FrameSpec("follow_link", "base", pos=(-0.05, 0, 0), quat=_quat((1, 0, 0), 0.2), joints=[
-            JointSpec("follow", "revolute", axis=(0, 1, 0), pos=(0, 0, 0.01), ref=0.1,
-                      mimic=MimicSpec("lead", -0.7, 0.05))]),
-        FrameSpec("slide_link", "lead_link", pos=(0, 0, 0.04), joints=[
-            JointSpec("slide", "prismatic", axis=(0, 0, 1), ref=0.02,
-                      mimic=MimicSpec("lead", 0.5, 0.01))]),
-    ])
+    spec = ModelSpec(
+        name="mimic_spec",
+        frames=[
+            FrameSpec("base", None, pos=(0.0, 0.0, 0.3), quat=_quat((0, 0, 1), 0.3)),
+            FrameSpec(
+                "lead_link",
+                "base",
+                pos=(0.05, 0, 0),
+                joints=[
+                    JointSpec(
+                        "lead",
+                        "revolute",
+                        axis=(0, 1, 0),
+                        pos=(0.01, 0, 0.02),
+                        ref=0.2,
+                        range=(-1.0, 1.0),
+                    )
+                ],
+            ),
+            FrameSpec(
+                "follow_link",
+                "base",
+                pos=(-0.05, 0, 0),
+                quat=_quat((1, 0, 0), 0.2),
+                joints=[
+                    JointSpec(
+                        "follow",
+                        "revolute",
+                        axis=(0, 1, 0),
+                        pos=(0, 0, 0.01),
+                        ref=0.1,
+                        mimic=MimicSpec("lead", -0.7, 0.05),
+                    )
+                ],
+            ),
+            FrameSpec(
+                "slide_link",
+                "lead_link",
+                pos=(0, 0, 0.04),
+                joints=[
+                    JointSpec(
+                        "slide",
+                        "prismatic",
+                        axis=(0, 0, 1),
+                        ref=0.02,
+                        mimic=MimicSpec("lead", 0.5, 0.01),
+                    )
+                ],
+            ),
+        ],
+    )
     return kinid.KinematicModel(spec)
 
 
@@ -78,8 +158,9 @@ def poses(model: kinid.KinematicModel, q: torch.Tensor, **kwargs) -> dict[str, n
         return {k: v.numpy() for k, v in model.forward(q, **kwargs).items()}
 
 
-def fk_error(a: kinid.KinematicModel, b: kinid.KinematicModel, q: torch.Tensor,
-             names=None, **kwargs) -> float:
+def fk_error(
+    a: kinid.KinematicModel, b: kinid.KinematicModel, q: torch.Tensor, names=None, **kwargs
+) -> float:
     """Largest pose difference over the frames ``names`` (default: all of ``a`` but ``world``)."""
     pa, pb = poses(a, q, **kwargs), poses(b, q, **kwargs)
     names = names or [n for n in a.frame_names if n != "world"]
@@ -101,14 +182,15 @@ def mujoco_qpos(mj: mujoco.MjModel, model: kinid.KinematicModel, q: np.ndarray) 
             r = q[[model.joint_names.index(joint.name + s) for s in (".rx", ".ry", ".rz")]]
             angle = np.linalg.norm(r)
             axis = r / angle if angle > 0 else np.zeros(3)
-            qpos[adr:adr + 4] = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+            qpos[adr : adr + 4] = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
         else:
             qpos[adr] = q[model.joint_names.index(joint.name)]
     return qpos
 
 
-def mujoco_error(path: Path, model: kinid.KinematicModel, q: torch.Tensor, strict: bool = True
-                 ) -> float:
+def mujoco_error(
+    path: Path, model: kinid.KinematicModel, q: torch.Tensor, strict: bool = True
+) -> float:
     """Largest difference between MuJoCo's ``mj_kinematics`` of ``path`` and kinid's FK of model.
 
     Every frame of ``model`` but ``world`` must be a body or site of the file unless not ``strict``
@@ -133,8 +215,11 @@ def mujoco_error(path: Path, model: kinid.KinematicModel, q: torch.Tensor, stric
                     continue
                 assert site >= 0, f"{name} is neither a body nor a site of {path}"
                 pos, rot = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
-            worst = max(worst, float(np.abs(ours[name][row][:3, 3] - pos).max()),
-                        float(np.abs(ours[name][row][:3, :3] - rot).max()))
+            worst = max(
+                worst,
+                float(np.abs(ours[name][row][:3, 3] - pos).max()),
+                float(np.abs(ours[name][row][:3, :3] - rot).max()),
+            )
     return worst
 
 
@@ -179,7 +264,11 @@ def test_urdf_to_urdf(tmp_path: Path, path: Path) -> None:
         assert frame.attrs == frame2.attrs
         for joint, joint2 in zip(frame.joints, frame2.joints, strict=True):
             assert (joint.type, joint.range, joint.mimic, joint.attrs) == (
-                joint2.type, joint2.range, joint2.mimic, joint2.attrs)
+                joint2.type,
+                joint2.range,
+                joint2.mimic,
+                joint2.attrs,
+            )
     assert spec.attrs == spec2.attrs
 
 
@@ -279,7 +368,10 @@ def test_mimic_export(tmp_path: Path) -> None:
     model.to_urdf(tmp_path / "out.urdf")
     mimic = etree.parse(str(tmp_path / "out.urdf")).find(".//joint[@name='follow']/mimic")
     assert (mimic.get("joint"), float(mimic.get("multiplier")), float(mimic.get("offset"))) == (
-        "lead", -0.7, 0.05)
+        "lead",
+        -0.7,
+        0.05,
+    )
     out = tmp_path / "out.xml"
     model.to_mjcf(out)
     mj = mujoco.MjModel.from_xml_path(str(out))
@@ -370,14 +462,19 @@ def test_rpy_reproduces_rotations_at_gimbal_lock(tmp_path: Path) -> None:
     from kinid.io.urdf_writer import matrix_to_rpy
 
     rng = np.random.default_rng(7)
-    rotations = [rpy_to_matrix((r, s * np.pi / 2 + e, y)) for r, y in rng.uniform(-3, 3, (20, 2))
-                 for s in (-1, 1) for e in (0.0, 1e-9, -1e-7)]
+    rotations = [
+        rpy_to_matrix((r, s * np.pi / 2 + e, y))
+        for r, y in rng.uniform(-3, 3, (20, 2))
+        for s in (-1, 1)
+        for e in (0.0, 1e-9, -1e-7)
+    ]
     rotations += [kinid.geometry.np_quat_to_matrix(q) for q in rng.normal(size=(50, 4))]
     for rot in rotations:
         assert np.abs(rpy_to_matrix(matrix_to_rpy(rot)) - rot).max() < 1e-14
     frames = [FrameSpec("root", None)] + [
         FrameSpec(f"f{i}", "root", pos=(i, 0, 0), quat=kinid.geometry.np_matrix_to_quat(rot))
-        for i, rot in enumerate(rotations[:12])]
+        for i, rot in enumerate(rotations[:12])
+    ]
     model = kinid.KinematicModel(ModelSpec("gimbal", frames))
     model.to_urdf(tmp_path / "out.urdf")
     assert fk_error(model, kinid.load_robot(tmp_path / "out.urdf"), torch.zeros(1, 0)) < 1e-14

@@ -124,7 +124,10 @@ def test_model_composes_fixed_transforms_and_joint(registry, type_name, seed):
     (p0, q0), (p1, q1) = random_pose(), random_pose()
     model_spec = ModelSpec(
         "m",
-        [FrameSpec("root", None, pos=p0, quat=q0), FrameSpec("child", "root", pos=p1, quat=q1, joints=[spec])],
+        [
+            FrameSpec("root", None, pos=p0, quat=q0),
+            FrameSpec("child", "root", pos=p1, quat=q1, joints=[spec]),
+        ],
     )
     model = KinematicModel(model_spec, registry=registry)
     joint = model.joint("j")
@@ -152,7 +155,9 @@ class _Transform(torch.nn.Module):
         return self.joint.transform(q)
 
 
-@pytest.mark.parametrize("type_name", [t for t in ALL_TYPES if t != "fixed"])  # fixed: nothing to vary
+@pytest.mark.parametrize(
+    "type_name", [t for t in ALL_TYPES if t != "fixed"]
+)  # fixed: nothing to vary
 def test_gradcheck_q_and_parameters(registry, type_name):
     joint, rng = _joint(registry, type_name, 7)
     wrapper = _Transform(joint)
@@ -161,7 +166,7 @@ def test_gradcheck_q_and_parameters(registry, type_name):
     q = _random_q(joint, rng, 3).requires_grad_(joint.ndof > 0)
 
     def fn(q, *values):
-        return functional_call(wrapper, dict(zip(names, values)), (q,))
+        return functional_call(wrapper, dict(zip(names, values, strict=True)), (q,))
 
     assert torch.autograd.gradcheck(fn, (q, *params), eps=1e-6, atol=1e-7)
 

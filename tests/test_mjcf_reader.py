@@ -176,7 +176,7 @@ def test_geoms_are_kept_in_the_body_frame():
             geoms = frame.attrs.get("mjcf_geoms", [])
             ids = [g for g in range(mj.ngeom) if mj.geom_bodyid[g] == b]
             assert len(geoms) == len(ids)
-            for attrs, g in zip(geoms, ids):
+            for attrs, g in zip(geoms, ids, strict=False):
                 assert "class" not in attrs and "euler" not in attrs
                 if "fromto" in attrs:
                     ends = np.array(attrs["fromto"].split(), dtype=float)
@@ -186,8 +186,9 @@ def test_geoms_are_kept_in_the_body_frame():
                     direction = (ends[:3] - ends[3:]) / np.linalg.norm(ends[:3] - ends[3:])
                     np.testing.assert_allclose(z_axis, direction, atol=1e-12)
                     continue
-                np.testing.assert_allclose(np.array(attrs["pos"].split(), float), mj.geom_pos[g],
-                                           atol=1e-12)
+                np.testing.assert_allclose(
+                    np.array(attrs["pos"].split(), float), mj.geom_pos[g], atol=1e-12
+                )
                 quat = np.array(attrs["quat"].split(), float)
                 assert abs(abs(quat @ mj.geom_quat[g]) - 1) < 1e-12
                 kind = mujoco.mjtGeom(mj.geom_type[g]).name[len("mjGEOM_") :].lower()
@@ -230,8 +231,10 @@ def test_kinematic_only_hand_loads_and_matches_mujoco(tmp_path):
 
 def test_plugin_joint_type_reads_its_attributes(tmp_path, screw_plugin):
     path = tmp_path / "screw.xml"
-    path.write_text('<mujoco><worldbody><body name="b"><joint name="s" type="screw" pitch="0.02"/>'
-                    "</body></worldbody></mujoco>")
+    path.write_text(
+        '<mujoco><worldbody><body name="b"><joint name="s" type="screw" pitch="0.02"/>'
+        "</body></worldbody></mujoco>"
+    )
     (joint,) = read_mjcf(path).frame("b").joints
     assert joint.type == "screw" and float(joint.params["pitch"]) == 0.02
 
@@ -243,48 +246,105 @@ BAD = {
     "malformed": ("<mujoco>\n<worldbody>\n</mujoco>\n", ModelFileError, ["bad.xml:3", "malformed"]),
     "root": ("<robot/>", ModelStructureError, ["bad.xml:1", "<robot>", "<mujoco>"]),
     "no_worldbody": ("<mujoco/>", ModelStructureError, ["bad.xml", "<worldbody>"]),
-    "short_pos": (_BODY.format('<site name="s" pos="1 2"/>'), ModelFileError,
-                  ["bad.xml:4", '<site name="s">', "pos", "3 numbers"]),
-    "bad_axis": (_BODY.format('<joint name="j" axis="a b c"/>'), ModelFileError,
-                 ["bad.xml:4", '<joint name="j">', "axis"]),
-    "zero_axis": (_BODY.format('<joint name="j" axis="0 0 0"/>'), ModelFileError,
-                  ["bad.xml:4", '<joint name="j">', "zero length"]),
-    "two_orientations": (_BODY.format('<body name="c" quat="1 0 0 0" euler="0 0 1"/>'),
-                         ModelFileError, ["bad.xml:4", '<body name="c">', "quat", "euler"]),
-    "nested_free": (_BODY.format('<body name="c"><freejoint name="f"/></body>'),
-                    ModelStructureError, ["bad.xml:4", '<freejoint name="f">', "top-level"]),
-    "free_with_other": (_BODY.format('<joint name="f" type="free"/><joint name="h"/>'),
-                        ModelStructureError, ["bad.xml:4", '<joint name="f">', "only joint"]),
-    "unknown_class": (_BODY.format('<joint name="j" class="nope"/>'), ModelStructureError,
-                      ["bad.xml:4", '<joint name="j">', "'nope'"]),
-    "unknown_childclass": (_BODY.format('<frame childclass="nope"/>'), ModelStructureError,
-                           ["bad.xml:4", "<frame>", "'nope'"]),
-    "duplicate_body": (_BODY.format('<body name="b"/>'), ModelStructureError,
-                       ["bad.xml:4", '<body name="b">', "duplicate"]),
-    "duplicate_joint": (_BODY.format('<joint name="j"/>\n<joint name="j"/>'), ModelStructureError,
-                        ["bad.xml:5", '<joint name="j">', "duplicate"]),
-    "site_named_like_body": (_BODY.format('<site name="b"/>'), ModelStructureError,
-                             ["bad.xml:4", '<site name="b">', "duplicate"]),
-    "missing_include": (_BODY.format('<include file="nowhere.xml"/>'), ModelFileError,
-                        ["bad.xml:4", '<include file="nowhere.xml">', "not found"]),
-    "bad_limits": (_BODY.format('<joint name="j" limited="true"/>'), ModelFileError,
-                   ["bad.xml:4", '<joint name="j">', "range"]),
-    "bad_eulerseq": ('<mujoco>\n<compiler eulerseq="xyw"/>\n<worldbody/>\n</mujoco>',
-                     ModelFileError, ["bad.xml:2", "<compiler>", "eulerseq"]),
-    "bad_number": (_BODY.format('<joint name="j" ref="1..5"/>'), ModelFileError,
-                   ["bad.xml:4", '<joint name="j">', "ref"]),
-    "self_include": (_BODY.format('<include file="bad.xml"/>'), ModelStructureError,
-                     ["bad.xml:4", '<include file="bad.xml">', "itself"]),
+    "short_pos": (
+        _BODY.format('<site name="s" pos="1 2"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<site name="s">', "pos", "3 numbers"],
+    ),
+    "bad_axis": (
+        _BODY.format('<joint name="j" axis="a b c"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<joint name="j">', "axis"],
+    ),
+    "zero_axis": (
+        _BODY.format('<joint name="j" axis="0 0 0"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<joint name="j">', "zero length"],
+    ),
+    "two_orientations": (
+        _BODY.format('<body name="c" quat="1 0 0 0" euler="0 0 1"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<body name="c">', "quat", "euler"],
+    ),
+    "nested_free": (
+        _BODY.format('<body name="c"><freejoint name="f"/></body>'),
+        ModelStructureError,
+        ["bad.xml:4", '<freejoint name="f">', "top-level"],
+    ),
+    "free_with_other": (
+        _BODY.format('<joint name="f" type="free"/><joint name="h"/>'),
+        ModelStructureError,
+        ["bad.xml:4", '<joint name="f">', "only joint"],
+    ),
+    "unknown_class": (
+        _BODY.format('<joint name="j" class="nope"/>'),
+        ModelStructureError,
+        ["bad.xml:4", '<joint name="j">', "'nope'"],
+    ),
+    "unknown_childclass": (
+        _BODY.format('<frame childclass="nope"/>'),
+        ModelStructureError,
+        ["bad.xml:4", "<frame>", "'nope'"],
+    ),
+    "duplicate_body": (
+        _BODY.format('<body name="b"/>'),
+        ModelStructureError,
+        ["bad.xml:4", '<body name="b">', "duplicate"],
+    ),
+    "duplicate_joint": (
+        _BODY.format('<joint name="j"/>\n<joint name="j"/>'),
+        ModelStructureError,
+        ["bad.xml:5", '<joint name="j">', "duplicate"],
+    ),
+    "site_named_like_body": (
+        _BODY.format('<site name="b"/>'),
+        ModelStructureError,
+        ["bad.xml:4", '<site name="b">', "duplicate"],
+    ),
+    "missing_include": (
+        _BODY.format('<include file="nowhere.xml"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<include file="nowhere.xml">', "not found"],
+    ),
+    "bad_limits": (
+        _BODY.format('<joint name="j" limited="true"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<joint name="j">', "range"],
+    ),
+    "bad_eulerseq": (
+        '<mujoco>\n<compiler eulerseq="xyw"/>\n<worldbody/>\n</mujoco>',
+        ModelFileError,
+        ["bad.xml:2", "<compiler>", "eulerseq"],
+    ),
+    "bad_number": (
+        _BODY.format('<joint name="j" ref="1..5"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<joint name="j">', "ref"],
+    ),
+    "self_include": (
+        _BODY.format('<include file="bad.xml"/>'),
+        ModelStructureError,
+        ["bad.xml:4", '<include file="bad.xml">', "itself"],
+    ),
     "equality_unknown_joint": (
         _BODY.format('<joint name="j"/>').replace(
-            "</mujoco>", '<equality><joint joint1="j" joint2="x"/></equality></mujoco>'),
-        ModelStructureError, ["bad.xml:7", '<joint joint1="j">', "'x'"]),
+            "</mujoco>", '<equality><joint joint1="j" joint2="x"/></equality></mujoco>'
+        ),
+        ModelStructureError,
+        ["bad.xml:7", '<joint joint1="j">', "'x'"],
+    ),
     "equality_ball": (
         _BODY.format('<joint name="j"/>\n<joint name="k" type="ball"/>').replace(
-            "</mujoco>", '<equality><joint joint1="j" joint2="k"/></equality></mujoco>'),
-        ModelStructureError, ["bad.xml:8", '<joint joint1="j">', "one-DOF"]),
-    "world_joint": ('<mujoco>\n<worldbody>\n<joint name="j"/>\n</worldbody>\n</mujoco>',
-                    ModelStructureError, ["bad.xml:3", '<joint name="j">', "worldbody"]),
+            "</mujoco>", '<equality><joint joint1="j" joint2="k"/></equality></mujoco>'
+        ),
+        ModelStructureError,
+        ["bad.xml:8", '<joint joint1="j">', "one-DOF"],
+    ),
+    "world_joint": (
+        '<mujoco>\n<worldbody>\n<joint name="j"/>\n</worldbody>\n</mujoco>',
+        ModelStructureError,
+        ["bad.xml:3", '<joint name="j">', "worldbody"],
+    ),
 }
 
 
@@ -305,14 +365,23 @@ def test_unknown_joint_type_lists_registered_mjcf_types(tmp_path, screw_plugin):
     with pytest.raises(UnknownNameError) as info:
         read_mjcf(path)
     message = str(info.value)
-    for fragment in ["bad.xml:4", '<joint name="j">', "'hinj'", "hinge", "slide", "ball", "free",
-                     "screw"]:
+    for fragment in [
+        "bad.xml:4",
+        '<joint name="j">',
+        "'hinj'",
+        "hinge",
+        "slide",
+        "ball",
+        "free",
+        "screw",
+    ]:
         assert fragment in message, (fragment, message)
 
 
 def test_error_in_included_file_names_that_file(tmp_path):
-    (tmp_path / "part.xml").write_text('<mujoco>\n<body name="c">\n<joint axis="1 2"/>\n</body>\n'
-                                       "</mujoco>")
+    (tmp_path / "part.xml").write_text(
+        '<mujoco>\n<body name="c">\n<joint axis="1 2"/>\n</body>\n</mujoco>'
+    )
     (tmp_path / "main.xml").write_text(_BODY.format('<include file="part.xml"/>'))
     with pytest.raises(ModelFileError, match=r"part\.xml:3: <joint>"):
         read_mjcf(tmp_path / "main.xml")

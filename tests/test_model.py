@@ -27,12 +27,19 @@ def _chain_spec() -> ModelSpec:
                     JointSpec("j2", "ball", pos=[0, 0.02, 0]),
                 ],
             ),
-            FrameSpec("lower", "upper", pos=[0.25, 0, 0], joints=[JointSpec("j3", "prismatic", axis=[1, 1, 0])]),
+            FrameSpec(
+                "lower",
+                "upper",
+                pos=[0.25, 0, 0],
+                joints=[JointSpec("j3", "prismatic", axis=[1, 1, 0])],
+            ),
             FrameSpec(
                 "tip",
                 "lower",
                 pos=[0.1, 0, 0],
-                joints=[JointSpec("j4", "revolute", axis=[0, 1, 0], mimic=MimicSpec("j1", 2.0, 0.1))],
+                joints=[
+                    JointSpec("j4", "revolute", axis=[0, 1, 0], mimic=MimicSpec("j1", 2.0, 0.1))
+                ],
             ),
             FrameSpec("marker", "tip", pos=[0.01, 0.02, 0.03], kind="site"),
         ],
@@ -118,7 +125,9 @@ def test_parameter_groups_and_freezing():
 
 def test_tracker_is_a_learnable_offset_frame():
     model = KinematicModel(_chain_spec())
-    name = model.add_tracker("lower", name="cluster", pos=[0.0, 0.05, 0.0], quat=[0.0, 1.0, 0.0, 0.0])
+    name = model.add_tracker(
+        "lower", name="cluster", pos=[0.0, 0.05, 0.0], quat=[0.0, 1.0, 0.0, 0.0]
+    )
     q = torch.randn(3, model.n_dof, dtype=torch.float64)
     out = model(q)
     flip = torch.diag(torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=torch.float64))
@@ -149,7 +158,8 @@ def test_gradcheck_through_the_whole_model():
     q = (torch.randn(2, model.n_dof, dtype=torch.float64) * 0.5).requires_grad_(True)
 
     def fn(q, *params):
-        return functional_call(model, dict(zip(names, params)), (q,), {"frames": ["marker"]})["marker"]
+        values = dict(zip(names, params, strict=True))
+        return functional_call(model, values, (q,), {"frames": ["marker"]})["marker"]
 
     assert torch.autograd.gradcheck(fn, (q, *values), eps=1e-6, atol=1e-7)
 
@@ -159,14 +169,21 @@ def test_floating_root_follows_measured_pose():
         "floating",
         [
             FrameSpec("pelvis", None, pos=[0, 0, 1], joints=[JointSpec("root", "free")]),
-            FrameSpec("thigh", "pelvis", pos=[0, 0.1, 0], joints=[JointSpec("hip", "revolute", axis=[0, 1, 0])]),
+            FrameSpec(
+                "thigh",
+                "pelvis",
+                pos=[0, 0.1, 0],
+                joints=[JointSpec("hip", "revolute", axis=[0, 1, 0])],
+            ),
         ],
     )
     model = KinematicModel(spec)
     assert model.joint_names == ["hip"] and model.floating_bodies() == ["pelvis"]
     q = torch.tensor([[0.3], [0.6]], dtype=torch.float64)
     at_file = model(q)["pelvis"]
-    torch.testing.assert_close(at_file[:, :3, 3], torch.tensor([[0, 0, 1.0]] * 2, dtype=torch.float64))
+    torch.testing.assert_close(
+        at_file[:, :3, 3], torch.tensor([[0, 0, 1.0]] * 2, dtype=torch.float64)
+    )
     measured = torch.eye(4, dtype=torch.float64).repeat(2, 1, 1)
     measured[:, :3, 3] = torch.tensor([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
     out = model(q, root_poses={"pelvis": measured})
@@ -181,13 +198,17 @@ def test_floating_root_follows_measured_pose():
         ([FrameSpec("a", None), FrameSpec("a", None)], "duplicate body name 'a'"),
         ([FrameSpec("a", None), FrameSpec("b", "zz")], "parent 'zz' does not exist"),
         (
-            [FrameSpec("a", None, joints=[JointSpec("j", "revolute")]),
-             FrameSpec("b", "a", joints=[JointSpec("j", "revolute")])],
+            [
+                FrameSpec("a", None, joints=[JointSpec("j", "revolute")]),
+                FrameSpec("b", "a", joints=[JointSpec("j", "revolute")]),
+            ],
             "duplicate joint name 'j'",
         ),
         (
-            [FrameSpec("a", None, joints=[JointSpec("j", "revolute")]),
-             FrameSpec("b", "a", joints=[JointSpec("f", "free")])],
+            [
+                FrameSpec("a", None, joints=[JointSpec("j", "revolute")]),
+                FrameSpec("b", "a", joints=[JointSpec("f", "free")]),
+            ],
             "must be the only joint of a body that is fixed to the world",
         ),
         (
@@ -202,9 +223,14 @@ def test_bad_trees_raise_structure_errors(frames, match):
 
 
 def test_unknown_joint_type_lists_known_types():
-    spec = ModelSpec("bad", [FrameSpec("a", None, joints=[JointSpec("j", "hinje")])], source="bad.xml")
-    with pytest.raises(UnknownNameError, match=r"bad.xml: <joint name='j'>: unknown joint type 'hinje'; "
-                       r"available: ball, fixed, free, prismatic, revolute"):
+    spec = ModelSpec(
+        "bad", [FrameSpec("a", None, joints=[JointSpec("j", "hinje")])], source="bad.xml"
+    )
+    with pytest.raises(
+        UnknownNameError,
+        match=r"bad.xml: <joint name='j'>: unknown joint type 'hinje'; "
+        r"available: ball, fixed, free, prismatic, revolute",
+    ):
         KinematicModel(spec)
 
 

@@ -23,7 +23,15 @@ HAND_JOINTS = [
     "ZF_PIP1_to_ZF_DIP",
 ]
 HAND_BODIES = [
-    "ZF_MCP", "DAU_CMC", "DAU_MCP", "DAU_PIP", "DAU_DIP", "DAU_TIP", "ZF_PIP2", "ZF_PIP1", "ZF_DIP",
+    "ZF_MCP",
+    "DAU_CMC",
+    "DAU_MCP",
+    "DAU_PIP",
+    "DAU_DIP",
+    "DAU_TIP",
+    "ZF_PIP2",
+    "ZF_PIP1",
+    "ZF_DIP",
     "ZF_TIP",
 ]
 ARM6_LINKS = ["base_link", "link1", "link2", "link3", "link4", "link5", "link6", "flange"]
@@ -107,8 +115,9 @@ def test_mjcf_model_matches_mujoco(name):
         for body in bodies:
             pose = poses[body][row].detach().numpy()
             np.testing.assert_allclose(pose[:3, 3], data.body(body).xpos, atol=TOL, err_msg=body)
-            np.testing.assert_allclose(pose[:3, :3], data.body(body).xmat.reshape(3, 3), atol=TOL,
-                                       err_msg=body)
+            np.testing.assert_allclose(
+                pose[:3, :3], data.body(body).xmat.reshape(3, 3), atol=TOL, err_msg=body
+            )
 
 
 @pytest.mark.parametrize("name", URDF_FILES)

@@ -93,7 +93,9 @@ def test_registering_a_non_joint_type_fails(register_plugin):
             register(NotAJoint)
 
     register_plugin(Bad(), name="bad")
-    with pytest.raises(PluginError, match="plugin 'bad' registered joint type 'nope', which is not"):
+    with pytest.raises(
+        PluginError, match="plugin 'bad' registered joint type 'nope', which is not"
+    ):
         joint_types()
 
 
@@ -177,8 +179,19 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_
     source = tmp_path / "plugin_pkg"  # build from a copy: a build writes metadata into the source
     shutil.copytree(PLUGIN_PKG, source, ignore=shutil.ignore_patterns("*.egg-info", "build"))
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-         "--no-index", "--target", str(target), str(source)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(target),
+            str(source),
+        ],
         check=True,
         capture_output=True,
         cwd=tmp_path,
@@ -199,20 +212,30 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_
     env = {**os.environ, "PYTHONPATH": str(target)}
     env.pop("KINID_LOAD_PLUGINS", None)
     listing = subprocess.run(
-        [sys.executable, "-m", "kinid", "plugins"], capture_output=True, text=True, env=env, cwd=tmp_path
+        [sys.executable, "-m", "kinid", "plugins"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
     )
     assert listing.returncode == 0, listing.stderr
     assert "screw" in listing.stdout and "0.3.1" in listing.stdout
     assert "register_joint_types" in listing.stdout
     shown = subprocess.run(
-        [sys.executable, "-m", "kinid", "show", str(model)], capture_output=True, text=True, env=env,
+        [sys.executable, "-m", "kinid", "show", str(model)],
+        capture_output=True,
+        text=True,
+        env=env,
         cwd=tmp_path,
     )
     assert shown.returncode == 0, shown.stderr
     assert "turn: screw" in shown.stdout
     blocked = subprocess.run(
-        [sys.executable, "-m", "kinid", "show", str(model)], capture_output=True, text=True,
-        env={**env, "KINID_DISABLE_PLUGINS": "screw"}, cwd=tmp_path,
+        [sys.executable, "-m", "kinid", "show", str(model)],
+        capture_output=True,
+        text=True,
+        env={**env, "KINID_DISABLE_PLUGINS": "screw"},
+        cwd=tmp_path,
     )
     assert blocked.returncode != 0
     assert "unknown joint type 'screw'" in blocked.stderr and "Traceback" not in blocked.stderr

@@ -32,8 +32,13 @@ def yourdfpy_poses(path: Path, joint_names: list[str], q: np.ndarray) -> dict[st
     ``q`` is given per kinid column; yourdfpy takes a dict by joint name (its list order counts a
     floating joint as one entry but six DOFs), and computes mimic joints itself.
     """
-    urdf = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False,
-                              build_collision_scene_graph=False, load_collision_meshes=False)
+    urdf = yourdfpy.URDF.load(
+        str(path),
+        build_scene_graph=True,
+        load_meshes=False,
+        build_collision_scene_graph=False,
+        load_collision_meshes=False,
+    )
     urdf.update_cfg({name: float(value) for name, value in zip(joint_names, q, strict=True)})
     return {link: urdf.get_transform(link, urdf.base_link) for link in urdf.link_map}
 
@@ -79,7 +84,10 @@ def test_spec_structure_and_kept_data() -> None:
     np.testing.assert_array_equal(root.pos, np.zeros(3))
     np.testing.assert_array_equal(root.quat, [1.0, 0.0, 0.0, 0.0])
     assert [t.split(">")[0].split()[0] for t in root.attrs[URDF_ELEMENTS]] == [
-        "<inertial", "<visual", "<collision"]
+        "<inertial",
+        "<visual",
+        "<collision",
+    ]
     assert spec.attrs[URDF_ELEMENTS][0].startswith("<material")
     yaw = spec.frame("shoulder").joints[0]
     assert yaw.name == "yaw" and yaw.range == (-3.0, 3.0)
@@ -113,8 +121,10 @@ LINKS = '<link name="a"/><link name="b"/><link name="c"/>'
 
 
 def _joint(name: str, parent: str, child: str, kind: str = "revolute", extra: str = "") -> str:
-    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<axis xyz="0 0 1"/>{extra}</joint>')
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<axis xyz="0 0 1"/>{extra}</joint>'
+    )
 
 
 BAD_ORIGIN = _joint("j1", "a", "b", extra='<origin xyz="1 x 2"/>')
@@ -123,35 +133,82 @@ BAD_LIMIT = _joint("j1", "a", "b", extra='<limit lower="low" upper="1"/>')
 GHOST_MIMIC = _joint("j2", "b", "c", extra='<mimic joint="ghost"/>')
 
 BAD = {
-    "malformed": ('<robot name="r">\n<link name="a">\n</robot>', ModelFileError,
-                  ["malformed XML"], 3),
+    "malformed": (
+        '<robot name="r">\n<link name="a">\n</robot>',
+        ModelFileError,
+        ["malformed XML"],
+        3,
+    ),
     "no_robot": ('<model name="r"><link name="a"/></model>', ModelFileError, ["<robot>"], None),
-    "missing_child": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{_joint("j2", "b", "zz")}'
-                      '</robot>', ModelStructureError, ["j2", "'zz'", "child"], None),
-    "missing_parent": (f'<robot name="r">{LINKS}{_joint("j1", "nope", "b")}</robot>',
-                       ModelStructureError, ["j1", "'nope'", "parent"], None),
-    "loop": (f'<robot name="r">{LINKS}<link name="d"/>{_joint("j1", "a", "b")}'
-             f'{_joint("j2", "c", "d")}{_joint("j3", "d", "c")}</robot>',
-             ModelStructureError, ["loop", "c", "d"], None),
-    "loop_no_root": (f'<robot name="r"><link name="a"/><link name="b"/>{_joint("j1", "a", "b")}'
-                     f'{_joint("j2", "b", "a")}</robot>', ModelStructureError, ["loop", "a, b"],
-                     None),
-    "two_roots": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}</robot>',
-                  ModelStructureError, ["several root links", "a, c"], None),
-    "two_parents": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{_joint("j2", "c", "b")}'
-                    '</robot>', ModelStructureError, ["two parent joints", "'b'", "j1", "j2"],
-                    None),
-    "bad_number": (f'<robot name="r">{LINKS}{BAD_ORIGIN}{_joint("j2", "b", "c")}</robot>',
-                   ModelFileError, ["j1", "<origin>", "xyz"], None),
-    "short_vector": (f'<robot name="r">{LINKS}{SHORT_RPY}{_joint("j2", "b", "c")}</robot>',
-                     ModelFileError, ["j1", "rpy", "3"], None),
-    "bad_limit": (f'<robot name="r">{LINKS}{BAD_LIMIT}{_joint("j2", "b", "c")}</robot>',
-                  ModelFileError, ["j1", "<limit>", "lower"], None),
-    "mimic_missing": (f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{GHOST_MIMIC}</robot>',
-                      ModelStructureError, ["j2", "ghost"], None),
-    "no_joint_name": (f'<robot name="r">{LINKS}<joint type="fixed"><parent link="a"/>'
-                      '<child link="b"/></joint></robot>', ModelFileError, ["<joint>", "no name"],
-                      None),
+    "missing_child": (
+        f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{_joint("j2", "b", "zz")}</robot>',
+        ModelStructureError,
+        ["j2", "'zz'", "child"],
+        None,
+    ),
+    "missing_parent": (
+        f'<robot name="r">{LINKS}{_joint("j1", "nope", "b")}</robot>',
+        ModelStructureError,
+        ["j1", "'nope'", "parent"],
+        None,
+    ),
+    "loop": (
+        f'<robot name="r">{LINKS}<link name="d"/>{_joint("j1", "a", "b")}'
+        f"{_joint('j2', 'c', 'd')}{_joint('j3', 'd', 'c')}</robot>",
+        ModelStructureError,
+        ["loop", "c", "d"],
+        None,
+    ),
+    "loop_no_root": (
+        f'<robot name="r"><link name="a"/><link name="b"/>{_joint("j1", "a", "b")}'
+        f"{_joint('j2', 'b', 'a')}</robot>",
+        ModelStructureError,
+        ["loop", "a, b"],
+        None,
+    ),
+    "two_roots": (
+        f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}</robot>',
+        ModelStructureError,
+        ["several root links", "a, c"],
+        None,
+    ),
+    "two_parents": (
+        f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{_joint("j2", "c", "b")}</robot>',
+        ModelStructureError,
+        ["two parent joints", "'b'", "j1", "j2"],
+        None,
+    ),
+    "bad_number": (
+        f'<robot name="r">{LINKS}{BAD_ORIGIN}{_joint("j2", "b", "c")}</robot>',
+        ModelFileError,
+        ["j1", "<origin>", "xyz"],
+        None,
+    ),
+    "short_vector": (
+        f'<robot name="r">{LINKS}{SHORT_RPY}{_joint("j2", "b", "c")}</robot>',
+        ModelFileError,
+        ["j1", "rpy", "3"],
+        None,
+    ),
+    "bad_limit": (
+        f'<robot name="r">{LINKS}{BAD_LIMIT}{_joint("j2", "b", "c")}</robot>',
+        ModelFileError,
+        ["j1", "<limit>", "lower"],
+        None,
+    ),
+    "mimic_missing": (
+        f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{GHOST_MIMIC}</robot>',
+        ModelStructureError,
+        ["j2", "ghost"],
+        None,
+    ),
+    "no_joint_name": (
+        f'<robot name="r">{LINKS}<joint type="fixed"><parent link="a"/>'
+        '<child link="b"/></joint></robot>',
+        ModelFileError,
+        ["<joint>", "no name"],
+        None,
+    ),
 }
 
 
@@ -170,16 +227,22 @@ def test_bad_input(tmp_path: Path, case: str) -> None:
 
 
 def test_line_number_of_bad_element(tmp_path: Path) -> None:
-    path = _write(tmp_path, f'<robot name="r">\n{LINKS}\n{_joint("j1", "a", "b")}\n'
-                  f'{_joint("j2", "b", "missing")}\n</robot>')
+    path = _write(
+        tmp_path,
+        f'<robot name="r">\n{LINKS}\n{_joint("j1", "a", "b")}\n'
+        f"{_joint('j2', 'b', 'missing')}\n</robot>",
+    )
     with pytest.raises(ModelStructureError) as info:
         read_urdf(path)
     assert info.value.line == 4 and f"{path}:4" in str(info.value)
 
 
 def test_unknown_joint_type_lists_urdf_types(tmp_path: Path) -> None:
-    path = _write(tmp_path, f'<robot name="r">{LINKS}{_joint("j1", "a", "b", kind="planar")}'
-                  f'{_joint("j2", "b", "c")}</robot>')
+    path = _write(
+        tmp_path,
+        f'<robot name="r">{LINKS}{_joint("j1", "a", "b", kind="planar")}'
+        f"{_joint('j2', 'b', 'c')}</robot>",
+    )
     with pytest.raises(UnknownNameError) as info:
         kinid.load_robot(path)
     message = str(info.value)

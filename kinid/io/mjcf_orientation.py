@@ -138,7 +138,7 @@ def z_to_quat(vec: np.ndarray) -> np.ndarray:
 
 def _euler(values: np.ndarray, compiler: Compiler) -> np.ndarray:
     quat = np.array([1.0, 0.0, 0.0, 0.0])
-    for angle, letter in zip(values, compiler.eulerseq):
+    for angle, letter in zip(values, compiler.eulerseq, strict=False):
         half = compiler.angle(float(angle)) / 2
         rot = np.array([math.cos(half), 0.0, 0.0, 0.0])
         rot["xyz".index(letter.lower()) + 1] = math.sin(half)
@@ -177,7 +177,9 @@ def orientation(
         return None
     if len(given) > 1:
         raise where.error(
-            "more than one orientation attribute (" + ", ".join(given) + "); use one of "
+            "more than one orientation attribute ("
+            + ", ".join(given)
+            + "); use one of "
             + ", ".join(ORIENTATION_ATTRS)
         )
     name = given[0]

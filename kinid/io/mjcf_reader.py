@@ -251,7 +251,8 @@ class _Reader:
         if cls.floating and (body.parent != 0 or len(body.joints) != 1):
             raise where.error(
                 f"a {mjcf_type} joint must be the only joint of a top-level body (a child of "
-                "<worldbody>)", ModelStructureError
+                "<worldbody>)",
+                ModelStructureError,
             )
         axis = item.axis
         angular = cls.angular
@@ -270,15 +271,22 @@ class _Reader:
         if angular and cls.ndof == 1 and "springref" in extra and self.compiler.degree:
             springref = parse_floats(extra["springref"], 1, "springref", where)[0]
             extra["springref"] = fmt_float(self.compiler.angle(float(springref)))
-        spec = JointSpec(name=item.name, type=cls.type_name, axis=axis, pos=item.pos, ref=ref,
-                         range=limits, attrs=extra)
+        spec = JointSpec(
+            name=item.name,
+            type=cls.type_name,
+            axis=axis,
+            pos=item.pos,
+            ref=ref,
+            range=limits,
+            attrs=extra,
+        )
         return cls.read_spec(spec, attrs)
 
     def _joint_specs(self) -> dict[str, tuple[_Body, JointSpec, Where]]:
         out = {}
         for body in self.bodies:
             body.specs = [self._joint_spec(body, item) for item in body.joints]
-            for item, spec in zip(body.joints, body.specs):
+            for item, spec in zip(body.joints, body.specs, strict=True):
                 out[spec.name] = (body, spec, item.where)
         return out
 
@@ -306,7 +314,8 @@ class _Reader:
                 if self.registry.get(spec.type).ndof != 1 or self.registry.get(spec.type).floating:
                     raise where.error(
                         f"joint {spec.name!r} is a {spec.type} joint; a joint coupling needs "
-                        "one-DOF joints", ModelStructureError
+                        "one-DOF joints",
+                        ModelStructureError,
                     )
             if follower.mimic is not None:
                 raise where.error(f"joint {names[0]!r} is coupled twice", ModelStructureError)
@@ -327,8 +336,9 @@ class _Reader:
                 if name in frame_names:
                     other = frame_names[name]
                     note = "" if other == kind else " (bodies and sites share kinid's frame names)"
-                    raise item.where.error(f"duplicate name {name!r}: a {other} has it{note}",
-                                           ModelStructureError)
+                    raise item.where.error(
+                        f"duplicate name {name!r}: a {other} has it{note}", ModelStructureError
+                    )
                 frame_names[name] = kind
                 item.name = name
         joint_names: set[str] = set()
@@ -340,8 +350,11 @@ class _Reader:
                 joint_names.add(name)
                 item.name = name
         taken = set(frame_names)
-        for prefix, items, names in (("body", self.bodies[1:], taken), ("site", sites, taken),
-                                     ("joint", joints, joint_names)):
+        for prefix, items, names in (
+            ("body", self.bodies[1:], taken),
+            ("site", sites, taken),
+            ("joint", joints, joint_names),
+        ):
             for index, item in enumerate(items, start=1 if prefix == "body" else 0):
                 if not item.name:
                     item.name = _fresh(f"{prefix}_{index}", names)
@@ -353,13 +366,30 @@ class _Reader:
         for body in self.bodies:
             if body.id > 0:
                 parent = self.bodies[body.parent].name if body.parent else None
-                frames.append(FrameSpec(name=body.name, parent=parent, pos=body.pos, quat=body.quat,
-                                        joints=body.specs, kind="body", attrs=body.attrs))
+                frames.append(
+                    FrameSpec(
+                        name=body.name,
+                        parent=parent,
+                        pos=body.pos,
+                        quat=body.quat,
+                        joints=body.specs,
+                        kind="body",
+                        attrs=body.attrs,
+                    )
+                )
             parent = body.name if body.id > 0 else None
             for site in body.sites:
                 extra = {k: v for k, v in site.attrs.items() if k not in _SITE_OWN}
-                frames.append(FrameSpec(name=site.name, parent=parent, pos=site.pos, quat=site.quat,
-                                        kind="site", attrs={MJCF_SITE: extra}))
+                frames.append(
+                    FrameSpec(
+                        name=site.name,
+                        parent=parent,
+                        pos=site.pos,
+                        quat=site.quat,
+                        kind="site",
+                        attrs={MJCF_SITE: extra},
+                    )
+                )
         name = root.get("model") or self.path.stem
         return ModelSpec(name=name, frames=frames, source=str(self.path))
 
@@ -371,4 +401,3 @@ def _fresh(name: str, taken: set[str]) -> str:
     while f"{name}_{k}" in taken:
         k += 1
     return f"{name}_{k}"
-

@@ -71,18 +71,25 @@ def _urdf_inertial(frame: FrameSpec) -> dict[str, str] | None:
             continue
         try:
             origin = element.find("origin")
-            xyz = np.zeros(3) if origin is None else np.array(
-                [float(v) for v in origin.get("xyz", "0 0 0").split()])
-            rpy = np.zeros(3) if origin is None else np.array(
-                [float(v) for v in origin.get("rpy", "0 0 0").split()])
+            xyz = (
+                np.zeros(3)
+                if origin is None
+                else np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+            )
+            rpy = (
+                np.zeros(3)
+                if origin is None
+                else np.array([float(v) for v in origin.get("rpy", "0 0 0").split()])
+            )
             mass = float(element.find("mass").get("value"))
             i = element.find("inertia")
             keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
             full = np.array([float(i.get(k, "0")) for k in keys])
         except (AttributeError, TypeError, ValueError):
             return None
-        tensor = np.array([[full[0], full[3], full[4]], [full[3], full[1], full[5]],
-                           [full[4], full[5], full[2]]])
+        tensor = np.array(
+            [[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]]
+        )
         eig = np.linalg.eigvalsh(tensor)
         if not (mass > 0 and eig[0] > 0 and 2 * eig.max() <= eig.sum() * (1 + 1e-9)):
             return None
@@ -143,14 +150,16 @@ class _Writer:
             return
         if frame.kind in _SITE_KINDS and not frame.joints:
             pos, quat = _pos_quat(pose)
-            etree.SubElement(parent_el, "site", name=frame.name, pos=fmt_vec(pos),
-                             quat=fmt_vec(quat))
+            etree.SubElement(
+                parent_el, "site", name=frame.name, pos=fmt_vec(pos), quat=fmt_vec(quat)
+            )
             for child in children:  # frames on a site hang off the body the site is on
                 self.place(parent_el, child, pose, top=top)
             return
         pos, quat = _pos_quat(pose)
-        body = etree.SubElement(parent_el, "body", name=frame.name, pos=fmt_vec(pos),
-                                quat=fmt_vec(quat))
+        body = etree.SubElement(
+            parent_el, "body", name=frame.name, pos=fmt_vec(pos), quat=fmt_vec(quat)
+        )
         for key, value in (frame.attrs.get(MJCF_BODY) or {}).items():
             if key not in body.attrib and key != "childclass":
                 body.set(key, str(value))
@@ -182,8 +191,13 @@ class _Writer:
         if joint.mimic is not None:
             mult, offset = joint.mimic.multiplier, joint.mimic.offset
             c0 = mult * self.refs.get(joint.mimic.leader, 0.0) + offset - joint.ref
-            self.equalities.append({"joint1": joint.name, "joint2": joint.mimic.leader,
-                                    "polycoef": fmt_vec((c0, mult, 0.0, 0.0, 0.0))})
+            self.equalities.append(
+                {
+                    "joint1": joint.name,
+                    "joint2": joint.mimic.leader,
+                    "polycoef": fmt_vec((c0, mult, 0.0, 0.0, 0.0)),
+                }
+            )
 
 
 def mjcf_tree(model) -> etree._Element:

@@ -69,8 +69,9 @@ class _Reader:
         except ValueError:
             values = None
         if values is None or values.shape != (n,) or not np.all(np.isfinite(values)):
-            raise self.error(f"{attr}={text!r} is not {n} finite numbers", element,
-                             f"{where}: <{element.tag}>")
+            raise self.error(
+                f"{attr}={text!r} is not {n} finite numbers", element, f"{where}: <{element.tag}>"
+            )
         return values
 
     def number(self, element, attr: str, default: str | None, where: str) -> float | None:
@@ -82,8 +83,9 @@ class _Reader:
         except ValueError:
             value = float("nan")
         if not np.isfinite(value):
-            raise self.error(f"{attr}={text!r} is not a finite number", element,
-                             f"{where}: <{element.tag}>")
+            raise self.error(
+                f"{attr}={text!r} is not a finite number", element, f"{where}: <{element.tag}>"
+            )
         return value
 
 
@@ -149,8 +151,13 @@ def read_urdf(path: str | Path) -> ModelSpec:
     frames = []
     for link_name in order:
         link = links[link_name]
-        attrs = {URDF_ELEMENTS: [etree.tostring(e, encoding="unicode").strip()
-                                 for e in link if isinstance(e.tag, str)]}
+        attrs = {
+            URDF_ELEMENTS: [
+                etree.tostring(e, encoding="unicode").strip()
+                for e in link
+                if isinstance(e.tag, str)
+            ]
+        }
         joint = child_joint.get(link_name)
         if joint is None:
             frames.append(FrameSpec(name=link_name, parent=None, kind="link", attrs=attrs))
@@ -158,8 +165,13 @@ def read_urdf(path: str | Path) -> ModelSpec:
         frames.append(_frame(reader, joint, children[joint][0], link_name, attrs, joint_names))
     root = frames[0]
     world = root.name if not root.attrs[URDF_ELEMENTS] else None
-    return ModelSpec(name=robot.get("name", path.stem), frames=frames, source=str(path),
-                     world_name=world, attrs={URDF_ELEMENTS: extra})
+    return ModelSpec(
+        name=robot.get("name", path.stem),
+        frames=frames,
+        source=str(path),
+        world_name=world,
+        attrs={URDF_ELEMENTS: extra},
+    )
 
 
 def _check_joints(reader: _Reader, links: dict, joints: list) -> dict:
@@ -186,14 +198,19 @@ def _check_joints(reader: _Reader, links: dict, joints: list) -> dict:
             if link not in links:
                 raise reader.error(
                     f"{tag} link {link!r} does not exist; links: " + ", ".join(links),
-                    element, f"{where}: <{tag}>", structure=True)
+                    element,
+                    f"{where}: <{tag}>",
+                    structure=True,
+                )
             ends.append(link)
         parent, child = ends
         if child in parent_of:
             other = parent_of[child].get("name")
             raise reader.error(
                 f"link {child!r} has two parent joints ({other!r} and {name!r})",
-                joint, structure=True)
+                joint,
+                structure=True,
+            )
         parent_of[child] = joint
         out[joint] = (parent, child)
     return out
@@ -205,8 +222,12 @@ def _topological(reader: _Reader, links: dict, children: dict) -> list[str]:
     roots = [name for name in links if name not in has_parent]
     if len(roots) > 1:
         raise reader.error(
-            "several root links (links without a parent joint): " + ", ".join(roots)
-            + "; a URDF tree has exactly one", links[roots[1]], structure=True)
+            "several root links (links without a parent joint): "
+            + ", ".join(roots)
+            + "; a URDF tree has exactly one",
+            links[roots[1]],
+            structure=True,
+        )
     below: dict[str, list[str]] = {name: [] for name in links}
     for parent, child in children.values():
         below[parent].append(child)
@@ -218,8 +239,9 @@ def _topological(reader: _Reader, links: dict, children: dict) -> list[str]:
         stack.extend(reversed(below[name]))
     if len(order) != len(links):
         loop = [name for name in links if name not in set(order)]
-        raise reader.error("kinematic loop through links " + ", ".join(loop),
-                           links[loop[0]], structure=True)
+        raise reader.error(
+            "kinematic loop through links " + ", ".join(loop), links[loop[0]], structure=True
+        )
     return order
 
 
@@ -253,8 +275,11 @@ def _frame(
             lower = reader.number(limit, "lower", "0", where)
             upper = reader.number(limit, "upper", "0", where)
             joint_range = (lower, upper)
-    extra = [etree.tostring(e, encoding="unicode").strip() for e in joint
-             if isinstance(e.tag, str) and e.tag in _EXTRA_JOINT_TAGS]
+    extra = [
+        etree.tostring(e, encoding="unicode").strip()
+        for e in joint
+        if isinstance(e.tag, str) and e.tag in _EXTRA_JOINT_TAGS
+    ]
     if extra:
         jattrs[JOINT_EXTRA] = "".join(extra)
     mimic = None
@@ -262,13 +287,22 @@ def _frame(
     if mimic_el is not None:
         leader = mimic_el.get("joint")
         if leader not in joint_names:
-            raise reader.error(f"mimic of joint {leader!r}, which does not exist", mimic_el,
-                               f"{where}: <mimic>", structure=True)
-        mimic = MimicSpec(leader, reader.number(mimic_el, "multiplier", "1", where),
-                          reader.number(mimic_el, "offset", "0", where))
-    spec = JointSpec(name=name, type=cls.type_name, axis=axis, range=joint_range, mimic=mimic,
-                     attrs=jattrs)
+            raise reader.error(
+                f"mimic of joint {leader!r}, which does not exist",
+                mimic_el,
+                f"{where}: <mimic>",
+                structure=True,
+            )
+        mimic = MimicSpec(
+            leader,
+            reader.number(mimic_el, "multiplier", "1", where),
+            reader.number(mimic_el, "offset", "0", where),
+        )
+    spec = JointSpec(
+        name=name, type=cls.type_name, axis=axis, range=joint_range, mimic=mimic, attrs=jattrs
+    )
     spec = cls.read_spec(spec, dict(joint.attrib))
     quat = np_matrix_to_quat(rpy_to_matrix(rpy))
-    return FrameSpec(name=child, parent=parent, pos=xyz, quat=quat, joints=[spec], kind="link",
-                     attrs=attrs)
+    return FrameSpec(
+        name=child, parent=parent, pos=xyz, quat=quat, joints=[spec], kind="link", attrs=attrs
+    )

@@ -69,8 +69,9 @@ def _pose(frame: FrameSpec) -> np.ndarray:
 
 
 def _origin(parent, matrix: np.ndarray) -> None:
-    etree.SubElement(parent, "origin", xyz=fmt_vec(matrix[:3, 3]),
-                     rpy=fmt_vec(matrix_to_rpy(matrix[:3, :3])))
+    etree.SubElement(
+        parent, "origin", xyz=fmt_vec(matrix[:3, 3]), rpy=fmt_vec(matrix_to_rpy(matrix[:3, :3]))
+    )
 
 
 class _Writer:
@@ -89,16 +90,25 @@ class _Writer:
                 element.append(etree.fromstring(text))
         self.links.append(element)
 
-    def joint(self, name: str, parent: str, child: str, origin: np.ndarray, step: UrdfStep,
-              attrs: dict[str, str], mimic) -> None:
+    def joint(
+        self,
+        name: str,
+        parent: str,
+        child: str,
+        origin: np.ndarray,
+        step: UrdfStep,
+        attrs: dict[str, str],
+        mimic,
+    ) -> None:
         element = etree.Element("joint", name=name, type=step.type)
         _origin(element, origin)
         etree.SubElement(element, "parent", link=parent)
         etree.SubElement(element, "child", link=child)
         if step.type in ("revolute", "continuous", "prismatic"):
             etree.SubElement(element, "axis", xyz=fmt_vec(step.axis))
-        if step.type in ("revolute", "prismatic") or (step.type == "continuous"
-                                                       and "urdf:effort" in attrs):
+        if step.type in ("revolute", "prismatic") or (
+            step.type == "continuous" and "urdf:effort" in attrs
+        ):
             limit = etree.SubElement(element, "limit")
             if step.type != "continuous" and step.limits is not None:
                 limit.set("lower", fmt_float(step.limits[0]))
@@ -106,8 +116,13 @@ class _Writer:
             limit.set("effort", attrs.get("urdf:effort", _DEFAULT_EFFORT))
             limit.set("velocity", attrs.get("urdf:velocity", _DEFAULT_VELOCITY))
         if mimic is not None:
-            etree.SubElement(element, "mimic", joint=mimic[0], multiplier=fmt_float(mimic[1]),
-                             offset=fmt_float(mimic[2]))
+            etree.SubElement(
+                element,
+                "mimic",
+                joint=mimic[0],
+                multiplier=fmt_float(mimic[1]),
+                offset=fmt_float(mimic[2]),
+            )
         if JOINT_EXTRA in attrs:
             for extra in etree.fromstring(f"<x>{attrs[JOINT_EXTRA]}</x>"):
                 element.append(extra)
@@ -115,8 +130,11 @@ class _Writer:
 
     def root_name(self) -> tuple[str, FrameSpec | None]:
         roots = [f for f in self.spec.frames if f.parent is None]
-        if len(roots) == 1 and not roots[0].joints and np.allclose(_pose(roots[0]), np.eye(4),
-                                                                   rtol=0, atol=0):
+        if (
+            len(roots) == 1
+            and not roots[0].joints
+            and np.allclose(_pose(roots[0]), np.eye(4), rtol=0, atol=0)
+        ):
             return roots[0].name, roots[0]
         name = self.spec.world_name if self.spec.world_name not in (None, *self.names) else "world"
         while name in self.names:
@@ -146,8 +164,14 @@ class _Writer:
                 mimic = step.mimic
                 if mimic is None and joint.mimic is not None and step.type != "fixed":
                     mimic = (joint.mimic.leader, joint.mimic.multiplier, joint.mimic.offset)
-                steps.append((name, UrdfStep(pending @ step.origin, step.type, step.axis,
-                                             step.limits, None), joint.attrs, mimic))
+                steps.append(
+                    (
+                        name,
+                        UrdfStep(pending @ step.origin, step.type, step.axis, step.limits, None),
+                        joint.attrs,
+                        mimic,
+                    )
+                )
                 pending = np.eye(4)
             pending = pending @ tail
         closing = not steps or not np.array_equal(pending, np.eye(4))

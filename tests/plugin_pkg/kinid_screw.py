@@ -1,7 +1,7 @@
 """A third-party joint type for kinid's plugin tests: a helical (screw) joint.
 
-``T(q) = Trans(p) · Rot(a, θ) · Trans(h θ a) · Trans(-p)`` with ``θ = q - ref``: a rotation about the
-line through ``p`` along ``a`` coupled to a translation along it, ``h`` metres per radian. Axis,
+``T(q) = Trans(p) · Rot(a, θ) · Trans(h θ a) · Trans(-p)`` with ``θ = q - ref``: a rotation about
+the line through ``p`` along ``a`` coupled to a translation along it, ``h`` metres per radian. Axis,
 point and pitch ``h`` are learnable; the pitch forms its own parameter group ``pitch``. URDF has no
 screw joint, so it is written as a revolute joint followed by a prismatic joint that mimics it.
 """
@@ -52,7 +52,10 @@ class ScrewJoint(JointType):
 
     def to_spec(self) -> JointSpec:
         return JointSpec(
-            name=self.name, type=self.type_name, ref=self.ref, range=self.range,
+            name=self.name,
+            type=self.type_name,
+            ref=self.ref,
+            range=self.range,
             axis=normalize(self.axis_raw).detach().double().numpy(),
             pos=self.point.detach().double().numpy(),
             params={"pitch": self.pitch.detach().double().numpy()},
@@ -64,12 +67,22 @@ class ScrewJoint(JointType):
     def to_urdf(self):
         spec = self.to_spec()
         pitch = float(spec.params["pitch"])
-        k = np.array([[0, -spec.axis[2], spec.axis[1]], [spec.axis[2], 0, -spec.axis[0]],
-                      [-spec.axis[1], spec.axis[0], 0]])
+        k = np.array(
+            [
+                [0, -spec.axis[2], spec.axis[1]],
+                [spec.axis[2], 0, -spec.axis[0]],
+                [-spec.axis[1], spec.axis[0], 0],
+            ]
+        )
         unref = np.eye(3) - np.sin(self.ref) * k + (1 - np.cos(self.ref)) * (k @ k)
         turn = UrdfStep(origin=homogeneous(unref, spec.pos), type="continuous", axis=spec.axis)
-        slide = UrdfStep(origin=np.eye(4), type="prismatic", axis=spec.axis, limits=(-1e3, 1e3),
-                         mimic=(self.name, pitch, -pitch * self.ref))
+        slide = UrdfStep(
+            origin=np.eye(4),
+            type="prismatic",
+            axis=spec.axis,
+            limits=(-1e3, 1e3),
+            mimic=(self.name, pitch, -pitch * self.ref),
+        )
         return [turn, slide], translation(-spec.pos)
 
 
