@@ -246,3 +246,16 @@ def test_to_spec_reflects_learned_geometry():
     rebuilt = KinematicModel(spec)
     q = torch.randn(3, model.n_dof, dtype=torch.float64)
     torch.testing.assert_close(rebuilt(q)["marker"], model(q)["marker"].detach())
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_matches_cpu():
+    model = KinematicModel(_chain_spec())
+    q = torch.randn(64, model.n_dof, dtype=torch.float64)
+    expected = model(q)["marker"]
+    gpu = KinematicModel(_chain_spec()).to("cuda")
+    out = gpu(q.cuda())["marker"]
+    assert out.device.type == "cuda"
+    torch.testing.assert_close(out.cpu(), expected.detach())
+    out.sum().backward()
+    assert all(p.grad is not None for p in gpu.parameter_groups()["axes"])
