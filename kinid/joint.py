@@ -17,7 +17,7 @@ from torch import Tensor
 
 from kinid.spec import JointSpec
 
-__all__ = ["JointType", "UrdfStep", "MjcfJoint", "AXES", "POSITIONS"]
+__all__ = ["JointType", "UrdfStep", "MjcfJoint", "AXES", "POSITIONS", "axis_joint_mjcf"]
 
 AXES = "axes"
 """Parameter group of joint axis directions."""
@@ -169,3 +169,26 @@ class JointType(torch.nn.Module, abc.ABC):
     def extra_repr(self) -> str:
         """The joint's name, shown in the module's repr."""
         return f"name={self.name!r}"
+
+
+def axis_joint_mjcf(spec: JointSpec, mjcf_type: str) -> MjcfJoint:
+    """The MJCF ``<joint>`` of a one-DOF joint along an axis (hinge, slide), full precision.
+
+    Args:
+        spec: The joint's current geometry (:meth:`JointType.to_spec`).
+        mjcf_type: MJCF joint type to write.
+    """
+    from kinid.io.fmt import fmt_float, fmt_vec
+
+    attrs = {
+        "name": spec.name,
+        "type": mjcf_type,
+        "pos": fmt_vec(spec.pos),
+        "axis": fmt_vec(spec.axis),
+    }
+    if spec.ref != 0.0:
+        attrs["ref"] = fmt_float(spec.ref)
+    if spec.range is not None:
+        attrs["limited"] = "true"
+        attrs["range"] = fmt_vec(spec.range)
+    return MjcfJoint(attrs)

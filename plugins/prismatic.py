@@ -12,8 +12,8 @@ from torch import Tensor
 
 import kinid
 from kinid.geometry import normalize
-from kinid.io.fmt import fmt_float, fmt_vec, translation
-from kinid.joint import AXES, JointType, MjcfJoint, UrdfStep
+from kinid.io.fmt import translation
+from kinid.joint import AXES, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
 from kinid.spec import JointSpec
 
 
@@ -63,19 +63,7 @@ class PrismaticJoint(JointType):
         )
 
     def to_mjcf(self) -> list[MjcfJoint]:
-        spec = self.to_spec()
-        attrs = {
-            "name": self.name,
-            "type": "slide",
-            "pos": fmt_vec(spec.pos),
-            "axis": fmt_vec(spec.axis),
-        }
-        if self.ref != 0.0:
-            attrs["ref"] = fmt_float(self.ref)
-        if self.range is not None:
-            attrs["limited"] = "true"
-            attrs["range"] = fmt_vec(self.range)
-        return [MjcfJoint(attrs)]
+        return [axis_joint_mjcf(self.to_spec(), "slide")]
 
     def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
         spec = self.to_spec()

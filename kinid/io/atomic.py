@@ -8,7 +8,7 @@ from pathlib import Path
 
 from kinid.errors import KinidError
 
-__all__ = ["OutputExistsError", "atomic_write_text", "check_output_file"]
+__all__ = ["OutputExistsError", "atomic_write_text", "atomic_write_xml", "check_output_file"]
 
 
 class OutputExistsError(KinidError):
@@ -40,3 +40,12 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_write_xml(root, path: str | Path) -> None:
+    """Write an lxml element tree, indented, with an XML declaration, atomically."""
+    from lxml import etree
+
+    etree.indent(root, space="  ")
+    text = etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
+    atomic_write_text(path, text.decode("utf-8"))

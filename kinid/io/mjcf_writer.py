@@ -32,7 +32,7 @@ from lxml import etree
 
 from kinid.errors import ExportError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
-from kinid.io.atomic import atomic_write_text
+from kinid.io.atomic import atomic_write_xml
 from kinid.io.fmt import fmt_float, fmt_vec
 from kinid.io.urdf_reader import URDF_ELEMENTS, rpy_to_matrix
 from kinid.spec import FrameSpec, ModelSpec
@@ -220,6 +220,4 @@ def write_mjcf(model, path: str | Path) -> None:
         ExportError: A joint cannot be expressed in MJCF.
     """
     root = mjcf_tree(model)
-    etree.indent(root, space="  ")
-    text = etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
-    atomic_write_text(path, text.decode("utf-8"))
+    atomic_write_xml(root, path)

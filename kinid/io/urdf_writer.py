@@ -33,7 +33,7 @@ from lxml import etree
 
 from kinid.errors import ExportError
 from kinid.geometry import np_quat_to_matrix
-from kinid.io.atomic import atomic_write_text
+from kinid.io.atomic import atomic_write_xml
 from kinid.io.fmt import fmt_float, fmt_vec
 from kinid.io.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.joint import UrdfStep
@@ -227,6 +227,4 @@ def write_urdf(model, path: str | Path) -> None:
         ExportError: A joint cannot be expressed in URDF (e.g. a ball joint); names the joint.
     """
     robot = urdf_tree(model)
-    etree.indent(robot, space="  ")
-    text = etree.tostring(robot, xml_declaration=True, encoding="utf-8", pretty_print=True)
-    atomic_write_text(path, text.decode("utf-8"))
+    atomic_write_xml(robot, path)
