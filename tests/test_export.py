@@ -478,3 +478,25 @@ def test_rpy_reproduces_rotations_at_gimbal_lock(tmp_path: Path) -> None:
     model = kinid.KinematicModel(ModelSpec("gimbal", frames))
     model.to_urdf(tmp_path / "out.urdf")
     assert fk_error(model, kinid.load_robot(tmp_path / "out.urdf"), torch.zeros(1, 0)) < 1e-14
+
+
+HAND_INIT = (
+    Path(__file__).resolve().parents[2] / "shared" / "data" / "hand_testbench" / "hand_init.xml"
+)
+EXAMPLE_MJCF = sorted((Path(__file__).resolve().parents[1] / "models").glob("*.xml")) + [HAND_INIT]
+
+
+@pytest.mark.parametrize("path", EXAMPLE_MJCF, ids=lambda p: p.name)
+@pytest.mark.parametrize("fmt", ["urdf", "xml"])
+def test_example_mjcf_files_round_trip(tmp_path: Path, path: Path, fmt: str) -> None:
+    if not path.exists():
+        pytest.skip(f"{path} is not available")
+    model = kinid.load_robot(path)
+    out = tmp_path / f"out.{fmt}"
+    model.to_urdf(out) if fmt == "urdf" else model.to_mjcf(out)
+    again = kinid.load_robot(out)
+    assert again.joint_names == model.joint_names
+    q = random_q(model, 20)
+    assert fk_error(model, again, q) <= 1e-9
+    if fmt == "xml":  # a kinematic-only source (hand_init.xml) must come out compilable
+        assert mujoco_error(out, model, q) <= 1e-9
