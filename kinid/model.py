@@ -381,6 +381,11 @@ class KinematicModel(torch.nn.Module):
                 f"{self.name}: q must have shape (m, {self.n_dof}) for joints {self.joint_names}; "
                 f"got {tuple(q.shape)}"
             )
+        if root_poses:
+            floating = self.floating_bodies()
+            for name in root_poses:
+                if name not in floating:
+                    raise UnknownNameError("floating body", name, floating, context=self.name)
         world = kernel.run(self, q, root_poses, self._needed_frames(frames))
         out: dict[str, Tensor] = {}
         for name in self.frame_names if frames is None else frames:

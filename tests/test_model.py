@@ -188,6 +188,8 @@ def test_floating_root_follows_measured_pose():
     measured[:, :3, 3] = torch.tensor([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
     out = model(q, root_poses={"pelvis": measured})
     torch.testing.assert_close(out["pelvis"], measured)
+    with pytest.raises(UnknownNameError, match="unknown floating body 'thigh'; available: pelvis"):
+        model(q, root_poses={"thigh": measured})
     offset = torch.tensor([[0, 0.1, 0]] * 2, dtype=torch.float64)
     torch.testing.assert_close(out["thigh"][:, :3, 3] - measured[:, :3, 3], offset)
 
