@@ -234,6 +234,24 @@ def yourdfpy_error(path: Path, model: kinid.KinematicModel, q: torch.Tensor) -> 
     return worst
 
 
+def assert_round_trip(
+    model: kinid.KinematicModel, out: Path, q: torch.Tensor
+) -> kinid.KinematicModel:
+    """Write ``model`` to ``out`` (format by extension), reload it, and check names and FK.
+
+    The written MJCF is also checked against MuJoCo, the written URDF against yourdfpy.
+    """
+    model.to_urdf(out) if out.suffix == ".urdf" else model.to_mjcf(out)
+    again = kinid.load_robot(out)
+    assert again.joint_names == model.joint_names
+    assert fk_error(model, again, q) <= 1e-9
+    if out.suffix == ".urdf":
+        assert yourdfpy_error(out, model, q[:5]) <= 1e-9
+    else:
+        assert mujoco_error(out, model, q) <= 1e-9
+    return again
+
+
 def _perturb(model: kinid.KinematicModel, seed: int = 1) -> None:
     """Move every learnable parameter by random values with 15 significant digits."""
     rng = np.random.default_rng(seed)
@@ -275,13 +293,7 @@ def test_urdf_to_urdf(tmp_path: Path, path: Path) -> None:
 @pytest.mark.parametrize("path", URDF_FIXTURES, ids=lambda p: p.stem)
 def test_urdf_to_mjcf(tmp_path: Path, path: Path) -> None:
     model = kinid.load_robot(path)
-    out = tmp_path / "out.xml"
-    model.to_mjcf(out)
-    q = random_q(model, 20)
-    assert mujoco_error(out, model, q) <= 1e-9
-    again = kinid.load_robot(out)
-    assert again.joint_names == model.joint_names
-    assert fk_error(model, again, q) <= 1e-9
+    assert_round_trip(model, tmp_path / "out.xml", random_q(model, 20))
 
 
 def test_urdf_inertial_becomes_mjcf_inertial(tmp_path: Path) -> None:
@@ -301,27 +313,10 @@ def test_urdf_inertial_becomes_mjcf_inertial(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(SPEC_MODELS))
-def test_spec_model_to_urdf(tmp_path: Path, name: str) -> None:
+@pytest.mark.parametrize("suffix", [".urdf", ".xml"])
+def test_spec_model_round_trips(tmp_path: Path, name: str, suffix: str) -> None:
     model = SPEC_MODELS[name]()
-    out = tmp_path / "out.urdf"
-    model.to_urdf(out)
-    again = kinid.load_robot(out)
-    assert again.joint_names == model.joint_names
-    q = random_q(model, 20)
-    assert fk_error(model, again, q) <= 1e-9
-    assert yourdfpy_error(out, model, q[:5]) <= 1e-9
-
-
-@pytest.mark.parametrize("name", sorted(SPEC_MODELS))
-def test_spec_model_to_mjcf(tmp_path: Path, name: str) -> None:
-    model = SPEC_MODELS[name]()
-    out = tmp_path / "out.xml"
-    model.to_mjcf(out)
-    q = random_q(model, 20)
-    assert mujoco_error(out, model, q) <= 1e-9
-    again = kinid.load_robot(out)
-    assert again.joint_names == model.joint_names
-    assert fk_error(model, again, q) <= 1e-9
+    assert_round_trip(model, tmp_path / f"out{suffix}", random_q(model, 20))
 
 
 def test_floating_root_pose_survives(tmp_path: Path) -> None:
@@ -487,16 +482,10 @@ EXAMPLE_MJCF = sorted((Path(__file__).resolve().parents[1] / "models").glob("*.x
 
 
 @pytest.mark.parametrize("path", EXAMPLE_MJCF, ids=lambda p: p.name)
-@pytest.mark.parametrize("fmt", ["urdf", "xml"])
-def test_example_mjcf_files_round_trip(tmp_path: Path, path: Path, fmt: str) -> None:
+@pytest.mark.parametrize("suffix", [".urdf", ".xml"])
+def test_example_mjcf_files_round_trip(tmp_path: Path, path: Path, suffix: str) -> None:
+    """models/*.xml and the real, kinematic-only hand_init.xml (its MJCF output must compile)."""
     if not path.exists():
         pytest.skip(f"{path} is not available")
     model = kinid.load_robot(path)
-    out = tmp_path / f"out.{fmt}"
-    model.to_urdf(out) if fmt == "urdf" else model.to_mjcf(out)
-    again = kinid.load_robot(out)
-    assert again.joint_names == model.joint_names
-    q = random_q(model, 20)
-    assert fk_error(model, again, q) <= 1e-9
-    if fmt == "xml":  # a kinematic-only source (hand_init.xml) must come out compilable
-        assert mujoco_error(out, model, q) <= 1e-9
+    assert_round_trip(model, tmp_path / f"out{suffix}", random_q(model, 20))
