@@ -16,8 +16,6 @@ __all__ = [
     "quat_to_matrix",
     "so3_exp",
     "rodrigues",
-    "compose",
-    "to_homogeneous",
     "np_quat_to_matrix",
     "np_matrix_to_quat",
     "np_quat_mul",
@@ -85,19 +83,6 @@ def rodrigues(axis: Tensor, angle: Tensor) -> Tensor:
     s = torch.sin(angle)[:, None, None]
     c = (1 - torch.cos(angle))[:, None, None]
     return eye + s * k + c * (k @ k)
-
-
-def compose(r1: Tensor, t1: Tensor, r2: Tensor, t2: Tensor) -> tuple[Tensor, Tensor]:
-    """Product of two rigid transforms, ``(r1, t1) · (r2, t2)``; batch dims broadcast."""
-    return r1 @ r2, (r1 @ t2.unsqueeze(-1)).squeeze(-1) + t1
-
-
-def to_homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
-    """Stack ``(..., 3, 3)`` and ``(..., 3)`` into ``(..., 4, 4)`` homogeneous matrices."""
-    top = torch.cat([rot, trans.unsqueeze(-1)], dim=-1)
-    bottom = torch.zeros(top.shape[:-2] + (1, 4), dtype=rot.dtype, device=rot.device)
-    bottom[..., 0, 3] = 1.0
-    return torch.cat([top, bottom], dim=-2)
 
 
 # --- numpy float64 helpers for readers and writers -------------------------------------------

@@ -15,12 +15,19 @@ from torch import Tensor
 
 from kinid.geometry import quat_to_matrix
 
-__all__ = ["compose", "affine", "run"]
+__all__ = ["compose", "affine", "homogeneous", "run"]
 
 
 def affine(rot: Tensor, trans: Tensor) -> Tensor:
     """``[R | t]`` of shape ``(..., 3, 4)``."""
     return torch.cat([rot, trans.unsqueeze(-1)], dim=-1)
+
+
+def homogeneous(pose: Tensor) -> Tensor:
+    """``(..., 4, 4)`` matrices of affine ``(..., 3, 4)`` poses."""
+    bottom = torch.zeros(pose.shape[:-2] + (1, 4), dtype=pose.dtype, device=pose.device)
+    bottom[..., 0, 3] = 1.0
+    return torch.cat([pose, bottom], dim=-2)
 
 
 def compose(a: Tensor, b: Tensor) -> Tensor:
@@ -61,10 +68,7 @@ def run(model, q: Tensor, root_poses, wanted: list[int]) -> list[Tensor | None]:
     if root_poses:
         for index in wanted:
             pose = root_poses.get(names[index])
-            floating = any(
-                model.joint_modules[s.module_index].floating for s in model._frame_joints[index]
-            )
-            if pose is not None and floating:
+            if pose is not None and index in model._floating:
                 pose = torch.as_tensor(pose).to(dtype=q.dtype, device=q.device)
                 measured[index] = pose[..., :3, :]
     # every fixed rotation in one call (measured roots excluded: their transform gets no gradient)

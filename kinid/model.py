@@ -20,7 +20,7 @@ from kinid import kernel
 from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
 from kinid.joint import AXES, POSITIONS, JointType
 from kinid.rigid import RigidTransform
-from kinid.spec import FrameSpec, JointSpec, ModelSpec
+from kinid.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 
 __all__ = ["KinematicModel", "BODY_TRANSFORMS", "TRACKER_OFFSETS", "TRACKER"]
 
@@ -79,6 +79,12 @@ class KinematicModel(torch.nn.Module):
         for frame in spec.frames:
             self._add_frame(frame, registry, spec.source)
         self._resolve_mimics(spec.source)
+        self._floating = frozenset(
+            i
+            for i, slots in enumerate(self._frame_joints)
+            if any(self.joint_modules[s.module_index].floating for s in slots)
+        )
+        """Indices of the frames a floating joint drives (fixed after construction)."""
 
     # --- construction ------------------------------------------------------------------------
 
@@ -253,11 +259,7 @@ class KinematicModel(torch.nn.Module):
 
     def floating_bodies(self) -> list[str]:
         """Root bodies that carry a free/floating joint."""
-        return [
-            self.frame_names[i]
-            for i, slots in enumerate(self._frame_joints)
-            if any(self.joint_modules[s.module_index].floating for s in slots)
-        ]
+        return [self.frame_names[i] for i in sorted(self._floating)]
 
     def qpos0(self) -> Tensor:
         """Joint coordinates of the pose in the file (MuJoCo's ``qpos0``), shape ``(n_dof,)``."""
@@ -347,12 +349,7 @@ class KinematicModel(torch.nn.Module):
             MuJoCo's world body; for URDF it is the root link.
         """
         out = self.forward_affine(q, root_poses, frames)
-        if not out:
-            return {}
-        sample = next(iter(out.values()))
-        bottom = torch.zeros(sample.shape[:-2] + (1, 4), dtype=sample.dtype, device=sample.device)
-        bottom[..., 0, 3] = 1.0
-        return {name: torch.cat([pose, bottom], dim=-2) for name, pose in out.items()}
+        return {name: kernel.homogeneous(pose) for name, pose in out.items()}
 
     def forward_rt(
         self,
@@ -417,8 +414,6 @@ class KinematicModel(torch.nn.Module):
                 module = self.joint_modules[slot.module_index]
                 joint = module.to_spec()
                 if slot.mimic is not None:
-                    from kinid.spec import MimicSpec
-
                     leader_col, gain, offset = slot.mimic
                     joint.mimic = MimicSpec(self._column_owner(leader_col), gain, offset)
                 joints.append(joint)

@@ -11,15 +11,10 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.geometry import normalize, skew
+from kinid.geometry import normalize, np_axis_angle_quat, np_quat_to_matrix, skew
 from kinid.io.fmt import homogeneous, translation
 from kinid.joint import AXES, POSITIONS, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
 from kinid.spec import JointSpec
-
-
-def _rotation_np(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 class RevoluteJoint(JointType):
@@ -77,7 +72,7 @@ class RevoluteJoint(JointType):
 
     def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
         spec = self.to_spec()
-        origin = homogeneous(_rotation_np(spec.axis, -self.ref), spec.pos)
+        origin = homogeneous(np_quat_to_matrix(np_axis_angle_quat(spec.axis, -self.ref)), spec.pos)
         kind = "continuous" if self.range is None else "revolute"
         step = UrdfStep(origin=origin, type=kind, axis=spec.axis, limits=self.range)
         return [step], translation(-spec.pos)

@@ -155,3 +155,11 @@ def test_bad_model_files_fail_with_one_line(tmp_path, name):
     assert len(lines) == 1, result.output
     assert re.search(pattern, lines[0]), lines[0]
     assert lines[0].startswith("Error: ")
+
+
+def test_failed_export_leaves_nothing_behind(chain_xml, tmp_path):
+    out = tmp_path / "chain.urdf"  # the chain has a ball joint, which URDF cannot express
+    result = CliRunner().invoke(cli, ["convert", str(chain_xml), str(out)])
+    assert result.exit_code == 1
+    assert "URDF has no ball" in result.output and "Traceback" not in result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chain.xml"]

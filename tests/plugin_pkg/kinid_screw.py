@@ -13,7 +13,7 @@ import torch
 
 import kinid
 from kinid.errors import ExportError
-from kinid.geometry import normalize, rodrigues
+from kinid.geometry import normalize, np_axis_angle_quat, np_quat_to_matrix, rodrigues
 from kinid.io.fmt import homogeneous, translation
 from kinid.joint import AXES, POSITIONS, JointType, UrdfStep
 from kinid.spec import JointSpec
@@ -67,14 +67,7 @@ class ScrewJoint(JointType):
     def to_urdf(self):
         spec = self.to_spec()
         pitch = float(spec.params["pitch"])
-        k = np.array(
-            [
-                [0, -spec.axis[2], spec.axis[1]],
-                [spec.axis[2], 0, -spec.axis[0]],
-                [-spec.axis[1], spec.axis[0], 0],
-            ]
-        )
-        unref = np.eye(3) - np.sin(self.ref) * k + (1 - np.cos(self.ref)) * (k @ k)
+        unref = np_quat_to_matrix(np_axis_angle_quat(spec.axis, -self.ref))
         turn = UrdfStep(origin=homogeneous(unref, spec.pos), type="continuous", axis=spec.axis)
         slide = UrdfStep(
             origin=np.eye(4),
