@@ -137,3 +137,328 @@ def convert(model_path: Path, out_path: Path, force: bool) -> None:
     else:
         model.to_mjcf(out_path)
     click.echo(f"wrote {out_path}")
+
+
+class _Progress:
+    """A progress bar on stderr fed with training history rows."""
+
+    def __init__(self, total: int, quiet: bool) -> None:
+        self.quiet = quiet
+        self.total = total
+        self.bar = None
+        self.done = 0
+        self.stage = None
+
+    def __call__(self, stage: str, row) -> None:
+        if self.quiet:
+            return
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            length = self.total if stage == "autoencoder" else row.epoch
+            self.bar = click.progressbar(
+                length=max(length, 1),
+                label=f"{stage:<11}",
+                file=click.get_text_stream("stderr"),
+                show_eta=True,
+                show_pos=True,
+                item_show_func=lambda text: text,
+            )
+            self.bar.__enter__()
+            self.done = 0
+        text = (
+            f"loss {row.train_loss:.4g}/{row.val_loss:.4g}  val_mse {row.val_mse:.3g}  "
+            f"{row.val_pos_rmse_mm:.2f} mm  {row.val_rot_rmse_deg:.2f}°"
+        )
+        step = max(row.epoch - self.done, 0)
+        self.done = row.epoch
+        self.bar.update(step, current_item=text)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None
+
+
+def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
+    mapping: dict[str, str] = {}
+    for item in items:
+        for part in item.split(","):
+            source, sep, target = part.partition("=")
+            if not sep or not source.strip() or not target.strip():
+                raise click.BadParameter(
+                    f"expected DATA_NAME=MODEL_NAME, got {part!r}", param_hint="--map"
+                )
+            mapping[source.strip()] = target.strip()
+    return mapping
+
+
+@cli.command()
+@click.option(
+    "--robot",
+    "robot",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Starting model: URDF (.urdf) or MJCF (.xml, .mjcf).",
+)
+@click.option(
+    "--data",
+    "data",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Recording: .npz, .csv (kinid wide format) or .npy (with --allow-pickle).",
+)
+@click.option(
+    "--reg",
+    default="ae",
+    show_default=True,
+    help="Regularizer plugin: ae, ica, vae or an installed one (kinid plugins).",
+)
+@click.option(
+    "--encoder",
+    default="mlp",
+    show_default=True,
+    help="Encoder plugin: mlp (neural IK), direct (per-frame angles) or an installed one.",
+)
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Output directory [default: kinid-runs/<data name>-NNN].",
+)
+@click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
+@click.option("--epochs", type=click.IntRange(min=0), default=300, show_default=True)
+@click.option(
+    "--time-budget",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Stop training after this many seconds (the LR schedule follows it).",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--device", default="cpu", show_default=True, help="cpu or cuda (cuda:N).")
+@click.option(
+    "--val-fraction",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=0.1,
+    show_default=True,
+    help="Share of frames (the last in time) held out.",
+)
+@click.option(
+    "--reg-weight",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="Regularizer weight [default: the plugin's].",
+)
+@click.option(
+    "-E",
+    "--encoder-option",
+    "encoder_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Encoder option, repeatable (mlp: hidden=256,256,128,64 input=relative|world "
+    "normalize=true activation=leaky_relu precision=float32).",
+)
+@click.option(
+    "-R",
+    "--reg-option",
+    "reg_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Regularizer option, repeatable.",
+)
+@click.option("--batch-size", type=click.IntRange(min=1), default=256, show_default=True)
+@click.option(
+    "--lr",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1e-3,
+    show_default=True,
+    help="Encoder learning rate.",
+)
+@click.option(
+    "--geometry-lr",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1e-3,
+    show_default=True,
+    help="Geometry learning rate.",
+)
+@click.option(
+    "--pos-scale-mm",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1.0,
+    show_default=True,
+    help="Loss weighting: this position error ...",
+)
+@click.option(
+    "--rot-scale-deg",
+    type=click.FloatRange(min=0, min_open=True),
+    default=0.25,
+    show_default=True,
+    help="... weighs as much as this rotation error.",
+)
+@click.option(
+    "--learn",
+    default=None,
+    metavar="GROUPS",
+    help="Comma-separated parameter groups to learn [default: all but body_transforms].",
+)
+@click.option(
+    "--map",
+    "mapping",
+    multiple=True,
+    metavar="DATA=MODEL",
+    help='Rename data bodies to model bodies, e.g. --map "ZF DP=ZF_DIP" (repeatable).',
+)
+@click.option(
+    "--units",
+    type=click.Choice(["m", "cm", "mm"]),
+    default=None,
+    help="Length unit of the data [default: from the file, else m].",
+)
+@click.option("--format", "data_format", default=None, help="Data format [default: by extension].")
+@click.option(
+    "--allow-pickle", is_flag=True, help="Allow a pickled .npy (runs code: trusted files only)."
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
+def identify(**opts) -> None:
+    """Identify joint axes, positions and tracker offsets of --robot from --data."""
+    import math
+
+    from kinid.identify import IdentifyConfig
+    from kinid.identify import identify as run_identify
+    from kinid.io.recording_io import read_recording
+    from kinid.loader import load_robot
+    from kinid.options import parse_key_values
+    from kinid.outputs import check_output_dir, next_run_dir, write_run
+    from kinid.training import TrainSettings
+
+    out = opts["out"] or next_run_dir(opts["data"])
+    check_output_dir(out, opts["force"])
+    learn = None
+    if opts["learn"]:
+        learn = tuple(g.strip() for g in opts["learn"].split(",") if g.strip())
+    config = IdentifyConfig(
+        reg=opts["reg"],
+        encoder=opts["encoder"],
+        reg_weight=opts["reg_weight"],
+        encoder_options=parse_key_values(opts["encoder_options"], "--encoder-option"),
+        reg_options=parse_key_values(opts["reg_options"], "--reg-option"),
+        val_fraction=opts["val_fraction"],
+        seed=opts["seed"],
+        device=opts["device"],
+        learn=learn,
+        train=TrainSettings(
+            epochs=opts["epochs"],
+            time_budget=opts["time_budget"],
+            batch_size=opts["batch_size"],
+            lr=opts["lr"],
+            geometry_lr=opts["geometry_lr"],
+            pos_scale=opts["pos_scale_mm"] * 1e-3,
+            rot_scale=math.radians(opts["rot_scale_deg"]),
+        ),
+    )
+    config.validate()
+    mapping = _parse_map(opts["mapping"])
+    model = load_robot(opts["robot"])
+    recording = read_recording(
+        opts["data"],
+        format=opts["data_format"],
+        allow_pickle=opts["allow_pickle"],
+        units=opts["units"],
+        mapping=mapping or None,
+    )
+    quiet = opts["quiet"]
+    if not quiet:
+        click.echo(f"data: {opts['data']}: {recording.summary()}", err=True)
+        click.echo(
+            f"model: {opts['robot']}: {model.n_dof} DOF ({', '.join(model.joint_names)})", err=True
+        )
+    progress = _Progress(config.train.epochs, quiet)
+    try:
+        run = run_identify(model, recording, config, progress=progress)
+    finally:
+        progress.close()
+    warnings = write_run(run, out, force=opts["force"])
+    for warning in warnings:
+        click.echo(f"kinid: warning: {warning}", err=True)
+    if quiet:
+        return
+    _print_summary(run, out)
+
+
+def _print_summary(run, out: Path) -> None:
+    report = run.report
+    nan = float("nan")
+    m = report["metrics"]
+    click.echo(
+        f"val_mse {m.get('val_mse', nan):.3g} (train {m.get('train_mse', nan):.3g})"
+        f"  val position RMSE {m.get('val_pos_rmse_mm', float('nan')):.3f} mm"
+        f"  rotation RMSE {m.get('val_rot_rmse_deg', float('nan')):.3f}°"
+        f"  [{report['training']['stop_reason']}, {run.timing['total']:.1f} s]"
+    )
+    for name, joint in report["joints"].items():
+        parts = [f"{name} ({joint['type']})"]
+        for side in ("parent", "child"):
+            frame = joint[f"{side}_frame"]
+            if frame is None:
+                continue
+            axis = joint[f"axis_in_{side}"]
+            point = joint[f"point_in_{side}"]
+            axis_text = "" if axis is None else "axis " + " ".join(f"{v:+.4f}" for v in axis) + " "
+            point_text = " ".join(f"{1e3 * v:+.2f}" for v in point)
+            parts.append(f"in {frame}: {axis_text}point ({point_text}) mm")
+        click.echo("  " + "  |  ".join(parts))
+    click.echo(f"wrote {out}/: " + ", ".join(sorted(p.name for p in Path(out).iterdir())))
+
+
+@cli.command()
+@click.option(
+    "--robot",
+    "robot",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="The true model (URDF or MJCF).",
+)
+@click.option(
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Directory for data.npz and truth.json.",
+)
+@click.option("--frames", type=click.IntRange(min=1), default=5000, show_default=True)
+@click.option(
+    "--rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=100.0,
+    show_default=True,
+    help="Frame rate (Hz).",
+)
+@click.option("--noise-mm", type=click.FloatRange(min=0), default=0.5, show_default=True)
+@click.option("--noise-deg", type=click.FloatRange(min=0), default=0.2, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--track",
+    default=None,
+    metavar="BODIES",
+    help="Comma-separated bodies to record [default: the root and every moving body].",
+)
+@click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
+def simulate(robot, out, frames, rate, noise_mm, noise_deg, seed, track, force) -> None:
+    """Write a synthetic recording of --robot (data.npz) and its true joints (truth.json)."""
+    from kinid.io.atomic import atomic_write_text
+    from kinid.io.recording_io import write_recording
+    from kinid.loader import load_robot
+    from kinid.outputs import check_output_dir
+    from kinid.simulate import simulate as run_simulate
+
+    check_output_dir(out, force)
+    model = load_robot(robot)
+    bodies = None if track is None else [b.strip() for b in track.split(",") if b.strip()]
+    recording, truth, _ = run_simulate(
+        model, frames, rate=rate, noise_mm=noise_mm, noise_deg=noise_deg, seed=seed, track=bodies
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    write_recording(recording, out / "data.npz")
+    atomic_write_text(out / "truth.json", json.dumps(truth, indent=2) + "\n")
+    click.echo(f"wrote {out / 'data.npz'} ({recording.summary()}) and {out / 'truth.json'}")

@@ -18,6 +18,8 @@ __all__ = [
     "DuplicateNameError",
     "ExportError",
     "PluginError",
+    "DataError",
+    "ConfigError",
 ]
 
 
@@ -106,3 +108,26 @@ class ExportError(KinidError):
 
 class PluginError(KinidError):
     """A plugin is broken: a bad registration, a misspelled hook, a failing import."""
+
+
+class DataError(KinidError):
+    """A recording is unreadable or its content is unusable.
+
+    Attributes:
+        path: The data file at fault, if any.
+        body: The body (array, column group) at fault, if any.
+        reason: What is wrong, without the location prefix.
+    """
+
+    def __init__(
+        self, reason: str, *, path: str | Path | None = None, body: str | None = None
+    ) -> None:
+        self.path = None if path is None else Path(path)
+        self.body = body
+        self.reason = reason
+        where = _where(path, None if body is None else f"body {body!r}", None)
+        super().__init__(f"{where}: {reason}" if where else reason)
+
+
+class ConfigError(KinidError):
+    """An identification option is invalid (names the option and the valid values)."""

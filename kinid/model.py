@@ -390,6 +390,46 @@ class KinematicModel(torch.nn.Module):
             out[name] = pose[0] if single else pose
         return out
 
+    def joint_frame_poses(self, q: Tensor | None = None) -> dict[str, Tensor]:
+        """World pose of the frame each joint acts in (its axis and point are expressed there).
+
+        That frame is the parent's pose times the body's fixed transform times the motions of the
+        joints listed before it on the same body.
+
+        Args:
+            q: ``(n_dof,)`` coordinates; :meth:`qpos0`-free zeros when None.
+
+        Returns:
+            Joint name → ``(4, 4)`` world pose at ``q`` (floating roots at their file pose).
+        """
+        ref = self.frame_transforms[0].pos
+        if q is None:
+            q = torch.zeros(self.n_dof, dtype=ref.dtype, device=ref.device)
+        q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device).reshape(1, self.n_dof)
+        parents = sorted({p for p in self._parents if p >= 0})
+        world = self.forward_affine(q, frames=[self.frame_names[i] for i in parents])
+        out: dict[str, Tensor] = {}
+        eye = torch.eye(3, 4, dtype=ref.dtype, device=ref.device)
+        for index, slots in enumerate(self._frame_joints):
+            if not slots:
+                continue
+            parent = self._parents[index]
+            pose = eye if parent < 0 else world[self.frame_names[parent]][0]
+            pose = kernel.compose(pose, kernel.affine(*self.frame_transforms[index]()))
+            for slot in slots:
+                module = self.joint_modules[slot.module_index]
+                out[module.name] = kernel.homogeneous(pose)
+                if module.floating:
+                    continue
+                if slot.mimic is not None:
+                    leader, gain, offset = slot.mimic
+                    qj = q[:, leader : leader + 1] * gain + offset
+                else:
+                    qj = q[:, list(slot.columns)]
+                rot, trans = module.transform(qj)
+                pose = kernel.compose(pose, kernel.affine(rot[0], trans[0]))
+        return out
+
     def _needed_frames(self, frames: Sequence[str] | None) -> list[int]:
         if frames is None:
             return list(range(len(self.frame_names)))

@@ -42,6 +42,9 @@ BUILTIN_PLUGINS: tuple[str, ...] = (
     "kinid_plugins.fixed",
     "kinid_plugins.ball",
     "kinid_plugins.free",
+    "kinid_plugins.mlp",
+    "kinid_plugins.direct",
+    "kinid_plugins.regularizers",
 )
 
 
@@ -153,9 +156,13 @@ def joint_types() -> Registry:
 
 def encoders() -> Registry:
     """Registry of every encoder provided by the loaded plugins."""
-    return _build("encoder", "register_encoders", None, "name")
+    from kinid.encoder import Encoder
+
+    return _build("encoder", "register_encoders", Encoder, "name")
 
 
 def regularizers() -> Registry:
     """Registry of every regularizer provided by the loaded plugins."""
-    return _build("regularizer", "register_regularizers", None, "name")
+    from kinid.regularizer import Regularizer
+
+    return _build("regularizer", "register_regularizers", Regularizer, "name")

@@ -1,0 +1,413 @@
+"""An identification run as a pipeline of stages.
+
+:func:`identify` binds a model to a recording and runs :data:`DEFAULT_STAGES` in order, each a
+:class:`Stage` that reads and updates one :class:`IdentifyRun`:
+
+1. ``prepare``: trackers on the recorded bodies, the train/validation split, the encoder and the
+   regularizer from their plugins, the geometry to learn.
+2. ``initial guess``: the starting geometry (the model file's) and its errors, with the
+   encoder fitted to it while the geometry is frozen.
+3. ``autoencoder``: encoder and geometry trained together (:class:`kinid.training.Trainer`).
+4. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames.
+
+Further stages (a second-order refinement, canonical gauges) slot in by passing ``stages=``.
+Exporting the result is :func:`kinid.outputs.write_run`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from kinid.chain import REGISTRATION, TrackedChain
+from kinid.dataset import PoseDataset
+from kinid.encoder import Encoder, EncoderContext
+from kinid.errors import ConfigError
+from kinid.metrics import pose_errors
+from kinid.model import BODY_TRANSFORMS, KinematicModel
+from kinid.recording import Recording
+from kinid.regularizer import Regularizer
+from kinid.report import joint_geometry, versions
+from kinid.training import HistoryRow, Trainer, TrainOutcome, TrainSettings, encode_frames
+
+__all__ = [
+    "IdentifyConfig",
+    "IdentifyRun",
+    "Stage",
+    "identify",
+    "DEFAULT_STAGES",
+    "TRAINING_LOSS",
+]
+
+TRAINING_LOSS = (
+    "mean over measured (frame, body) pairs of |Δp|²/pos_scale² + ‖ΔR‖²_F/(2·rot_scale²)"
+)
+"""What the ``ae`` and ``ica`` reconstruction loss is, as written in report.json."""
+
+
+@dataclass
+class IdentifyConfig:
+    """Everything that configures a run (written to ``report.json`` as ``config``).
+
+    Attributes:
+        reg: Regularizer plugin name (``ae``, ``ica``, ``vae`` or a third party's).
+        encoder: Encoder plugin name (``mlp``, ``direct`` or a third party's).
+        reg_weight: Regularizer weight; the plugin's default when None.
+        encoder_options: Encoder options (``KEY=VALUE`` strings from the CLI).
+        reg_options: Regularizer options.
+        val_fraction: Share of frames (the last ones in time) held out for validation.
+        seed: Seed of every random choice (weights, batch order, VAE samples).
+        device: ``cpu`` or ``cuda`` (``cuda:N``).
+        learn: Parameter groups to learn; None means every group except ``body_transforms``
+            (which the joint lines and tracker offsets make redundant).
+        warmup_epochs: Epochs fitting only the encoder to the starting geometry.
+        train: Settings of the autoencoder stage.
+    """
+
+    reg: str = "ae"
+    encoder: str = "mlp"
+    reg_weight: float | None = None
+    encoder_options: dict[str, str] = field(default_factory=dict)
+    reg_options: dict[str, str] = field(default_factory=dict)
+    val_fraction: float = 0.1
+    seed: int = 0
+    device: str = "cpu"
+    learn: tuple[str, ...] | None = None
+    warmup_epochs: int = 20
+    train: TrainSettings = field(default_factory=TrainSettings)
+
+    def validate(self) -> None:
+        """Check the values.
+
+        Raises:
+            ConfigError: A value out of range, or a device that does not exist.
+        """
+        t = self.train
+        checks = [
+            (0.0 <= self.val_fraction < 1.0, "--val-fraction must be in [0, 1)"),
+            (t.epochs >= 0, "--epochs must be >= 0"),
+            (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
+            (t.batch_size > 0, "--batch-size must be > 0"),
+            (t.lr > 0 and math.isfinite(t.lr), "--lr must be a positive number"),
+            (t.geometry_lr > 0 and math.isfinite(t.geometry_lr), "--geometry-lr must be > 0"),
+            (t.time_budget is None or t.time_budget > 0, "--time-budget must be > 0 seconds"),
+            (t.pos_scale > 0 and t.rot_scale > 0, "loss scales must be > 0"),
+            (
+                self.reg_weight is None
+                or (self.reg_weight >= 0 and math.isfinite(self.reg_weight)),
+                "--reg-weight must be a number >= 0",
+            ),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+        if self.device.startswith("cuda"):
+            if not torch.cuda.is_available():
+                raise ConfigError(f"--device {self.device}: no CUDA device is available here")
+        elif self.device != "cpu":
+            raise ConfigError(f"--device {self.device!r}: use cpu or cuda (cuda:N)")
+
+    def as_dict(self) -> dict:
+        """JSON-ready copy."""
+        out = asdict(self)
+        out["learn"] = None if self.learn is None else list(self.learn)
+        return out
+
+
+@dataclass
+class IdentifyRun:
+    """The state the stages share; after :func:`identify` it is the result.
+
+    Attributes:
+        model: The model being identified (learned geometry after the run).
+        recording: The recording (bodies named as in the model).
+        config: The run's configuration.
+        chain: The decoder (set by ``prepare``).
+        dataset: The split data (``prepare``).
+        encoder: The encoder (``prepare``).
+        regularizer: The regularizer (``prepare``).
+        geometry: Parameters being learned (``prepare``).
+        outcome: What the autoencoder stage did.
+        angles: ``(m, n_dof)`` encoded coordinates of every frame, NaN where not encodable.
+        report: The ``report.json`` content (``report``).
+        start_metrics: Errors of the starting geometry (``initial guess``).
+        timing: Seconds per stage.
+    """
+
+    model: KinematicModel
+    recording: Recording
+    config: IdentifyConfig
+    chain: TrackedChain | None = None
+    dataset: PoseDataset | None = None
+    encoder: Encoder | None = None
+    regularizer: Regularizer | None = None
+    geometry: list[torch.nn.Parameter] = field(default_factory=list)
+    outcome: TrainOutcome = field(default_factory=TrainOutcome)
+    warmup: TrainOutcome = field(default_factory=TrainOutcome)
+    angles: np.ndarray | None = None
+    report: dict = field(default_factory=dict)
+    start_metrics: dict = field(default_factory=dict)
+    timing: dict[str, float] = field(default_factory=dict)
+    progress: Callable[[str, HistoryRow], None] | None = None
+    generator: torch.Generator | None = None
+
+
+class Stage(Protocol):
+    """One step of an identification run."""
+
+    name: str
+
+    def run(self, run: IdentifyRun) -> None:
+        """Update ``run`` in place."""
+
+
+class PrepareStage:
+    """Bind the model to the data and build the plugins."""
+
+    name = "prepare"
+
+    def run(self, run: IdentifyRun) -> None:
+        from kinid.plugins import encoders, regularizers
+
+        config = run.config
+        reg_cls = regularizers().get(config.reg, context="--reg")
+        enc_cls = encoders().get(config.encoder, context="--encoder")
+        if reg_cls.variational and not enc_cls.supports_variational:
+            raise ConfigError(
+                f"--reg {config.reg} needs a variational encoder; --encoder {config.encoder} "
+                "cannot output a variance"
+            )
+        torch.manual_seed(config.seed)
+        run.generator = torch.Generator().manual_seed(config.seed)
+        device = torch.device(config.device)
+        run.chain = TrackedChain(run.model, run.recording.bodies)
+        run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
+        run.chain.to(device)
+        learn = config.learn
+        if learn is None:
+            groups = [g for g in run.model.parameter_groups() if g != BODY_TRANSFORMS]
+            learn = (*groups, REGISTRATION)
+        run.geometry = run.chain.geometry_parameters(learn)
+        context = EncoderContext(
+            joint_names=list(run.model.joint_names),
+            q_center=run.model.qpos0(),
+            q_range=run.model.joint_ranges(),
+            n_bodies=run.dataset.n_bodies,
+            anchored=run.chain.anchor is not None,
+            n_train=len(run.dataset.train_frames),
+            train=run.dataset.batch(run.dataset.train_frames),
+            variational=reg_cls.variational,
+        )
+        run.encoder = enc_cls(context, **config.encoder_options).to(device)
+        run.regularizer = reg_cls(config.reg_weight, **config.reg_options).to(device)
+
+
+class InitialGuessStage:
+    """Start from the model file's geometry; fit the encoder to it with the geometry frozen."""
+
+    name = "initial guess"
+
+    def run(self, run: IdentifyRun) -> None:
+        config = run.config
+        train = run.dataset.batch(
+            run.dataset.train_frames, run.chain.model.frame_transforms[0].pos.device
+        )
+        if run.encoder.warm_start(run.chain, train):
+            pass
+        elif config.warmup_epochs:
+            settings = replace(
+                config.train,
+                epochs=config.warmup_epochs,
+                eval_every=config.warmup_epochs,
+                time_budget=None,
+                final_lr_fraction=1.0,
+                restore_best=False,
+            )
+            trainer = Trainer(
+                run.chain,
+                run.encoder,
+                run.regularizer,
+                run.dataset,
+                [],
+                settings,
+                run.generator,
+            )
+            run.warmup = trainer.run(_forward(run, "warm-up"))
+        run.start_metrics = _metrics(run)
+
+
+class AutoencoderStage:
+    """Train encoder and geometry together."""
+
+    name = "autoencoder"
+
+    def run(self, run: IdentifyRun) -> None:
+        trainer = Trainer(
+            run.chain,
+            run.encoder,
+            run.regularizer,
+            run.dataset,
+            run.geometry,
+            run.config.train,
+            run.generator,
+        )
+        run.outcome = trainer.run(_forward(run, "autoencoder"))
+
+
+class ReportStage:
+    """Angles of every frame, metrics and the joint geometry in the measured frames."""
+
+    name = "report"
+
+    def run(self, run: IdentifyRun) -> None:
+        dataset, chain = run.dataset, run.chain
+        usable = np.flatnonzero(dataset.usable)
+        q, _ = encode_frames(run.encoder, chain, dataset, usable)
+        angles = np.full((run.recording.n_frames, run.model.n_dof), np.nan)
+        angles[usable] = q.cpu().double().numpy()
+        run.angles = angles
+        metrics = _metrics(run)
+        registration = chain.world_from_model()
+        world_from_model = None
+        if registration is not None:
+            world_from_model = np.eye(4)
+            world_from_model[:3] = registration.detach().cpu().double().numpy()
+        tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
+        offsets = {}
+        for body, tracker in tracked.items():
+            transform = run.model.frame_transforms[run.model.frame_names.index(tracker)]
+            pos, quat = transform.numpy()
+            offsets[body] = {"pos": pos.tolist(), "quat": quat.tolist()}
+        rec = run.recording
+        run.report = {
+            "joints": joint_geometry(run.model, tracked, world_from_model),
+            "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
+            "start_metrics": run.start_metrics.get("summary", {}),
+            "training_loss": TRAINING_LOSS
+            if not run.regularizer.variational
+            else "Gaussian NLL of the scaled residual (learnable std) + weight·KL",
+            "loss_scales": {
+                "pos_scale_m": run.config.train.pos_scale,
+                "rot_scale_rad": run.config.train.rot_scale,
+            },
+            "metric_definitions": {
+                "mse": "mean squared error over all 16 entries of the 4x4 pose matrices of every "
+                "measured (frame, tracked body) pair, metres (the reference paper's Table I)",
+                "pos_rmse_mm": "RMS position error of the tracked bodies (anchor excluded), mm",
+                "rot_rmse_deg": "RMS rotation angle error of the tracked bodies (anchor "
+                "excluded), degrees",
+            },
+            "data": {
+                "source": rec.source,
+                "frames": rec.n_frames,
+                "bodies": rec.bodies,
+                "rate_hz": rec.rate(),
+                "missing_fraction": rec.missing_fraction(),
+                "anchor": chain.anchor_name,
+                "train_frames": int(len(dataset.train_frames)),
+                "val_frames": int(len(dataset.val_frames)),
+                "unusable_frames": int((~dataset.usable).sum()),
+            },
+            "model": {
+                "name": run.model.name,
+                "source": run.model.source,
+                "dof": run.model.n_dof,
+                "joint_names": list(run.model.joint_names),
+            },
+            "tracker_offsets": offsets,
+            "registration": None if world_from_model is None else world_from_model.tolist(),
+            "training": {
+                "epochs": len(run.outcome.history) and run.outcome.history[-1].epoch,
+                "best_epoch": run.outcome.best_epoch,
+                "stop_reason": run.outcome.stop_reason,
+                "nonfinite_backoffs": run.outcome.backoffs,
+                "warmup_epochs": len(run.warmup.history) and run.warmup.history[-1].epoch,
+            },
+            "config": run.config.as_dict(),
+            "versions": versions(),
+            "timing": {},
+        }
+
+
+DEFAULT_STAGES: tuple[Stage, ...] = (
+    PrepareStage(),
+    InitialGuessStage(),
+    AutoencoderStage(),
+    ReportStage(),
+)
+
+
+def _forward(run: IdentifyRun, label: str):
+    if run.progress is None:
+        return None
+    return lambda row: run.progress(label, row)
+
+
+def _metrics(run: IdentifyRun) -> dict:
+    """Train/validation errors of the current state, overall and per body."""
+    dataset, chain = run.dataset, run.chain
+    summary: dict = {}
+    per_body: dict = {name: {} for name in dataset.bodies}
+    for label, frames in (("train", dataset.train_frames), ("val", dataset.val_frames)):
+        if len(frames) == 0:
+            continue
+        _, pred = encode_frames(run.encoder, chain, dataset, frames)
+        batch = dataset.batch(frames, pred.device)
+        overall = pose_errors(pred, batch.world, batch.mask)
+        predicted = batch.mask.clone()
+        if dataset.anchor is not None:
+            predicted[:, dataset.anchor] = False
+        physical = pose_errors(pred, batch.world, predicted)
+        summary[f"{label}_mse"] = overall["mse"]
+        summary[f"{label}_pos_rmse_mm"] = physical["pos_rmse_mm"]
+        summary[f"{label}_rot_rmse_deg"] = physical["rot_rmse_deg"]
+        for index, name in enumerate(dataset.bodies):
+            only = torch.zeros_like(batch.mask)
+            only[:, index] = batch.mask[:, index]
+            body = pose_errors(pred, batch.world, only)
+            per_body[name][label] = {k: body[k] for k in ("mse", "pos_rmse_mm", "rot_rmse_deg")}
+    return {"summary": summary, "per_body": per_body}
+
+
+def identify(
+    model: KinematicModel,
+    recording: Recording,
+    config: IdentifyConfig | None = None,
+    *,
+    stages: Sequence[Stage] = DEFAULT_STAGES,
+    progress: Callable[[str, HistoryRow], None] | None = None,
+) -> IdentifyRun:
+    """Identify ``model``'s geometry from ``recording``.
+
+    Args:
+        model: The starting model; its parameters are updated in place (trackers are added).
+        recording: Measured poses; body names must be model body/link names.
+        config: Run configuration (defaults when None).
+        stages: The pipeline (:data:`DEFAULT_STAGES`).
+        progress: Called with ``(stage label, history row)`` at each evaluation.
+
+    Returns:
+        The finished run: learned model, angles, report.
+
+    Raises:
+        KinidError: Bad configuration (``ConfigError``), unknown plugin or body names
+            (``UnknownNameError``), unusable data (``DataError``).
+    """
+    config = config or IdentifyConfig()
+    config.validate()
+    run = IdentifyRun(model=model, recording=recording, config=config, progress=progress)
+    start = time.perf_counter()
+    for stage in stages:
+        began = time.perf_counter()
+        stage.run(run)
+        run.timing[stage.name] = time.perf_counter() - began
+    run.timing["total"] = time.perf_counter() - start
+    if run.report:
+        run.report["timing"] = {k: round(v, 4) for k, v in run.timing.items()}
+    return run

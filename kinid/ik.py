@@ -1,0 +1,79 @@
+"""Per-frame inverse kinematics with the geometry held fixed (batched Levenberg-Marquardt).
+
+Each frame's joint coordinates are independent given the geometry, so the normal equations are
+``(b, n_dof, n_dof)`` blocks solved all at once. Jacobians come from forward-mode AD, one
+Jacobian-vector product per DOF over the whole batch.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from kinid.dataset import Batch
+from kinid.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
+
+__all__ = ["solve_ik"]
+
+
+def solve_ik(
+    chain,
+    batch: Batch,
+    q0: Tensor,
+    iterations: int = 50,
+    pos_scale: float = DEFAULT_POS_SCALE,
+    rot_scale: float = DEFAULT_ROT_SCALE,
+    tolerance: float = 1e-12,
+) -> Tensor:
+    """Joint coordinates minimising the scaled pose residual of every frame of ``batch``.
+
+    Args:
+        chain: The :class:`kinid.chain.TrackedChain` (its geometry is not changed).
+        batch: The frames.
+        q0: ``(b, n_dof)`` or ``(n_dof,)`` start.
+        iterations: Most LM iterations.
+        pos_scale: Position residual scale (metres).
+        rot_scale: Rotation residual scale (radians).
+        tolerance: Stop when no frame's cost improves by more than this fraction.
+
+    Returns:
+        ``(b, n_dof)`` coordinates (detached).
+    """
+    b = len(batch)
+    with torch.no_grad():
+        q = q0.detach().to(batch.world.dtype).expand(b, -1).clone()
+        n_dof = q.shape[1]
+
+        def residual(qq: Tensor) -> Tensor:
+            pred = chain(qq, batch.anchor)
+            return pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale).flatten(1)
+
+        damping = torch.full((b,), 1e-3, dtype=q.dtype, device=q.device)
+        r = residual(q)
+        cost = r.square().sum(1)
+        eye = torch.eye(n_dof, dtype=q.dtype, device=q.device)
+        for _ in range(iterations):
+            columns = []
+            for d in range(n_dof):
+                tangent = torch.zeros_like(q)
+                tangent[:, d] = 1.0
+                _, column = torch.func.jvp(residual, (q,), (tangent,))
+                columns.append(column)
+            jac = torch.stack(columns, dim=-1)  # (b, k, n_dof)
+            normal = jac.transpose(1, 2) @ jac
+            grad = (jac.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1)
+            scale = normal.diagonal(dim1=1, dim2=2).clamp(min=1e-12)
+            system = normal + damping[:, None, None] * torch.diag_embed(scale) + 1e-12 * eye
+            step = torch.linalg.solve(system, -grad)
+            q_new = q + step
+            r_new = residual(q_new)
+            cost_new = r_new.square().sum(1)
+            better = cost_new < cost
+            gain = torch.where(better, (cost - cost_new) / cost.clamp(min=1e-300), 0.0)
+            q = torch.where(better[:, None], q_new, q)
+            r = torch.where(better[:, None], r_new, r)
+            cost = torch.where(better, cost_new, cost)
+            damping = torch.where(better, damping / 3.0, damping * 4.0).clamp(1e-9, 1e9)
+            if float(gain.max()) < tolerance and bool(better.any() | (damping > 1e8).all()):
+                break
+        return q

@@ -1,0 +1,224 @@
+"""A motion recording: the measured world poses of tracked bodies over time.
+
+:class:`Recording` is what every data reader returns and what an identification run consumes.
+Poses are float64 ``(m, 4, 4)`` homogeneous transforms in metres, one array per tracked body; a
+frame where a body was not tracked is a row of NaN. :meth:`Recording.from_arrays` validates the
+arrays (shape, finiteness, rotation orthonormality) and raises :class:`kinid.DataError` naming the
+file and the body at fault.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from kinid.errors import DataError
+
+__all__ = ["Recording", "UNIT_SCALES", "ORTHONORMAL_TOLERANCE"]
+
+UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
+"""Length units a recording may be given in, as their size in metres."""
+
+ORTHONORMAL_TOLERANCE = 1e-3
+"""Largest ``|RᵀR - I|`` entry accepted for a measured rotation (float32 exports reach ~1e-6)."""
+
+
+@dataclass
+class Recording:
+    """Measured poses of tracked bodies.
+
+    Attributes:
+        poses: Body name → ``(m, 4, 4)`` float64 world pose in metres; NaN rows where missing.
+        time: ``(m,)`` time stamps in seconds, or None when the data has none.
+        source: The file the recording was read from, if any.
+        units: The length unit of the file before conversion to metres.
+        meta: Reader-specific facts (frame rate, format version, ...), JSON-serialisable.
+    """
+
+    poses: dict[str, np.ndarray]
+    time: np.ndarray | None = None
+    source: str | None = None
+    units: str = "m"
+    meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        poses: Mapping[str, np.ndarray],
+        time: np.ndarray | Sequence[float] | None = None,
+        *,
+        source: str | Path | None = None,
+        units: str = "m",
+        meta: dict | None = None,
+    ) -> Recording:
+        """Validate raw pose arrays and build a recording in metres.
+
+        Args:
+            poses: Body name → ``(m, 4, 4)`` poses in ``units``. A frame with any NaN in a body's
+                pose means that body was not tracked in that frame.
+            time: Optional ``(m,)`` time stamps (seconds).
+            source: File name used in error messages.
+            units: ``m``, ``cm`` or ``mm``; positions are converted to metres.
+            meta: Reader-specific facts to keep.
+
+        Raises:
+            DataError: No bodies, an unknown unit, a wrong shape, frame counts that differ,
+                infinite values, a bad bottom row, a non-orthonormal rotation, a body that is
+                never tracked, or a time vector of the wrong length or with non-finite values.
+        """
+        where = {"path": source}
+        if units not in UNIT_SCALES:
+            raise DataError(
+                f"unknown length unit {units!r}; valid: {', '.join(UNIT_SCALES)}", **where
+            )
+        if not poses:
+            raise DataError("no tracked bodies in the recording", **where)
+        scale = UNIT_SCALES[units]
+        out: dict[str, np.ndarray] = {}
+        frames = None
+        for name, raw in poses.items():
+            try:
+                array = np.array(raw, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise DataError(f"poses are not numeric ({exc})", body=name, **where) from exc
+            if array.ndim != 3 or array.shape[1:] != (4, 4):
+                raise DataError(
+                    f"poses must have shape (frames, 4, 4); got {array.shape}", body=name, **where
+                )
+            if frames is None:
+                frames = array.shape[0]
+            elif array.shape[0] != frames:
+                raise DataError(
+                    f"has {array.shape[0]} frames but other bodies have {frames}",
+                    body=name,
+                    **where,
+                )
+            if np.isinf(array).any():
+                raise DataError("poses contain infinite values", body=name, **where)
+            missing = np.isnan(array).any(axis=(1, 2))
+            array[missing] = np.nan
+            if missing.all():
+                raise DataError(
+                    "the body is never tracked (every frame is NaN)", body=name, **where
+                )
+            good = array[~missing]
+            bottom = np.abs(good[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+            if (bottom > 1e-6).any():
+                frame = int(np.flatnonzero(~missing)[np.argmax(bottom)])
+                raise DataError(
+                    f"frame {frame}: the bottom row of a pose must be 0 0 0 1; got "
+                    f"{good[np.argmax(bottom), 3].tolist()}",
+                    body=name,
+                    **where,
+                )
+            rotations = good[:, :3, :3]
+            gram = np.einsum("mji,mjk->mik", rotations, rotations) - np.eye(3)
+            error = np.abs(gram).max(axis=(1, 2))
+            det = np.linalg.det(rotations)
+            bad = (error > ORTHONORMAL_TOLERANCE) | (det < 0)
+            if bad.any():
+                index = int(np.argmax(bad))
+                frame = int(np.flatnonzero(~missing)[index])
+                raise DataError(
+                    f"frame {frame}: the rotation is not orthonormal with determinant +1 "
+                    f"(|RᵀR - I| = {error[index]:.3g}, det = {det[index]:.4g}); poses must be "
+                    "rigid transforms",
+                    body=name,
+                    **where,
+                )
+            array[:, :3, 3] *= scale
+            out[str(name)] = array
+        stamps = None
+        if time is not None:
+            try:
+                stamps = np.asarray(time, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise DataError(f"time is not numeric ({exc})", **where) from exc
+            stamps = stamps.reshape(-1)
+            if stamps.shape[0] != frames:
+                raise DataError(
+                    f"time has {stamps.shape[0]} entries but the poses have {frames} frames",
+                    **where,
+                )
+            if not np.isfinite(stamps).all():
+                raise DataError("time contains NaN or infinite values", **where)
+        return cls(
+            poses=out,
+            time=stamps,
+            source=None if source is None else str(source),
+            units=units,
+            meta=dict(meta or {}),
+        )
+
+    @property
+    def bodies(self) -> list[str]:
+        """Tracked body names, in the order of the file."""
+        return list(self.poses)
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames."""
+        return next(iter(self.poses.values())).shape[0]
+
+    def tracked(self) -> dict[str, np.ndarray]:
+        """Body name → ``(m,)`` bool, True where the body was tracked."""
+        return {name: ~np.isnan(pose[:, 0, 0]) for name, pose in self.poses.items()}
+
+    def missing_fraction(self) -> float:
+        """Share of (frame, body) entries that are missing."""
+        flags = np.stack(list(self.tracked().values()))
+        return float(1.0 - flags.mean())
+
+    def rate(self) -> float | None:
+        """Median frame rate in Hz from the time stamps, or None without time."""
+        if self.time is None or len(self.time) < 2:
+            return None
+        steps = np.diff(self.time)
+        steps = steps[steps > 0]
+        return None if steps.size == 0 else float(1.0 / np.median(steps))
+
+    def rename(self, mapping: Mapping[str, str]) -> Recording:
+        """A copy with bodies renamed by ``mapping`` (data name → model name).
+
+        Raises:
+            DataError: A mapped name that is not in the recording (lists its bodies), or two
+                bodies mapped onto one name.
+        """
+        for name in mapping:
+            if name not in self.poses:
+                raise DataError(
+                    f"--map names body {name!r}, which is not in the data; data bodies: "
+                    + ", ".join(self.poses),
+                    path=self.source,
+                )
+        renamed: dict[str, np.ndarray] = {}
+        for name, pose in self.poses.items():
+            target = mapping.get(name, name)
+            if target in renamed:
+                raise DataError(
+                    f"two data bodies are mapped onto {target!r}", path=self.source, body=name
+                )
+            renamed[target] = pose
+        return Recording(renamed, self.time, self.source, self.units, dict(self.meta))
+
+    def select(self, frames: np.ndarray) -> Recording:
+        """A copy holding only the given frames (an index array or a boolean mask)."""
+        return Recording(
+            {name: pose[frames] for name, pose in self.poses.items()},
+            None if self.time is None else self.time[frames],
+            self.source,
+            self.units,
+            dict(self.meta),
+        )
+
+    def summary(self) -> str:
+        """One line: frames, bodies, rate, missing share."""
+        rate = self.rate()
+        rate_text = "rate unknown" if rate is None else f"{rate:.4g} Hz"
+        return (
+            f"{self.n_frames} frames, {len(self.poses)} bodies ({', '.join(self.poses)}), "
+            f"{rate_text}, {100 * self.missing_fraction():.1f} % missing"
+        )

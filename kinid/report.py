@@ -1,0 +1,149 @@
+"""Joint geometry in the measured frames: the gauge-free part of an identified model.
+
+For each joint, the axis (unit vector) and a point on its line are expressed in the measured
+frame of the nearest tracked body above it (``parent_frame``) and in that of the tracked body
+below it (``child_frame``: the only tracked body the subtree under the joint reaches first;
+None when there are several or none), with every joint at ``q = 0``. The reported point is the
+point of the line closest to the child frame's origin (the parent frame's when there is no
+child), so it does not depend on where along the axis the parametrisation keeps its point.
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from importlib import metadata
+
+import numpy as np
+import torch
+
+from kinid.model import KinematicModel
+
+__all__ = ["joint_geometry", "versions", "WORLD"]
+
+WORLD = "world"
+"""``parent_frame`` of a joint with no tracked body above it (the data's world frame)."""
+
+
+def _line_point(axis: np.ndarray, point: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """The point of the line (``point``, ``axis``) closest to ``reference``."""
+    return point + axis * float(np.dot(reference - point, axis))
+
+
+def _nearest_tracked_below(model: KinematicModel, body: str, tracked: dict[str, str]) -> list[str]:
+    """Tracked bodies in ``body``'s subtree with no tracked body between them and ``body``."""
+    if body in tracked:
+        return [body]
+    children: dict[str, list[str]] = {}
+    for name in model.frame_names:
+        parent = model.parent(name)
+        if parent is not None:
+            children.setdefault(parent, []).append(name)
+    found, stack = [], list(children.get(body, []))
+    while stack:
+        name = stack.pop()
+        if name in tracked:
+            found.append(name)
+        else:
+            stack.extend(children.get(name, []))
+    return found
+
+
+def _nearest_tracked_above(model: KinematicModel, body: str, tracked: dict[str, str]) -> str | None:
+    parent = model.parent(body)
+    while parent is not None:
+        if parent in tracked:
+            return parent
+        parent = model.parent(parent)
+    return None
+
+
+def _joint_line(module) -> tuple[np.ndarray | None, np.ndarray]:
+    """Axis (or None) and a point of a joint, in the frame it acts in."""
+    axis = getattr(module, "axis", None)
+    point = getattr(module, "point", None)
+    axis_np = None if axis is None else axis.detach().cpu().double().numpy()
+    if point is None:
+        point_np = np.zeros(3)
+    else:
+        point_np = point.detach().cpu().double().numpy()
+    return axis_np, point_np
+
+
+def joint_geometry(
+    model: KinematicModel,
+    tracked: dict[str, str],
+    world_from_model: np.ndarray | None = None,
+) -> dict[str, dict]:
+    """Every moving joint's axis and point in the measured frames around it.
+
+    Args:
+        model: The model (with tracker frames).
+        tracked: Tracked body name → the frame whose poses the data gives (its tracker frame,
+            or the body itself when its frame is the measured one).
+        world_from_model: ``(4, 4)`` data world ← model world, used for joints whose parent frame
+            is the world; identity when None.
+
+    Returns:
+        Joint name → ``{"type", "parent_frame", "axis_in_parent", "point_in_parent",
+        "child_frame", "axis_in_child", "point_in_child"}`` (lists of floats; the axis entries are
+        None for joints without an axis, the child entries None without a child frame).
+    """
+    with torch.no_grad():
+        q = torch.zeros(model.n_dof, dtype=torch.float64)
+        joint_frames = {n: p.cpu().double().numpy() for n, p in model.joint_frame_poses(q).items()}
+        wanted = sorted(set(tracked.values()))
+        world = {n: p.cpu().double().numpy() for n, p in model(q, frames=wanted).items()}
+    registration = np.eye(4) if world_from_model is None else np.asarray(world_from_model)
+    out: dict[str, dict] = {}
+    for body in model.frame_names:
+        for name in model.frame_joint_names(body):
+            module = model.joint(name)
+            if module.floating or module.ndof == 0:
+                continue
+            axis_local, point_local = _joint_line(module)
+            pose = joint_frames[name]
+            axis_w = None if axis_local is None else pose[:3, :3] @ axis_local
+            point_w = pose[:3, :3] @ point_local + pose[:3, 3]
+            parent = _nearest_tracked_above(model, body, tracked)
+            below = _nearest_tracked_below(model, body, tracked)
+            child = below[0] if len(below) == 1 else None
+            frames = {}
+            if parent is None:
+                frames["parent"] = (WORLD, registration)  # model world → data world
+            else:
+                frames["parent"] = (parent, np.linalg.inv(world[tracked[parent]]))
+            if child is not None:
+                frames["child"] = (child, np.linalg.inv(world[tracked[child]]))
+            reference = point_w
+            if child is not None:
+                reference = world[tracked[child]][:3, 3]
+            elif parent is not None:
+                reference = world[tracked[parent]][:3, 3]
+            if axis_w is not None:
+                point_w = _line_point(axis_w, point_w, reference)
+            entry: dict = {"type": module.type_name}
+            for side in ("parent", "child"):
+                if side not in frames:
+                    entry.update({f"{side}_frame": None, f"axis_in_{side}": None})
+                    entry[f"point_in_{side}"] = None
+                    continue
+                frame_name, inverse = frames[side]
+                entry[f"{side}_frame"] = frame_name
+                entry[f"axis_in_{side}"] = (
+                    None if axis_w is None else (inverse[:3, :3] @ axis_w).tolist()
+                )
+                entry[f"point_in_{side}"] = (inverse[:3, :3] @ point_w + inverse[:3, 3]).tolist()
+            out[name] = entry
+    return out
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, the platform and the libraries a run depends on."""
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for dist in ("kinid", "torch", "numpy", "pytorch-kinematics", "mujoco", "yourdfpy", "pluggy"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
