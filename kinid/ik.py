@@ -70,10 +70,12 @@ def solve_ik(
             cost_new = r_new.square().sum(1)
             better = cost_new < cost
             gain = torch.where(better, (cost - cost_new) / cost.clamp(min=1e-300), 0.0)
+            tiny_step = step.abs().amax(1) <= 1e-12 * (1.0 + q.abs().amax(1))
+            converged = (better & (gain < tolerance)) | tiny_step | (cost <= 1e-300)
             q = torch.where(better[:, None], q_new, q)
             r = torch.where(better[:, None], r_new, r)
             cost = torch.where(better, cost_new, cost)
-            damping = torch.where(better, damping / 3.0, damping * 4.0).clamp(1e-9, 1e9)
-            if float(gain.max()) < tolerance and bool(better.any() | (damping > 1e8).all()):
+            damping = torch.where(better, damping / 3.0, damping * 4.0).clamp(1e-9, 1e12)
+            if bool(converged.all()):
                 break
         return q

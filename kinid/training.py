@@ -228,6 +228,7 @@ class Trainer:
         step = 0
         factor = 1.0
         epoch = 0
+        last_eval = 0.0
         if self.optimizer is None or s.epochs == 0:
             outcome.stop_reason = "nothing to learn" if self.optimizer is None else "epochs"
         try:
@@ -262,7 +263,13 @@ class Trainer:
                     self.optimizer.step()
                     step += 1
                 epoch += 1
-                if epoch % eval_every == 0 or epoch == s.epochs:
+                now = time.perf_counter() - start
+                budget_left = s.time_budget is not None and now >= s.time_budget
+                due = epoch % eval_every == 0 or epoch == s.epochs or budget_left
+                if s.time_budget is not None and now - last_eval >= s.time_budget / 50:
+                    due = True
+                if due:
+                    last_eval = now
                     metrics = self.evaluate()
                     val_loss = metrics["val"]["loss"]
                     if not math.isfinite(metrics["train"]["loss"]):

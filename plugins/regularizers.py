@@ -77,7 +77,7 @@ class VAERegularizer(Regularizer):
         return (kl * mask.any(-1)).sum() / mask.sum().clamp(min=1)
 
     def extra_repr(self) -> str:
-        return f"weight={self.weight}, std={math.exp(float(self.log_std)):.3g}"
+        return f"weight={self.weight}, std={math.exp(float(self.log_std.detach())):.3g}"
 
 
 @kinid.hookimpl

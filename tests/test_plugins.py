@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import json
 import os
 import shutil
 import subprocess
@@ -11,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import torch
 
 import kinid
 from kinid import hookspecs
@@ -28,11 +30,14 @@ from kinid.plugins import (
 from .conftest import PLUGIN_PKG, REPO
 
 
-class _Encoder:
+class _Encoder(kinid.Encoder):
     name = "throwaway-encoder"
 
+    def forward(self, batch):
+        return kinid.Latent(mean=self.context.q_center.expand(len(batch), -1))
 
-class _Regularizer:
+
+class _Regularizer(kinid.Regularizer):
     name = "throwaway-reg"
 
 
@@ -66,8 +71,35 @@ def test_unknown_name_lists_available(register_plugin):
     register_plugin(_Plugin(), name="throwaway")
     with pytest.raises(UnknownNameError) as info:
         regularizers().get("vae2")
-    assert str(info.value) == "unknown regularizer 'vae2'; available: throwaway-reg"
-    assert info.value.available == ["throwaway-reg"]
+    assert str(info.value) == "unknown regularizer 'vae2'; available: ae, ica, throwaway-reg, vae"
+    assert info.value.available == ["ae", "ica", "throwaway-reg", "vae"]
+
+
+@pytest.mark.parametrize(
+    "hook, build, kind, base",
+    [
+        ("register_encoders", encoders, "encoder", "Encoder"),
+        ("register_regularizers", regularizers, "regularizer", "Regularizer"),
+    ],
+)
+def test_registry_rejects_a_class_of_the_wrong_base(register_plugin, hook, build, kind, base):
+    class Plain:  # has the name but not the base class
+        name = "not-a-subclass"
+
+    class Bad:
+        pass
+
+    def register_plain(register):
+        register(Plain)
+
+    setattr(Bad, hook, staticmethod(kinid.hookimpl(register_plain)))
+    register_plugin(Bad(), name="wrong-base")
+    with pytest.raises(
+        PluginError,
+        match=f"plugin 'wrong-base' registered {kind} 'not-a-subclass', which is not a subclass "
+        f"of {base}",
+    ):
+        build()
 
 
 def test_duplicate_names_are_rejected(register_plugin):
@@ -120,8 +152,11 @@ def fresh_manager(monkeypatch, tmp_path):
 GOOD = """
 import kinid
 
-class Enc:
+class Enc(kinid.Encoder):
     name = "fake-encoder"
+
+    def forward(self, batch):
+        return kinid.Latent(mean=self.context.q_center.expand(len(batch), -1))
 
 @kinid.hookimpl
 def register_encoders(register):
@@ -173,10 +208,17 @@ def test_broken_plugin_import_names_the_plugin(fresh_manager):
         get_plugin_manager()
 
 
-def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_path):
-    """pip-installs tests/plugin_pkg into a target dir and uses it from a fresh interpreter."""
-    target = tmp_path / "site"
-    source = tmp_path / "plugin_pkg"  # build from a copy: a build writes metadata into the source
+@pytest.fixture(scope="module")
+def installed_plugin(tmp_path_factory):
+    """tests/plugin_pkg pip-installed into a target dir, once per module.
+
+    Returns:
+        The environment (``PYTHONPATH`` = the target dir, no plugin filters) for a fresh
+        interpreter that sees the package through its entry point.
+    """
+    root = tmp_path_factory.mktemp("plugin_install")
+    target = root / "site"
+    source = root / "plugin_pkg"  # build from a copy: a build writes metadata into the source
     shutil.copytree(PLUGIN_PKG, source, ignore=shutil.ignore_patterns("*.egg-info", "build"))
     subprocess.run(
         [
@@ -194,8 +236,26 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_
         ],
         check=True,
         capture_output=True,
-        cwd=tmp_path,
+        cwd=root,
     )
+    env = {**os.environ, "PYTHONPATH": str(target), "OMP_NUM_THREADS": "1"}  # tiny runs
+    env.pop("KINID_LOAD_PLUGINS", None)
+    env.pop("KINID_DISABLE_PLUGINS", None)
+    return env
+
+
+def _kinid(args, env, cwd):
+    """Run ``python -m kinid ARGS`` in a fresh interpreter."""
+    return subprocess.run(
+        [sys.executable, "-m", "kinid", *args], capture_output=True, text=True, env=env, cwd=cwd
+    )
+
+
+def test_out_of_tree_package_installs_and_registers_through_its_entry_point(
+    installed_plugin, tmp_path
+):
+    """pip-installs tests/plugin_pkg into a target dir and uses it from a fresh interpreter."""
+    env = installed_plugin
     model = tmp_path / "screw.xml"
     model.write_text(
         """<mujoco model="screwdriver">
@@ -209,36 +269,63 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(tmp_
           </worldbody>
         </mujoco>"""
     )
-    env = {**os.environ, "PYTHONPATH": str(target)}
-    env.pop("KINID_LOAD_PLUGINS", None)
-    listing = subprocess.run(
-        [sys.executable, "-m", "kinid", "plugins"],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tmp_path,
-    )
+    listing = _kinid(["plugins"], env, tmp_path)
     assert listing.returncode == 0, listing.stderr
     assert "screw" in listing.stdout and "0.3.1" in listing.stdout
     assert "register_joint_types" in listing.stdout
-    shown = subprocess.run(
-        [sys.executable, "-m", "kinid", "show", str(model)],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tmp_path,
-    )
+    assert "register_regularizers" in listing.stdout
+    shown = _kinid(["show", str(model)], env, tmp_path)
     assert shown.returncode == 0, shown.stderr
     assert "turn: screw" in shown.stdout
-    blocked = subprocess.run(
-        [sys.executable, "-m", "kinid", "show", str(model)],
-        capture_output=True,
-        text=True,
-        env={**env, "KINID_DISABLE_PLUGINS": "screw"},
-        cwd=tmp_path,
-    )
+    blocked = _kinid(["show", str(model)], {**env, "KINID_DISABLE_PLUGINS": "screw"}, tmp_path)
     assert blocked.returncode != 0
     assert "unknown joint type 'screw'" in blocked.stderr and "Traceback" not in blocked.stderr
+
+
+def test_out_of_tree_regularizer_drives_identify(installed_plugin, tmp_path):
+    """``--reg l2q`` from the installed package trains; an unknown ``--reg`` lists it."""
+    from click.testing import CliRunner
+
+    from kinid.cli import cli
+
+    robot = REPO / "models" / "knee_1dof.urdf"
+    simulated = CliRunner().invoke(
+        cli, ["simulate", "--robot", str(robot), "--out", str(tmp_path / "sim"), "--frames", "300"]
+    )
+    assert simulated.exit_code == 0, simulated.output
+    data = tmp_path / "sim" / "data.npz"
+    common = ["identify", "--robot", str(robot), "--data", str(data), "--epochs", "2", "--quiet"]
+    out = tmp_path / "run"
+    ran = _kinid([*common, "--reg", "l2q", "--out", str(out)], installed_plugin, tmp_path)
+    assert ran.returncode == 0, ran.stderr
+    assert ran.stdout == ""
+    report = json.loads((out / "report.json").read_text())
+    assert report["config"]["reg"] == "l2q"
+    assert report["training"]["epochs"] == 2
+
+    missing = tmp_path / "missing"
+    unknown = _kinid(
+        [*common, "--reg", "nonexistent", "--out", str(missing)], installed_plugin, tmp_path
+    )
+    assert unknown.returncode != 0
+    assert "Traceback" not in unknown.stderr
+    assert "unknown regularizer 'nonexistent'; available: ae, ica, l2q, vae" in unknown.stderr
+    assert not missing.exists()
+
+
+def test_l2q_penalty_is_the_spread_of_the_measured_frames(screw_plugin):
+    reg_cls = regularizers().get("l2q")
+    assert reg_cls is screw_plugin.L2QRegularizer
+    assert regularizers().origin("l2q") == "screw"
+    reg = reg_cls()
+    assert reg.weight == reg_cls.default_weight > 0
+    q = torch.tensor([[0.0, 1.0], [2.0, 1.0], [100.0, -50.0]], dtype=torch.float64)
+    mask = torch.tensor([[True, True], [False, True], [False, False]])  # frame 2 unmeasured
+    penalty = reg.penalty(kinid.Latent(mean=q), mask)
+    assert float(penalty) == pytest.approx(1.0)  # mean (1, 1): deviations ±1 in column 0
+    total, parts = reg.loss(torch.zeros(3, 2, 12, dtype=torch.float64), kinid.Latent(q), mask)
+    assert parts == {"reconstruction": 0.0, "penalty": pytest.approx(1.0)}
+    assert float(total) == pytest.approx(reg_cls.default_weight)
 
 
 def test_every_hook_is_documented_and_tested():

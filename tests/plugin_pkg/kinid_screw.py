@@ -1,21 +1,30 @@
-"""A third-party joint type for kinid's plugin tests: a helical (screw) joint.
+"""A third-party plugin for kinid's plugin tests: a screw joint type and a regularizer.
 
-``T(q) = Trans(p) · Rot(a, θ) · Trans(h θ a) · Trans(-p)`` with ``θ = q - ref``: a rotation about
-the line through ``p`` along ``a`` coupled to a translation along it, ``h`` metres per radian. Axis,
-point and pitch ``h`` are learnable; the pitch forms its own parameter group ``pitch``. URDF has no
-screw joint, so it is written as a revolute joint followed by a prismatic joint that mimics it.
+Screw (helical) joint ``screw``: ``T(q) = Trans(p) · Rot(a, θ) · Trans(h θ a) · Trans(-p)`` with
+``θ = q - ref``: a rotation about the line through ``p`` along ``a`` coupled to a translation along
+it, ``h`` metres per radian. Axis, point and pitch ``h`` are learnable; the pitch forms its own
+parameter group ``pitch``. URDF has no screw joint, so it is written as a revolute joint followed
+by a prismatic joint that mimics it.
+
+Regularizer ``l2q``: the plain autoencoder loss plus ``weight · mean_f ‖q_f - q̄‖²``, the mean over
+the batch's frames of the squared distance of the encoded coordinates from their batch mean (the
+summed per-coordinate variance): a ridge penalty that shrinks spurious spread of the angles
+towards the batch's mean posture. Its default weight is :attr:`L2QRegularizer.default_weight`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+from torch import Tensor
 
 import kinid
+from kinid.encoder import Latent
 from kinid.errors import ExportError
 from kinid.geometry import normalize, np_axis_angle_quat, np_quat_to_matrix, rodrigues
 from kinid.io.fmt import homogeneous, translation
 from kinid.joint import AXES, POSITIONS, JointType, UrdfStep
+from kinid.regularizer import Regularizer
 from kinid.spec import JointSpec
 
 
@@ -83,3 +92,25 @@ class ScrewJoint(JointType):
 def register_joint_types(register):
     """Register the screw joint type."""
     register(ScrewJoint)
+
+
+class L2QRegularizer(Regularizer):
+    """AE + the mean squared deviation of the encoded coordinates from their batch mean."""
+
+    name = "l2q"
+    description = "AE + mean_f ‖q_f - mean(q)‖² of the encoded angles (ridge on their spread)"
+    default_weight = 1e-3
+
+    def penalty(self, latent: Latent, mask: Tensor) -> Tensor:
+        q = latent.mean  # (b, n_dof)
+        measured = mask.any(-1).to(q.dtype)  # (b,): frames with any measured body
+        count = measured.sum().clamp(min=1)
+        mean = (q * measured[:, None]).sum(0) / count
+        squared = (q - mean).square().sum(-1)  # (b,)
+        return (squared * measured).sum() / count
+
+
+@kinid.hookimpl
+def register_regularizers(register):
+    """Register the l2q regularizer."""
+    register(L2QRegularizer)

@@ -1,0 +1,63 @@
+"""Synthetic recordings: motion inside the limits, smooth, noise of the stated size, seeded."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import kinid
+from kinid.simulate import default_tracked_bodies, simulate
+
+from .conftest import REPO
+
+
+def _model(name="arm_6dof.urdf"):
+    return kinid.load_robot(REPO / "models" / name)
+
+
+def test_motion_stays_inside_the_limits_and_is_smooth():
+    model = _model()
+    _, _, q = simulate(model, 3000, rate=100.0, seed=0)
+    ranges = model.joint_ranges().numpy()
+    assert (q >= ranges[:, 0]).all() and (q <= ranges[:, 1]).all()
+    assert np.abs(np.diff(q, axis=0)).max() < 0.05  # < 3° per 10 ms frame
+    assert (q.std(0) > 0.05).all()  # every joint moves
+
+
+def test_noise_has_the_requested_size():
+    model = _model("knee_1dof.urdf")
+    clean, _, _ = simulate(model, 4000, noise_mm=0.0, noise_deg=0.0, seed=3)
+    noisy, _, _ = simulate(model, 4000, noise_mm=0.5, noise_deg=0.2, seed=3)
+    delta = noisy.poses["tibia"][:, :3, 3] - clean.poses["tibia"][:, :3, 3]
+    assert math.isclose(delta.std() * 1e3, 0.5, rel_tol=0.05)
+    rel = np.einsum(
+        "mji,mjk->mik", clean.poses["tibia"][:, :3, :3], noisy.poses["tibia"][:, :3, :3]
+    )
+    skew = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0]], 1) / 2
+    assert math.isclose(math.degrees(skew.std()), 0.2, rel_tol=0.05)
+
+
+def test_seeded_and_truth_in_report_format():
+    model = _model("knee_1dof.urdf")
+    a, truth, _ = simulate(model, 100, seed=9)
+    b, _, _ = simulate(model, 100, seed=9)
+    c, _, _ = simulate(model, 100, seed=10)
+    assert np.array_equal(a.poses["tibia"], b.poses["tibia"])
+    assert not np.array_equal(a.poses["tibia"], c.poses["tibia"])
+    joint = truth["joints"]["knee_flexion"]
+    assert joint["parent_frame"] == "femur" and joint["child_frame"] == "tibia"
+    assert np.allclose(joint["axis_in_child"], model.joint("knee_flexion").axis.detach().numpy())
+    assert truth["simulation"]["frames"] == 100 and a.time[1] == pytest.approx(0.01)
+
+
+def test_default_tracked_bodies_and_bad_arguments():
+    assert default_tracked_bodies(_model("knee_1dof.urdf")) == ["femur", "tibia"]
+    with pytest.raises(kinid.UnknownNameError, match="tibia"):
+        simulate(_model("knee_1dof.urdf"), 10, track=["shin"])
+    with pytest.raises(kinid.ConfigError):
+        simulate(_model("knee_1dof.urdf"), 0)
+    with torch.no_grad():
+        pass

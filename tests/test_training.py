@@ -1,0 +1,101 @@
+"""The autoencoder stage: schedule, best state, time budget, interruption, divergence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import kinid
+from kinid.identify import IdentifyConfig, identify
+from kinid.regularizer import Regularizer
+from kinid.simulate import simulate
+from kinid.training import Trainer, TrainSettings
+
+from .conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def recording():
+    rec, _, _ = simulate(kinid.load_robot(REPO / "models" / "knee_1dof.urdf"), 600, seed=0)
+    return rec
+
+
+def _prepared(recording, **train):
+    config = IdentifyConfig(warmup_epochs=0, train=TrainSettings(epochs=0))
+    run = identify(kinid.load_robot(REPO / "models" / "knee_1dof.urdf"), recording, config)
+    settings = TrainSettings(**train)
+    trainer = Trainer(
+        run.chain,
+        run.encoder,
+        run.regularizer,
+        run.dataset,
+        run.geometry,
+        settings,
+        torch.Generator().manual_seed(0),
+    )
+    return run, trainer
+
+
+def test_history_and_cosine_schedule(recording):
+    _, trainer = _prepared(recording, epochs=10, eval_every=1, lr=1e-3, final_lr_fraction=0.01)
+    outcome = trainer.run()
+    assert [row.epoch for row in outcome.history] == list(range(1, 11))
+    lrs = [row.lr for row in outcome.history]
+    assert lrs == sorted(lrs, reverse=True) and lrs[-1] < 0.1 * lrs[0]
+    assert outcome.history[-1].train_loss < outcome.history[0].train_loss
+    assert outcome.stop_reason == "epochs"
+
+
+def test_time_budget_stops_early(recording):
+    _, trainer = _prepared(recording, epochs=100000, time_budget=0.5)
+    outcome = trainer.run()
+    assert outcome.stop_reason == "time budget" and outcome.history[-1].epoch < 100000
+
+
+def test_interrupt_keeps_the_best_state(recording):
+    _, trainer = _prepared(recording, epochs=50, eval_every=1)
+    calls = []
+
+    def progress(row):
+        calls.append(row)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    outcome = trainer.run(progress)
+    assert outcome.stop_reason == "interrupted" and len(outcome.history) == 3
+
+
+class _Exploding(Regularizer):
+    """Makes the loss NaN from the fifth step on."""
+
+    name = "exploding"
+
+    def __init__(self, weight=None, **options):
+        super().__init__(weight, **options)
+        self.steps = 0
+
+    def penalty(self, latent, mask):
+        self.steps += 1
+        return latent.mean.sum() * (math.nan if self.steps > 5 else 0.0)
+
+
+def test_divergence_backs_off_then_stops_with_finite_parameters(recording):
+    run, _ = _prepared(recording)
+    run.regularizer = _Exploding(1.0)
+    trainer = Trainer(
+        run.chain,
+        run.encoder,
+        run.regularizer,
+        run.dataset,
+        run.geometry,
+        TrainSettings(epochs=5, eval_every=1),
+        torch.Generator().manual_seed(0),
+    )
+    outcome = trainer.run()
+    assert outcome.stop_reason == "diverged" and outcome.backoffs > 0
+    for param in [*run.chain.parameters(), *run.encoder.parameters()]:
+        assert torch.isfinite(param).all()
+    assert np.isfinite(trainer.evaluate()["val"]["loss"])
