@@ -29,6 +29,9 @@ class _KinidGroup(click.Group):
             return super().invoke(ctx)
         except KinidError as exc:
             raise click.ClickException(str(exc)) from exc
+        except click.UsageError as exc:
+            exc.ctx = None  # one line: click prints the usage header only when ctx is set
+            raise
 
     def _plugin_commands(self) -> dict[str, click.Command]:
         from kinid.plugins import get_plugin_manager
@@ -358,6 +361,7 @@ def identify(**opts) -> None:
         ),
     )
     config.validate()
+    _check_plugins(config)
     mapping = _parse_map(opts["mapping"])
     model = load_robot(opts["robot"])
     recording = read_recording(
@@ -384,6 +388,15 @@ def identify(**opts) -> None:
     if quiet:
         return
     _print_summary(run, out)
+
+
+def _check_plugins(config) -> None:
+    """Fail on unknown plugin names or options before any data is read."""
+    from kinid.plugins import encoders, regularizers
+
+    reg_cls = regularizers().get(config.reg, context="--reg")
+    encoders().get(config.encoder, context="--encoder")
+    reg_cls(config.reg_weight, **config.reg_options)
 
 
 def _print_summary(run, out: Path) -> None:
@@ -449,7 +462,7 @@ def simulate(robot, out, frames, rate, noise_mm, noise_deg, seed, track, force) 
     from kinid.io.atomic import atomic_write_text
     from kinid.io.recording_io import write_recording
     from kinid.loader import load_robot
-    from kinid.outputs import check_output_dir
+    from kinid.outputs import check_output_dir, replace_dir_atomically
     from kinid.simulate import simulate as run_simulate
 
     check_output_dir(out, force)
@@ -458,7 +471,10 @@ def simulate(robot, out, frames, rate, noise_mm, noise_deg, seed, track, force) 
     recording, truth, _ = run_simulate(
         model, frames, rate=rate, noise_mm=noise_mm, noise_deg=noise_deg, seed=seed, track=bodies
     )
-    out.mkdir(parents=True, exist_ok=True)
-    write_recording(recording, out / "data.npz")
-    atomic_write_text(out / "truth.json", json.dumps(truth, indent=2) + "\n")
+
+    def write(staging: Path) -> None:
+        write_recording(recording, staging / "data.npz")
+        atomic_write_text(staging / "truth.json", json.dumps(truth, indent=2) + "\n")
+
+    replace_dir_atomically(out, write)
     click.echo(f"wrote {out / 'data.npz'} ({recording.summary()}) and {out / 'truth.json'}")

@@ -329,6 +329,8 @@ class ReportStage:
                 "nonfinite_backoffs": run.outcome.backoffs,
                 "warmup_epochs": len(run.warmup.history) and run.warmup.history[-1].epoch,
             },
+            "regularizer": {"name": run.config.reg, "weight": run.regularizer.weight},
+            "encoder": {"name": run.config.encoder, "options": _encoder_options(run.encoder)},
             "config": run.config.as_dict(),
             "versions": versions(),
             "timing": {},
@@ -341,6 +343,11 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     AutoencoderStage(),
     ReportStage(),
 )
+
+
+def _encoder_options(encoder) -> dict:
+    options = getattr(encoder, "options", {})
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}
 
 
 def _forward(run: IdentifyRun, label: str):

@@ -23,7 +23,13 @@ from kinid.errors import ExportError
 from kinid.identify import IdentifyRun
 from kinid.io.atomic import OutputExistsError
 
-__all__ = ["check_output_dir", "write_run", "next_run_dir", "OUTPUT_FILES"]
+__all__ = [
+    "check_output_dir",
+    "write_run",
+    "next_run_dir",
+    "replace_dir_atomically",
+    "OUTPUT_FILES",
+]
 
 OUTPUT_FILES = (
     "report.json",
@@ -125,16 +131,13 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
 
     out_dir = Path(out_dir)
     check_output_dir(out_dir, force)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
     warnings: list[str] = []
-    try:
+
+    def write(staging: Path) -> None:
         report = dict(run.report)
         exports = {}
-        for name, writer in (
-            ("identified.urdf", run.model.to_urdf),
-            ("identified.xml", run.model.to_mjcf),
-        ):
+        writers = (("identified.urdf", run.model.to_urdf), ("identified.xml", run.model.to_mjcf))
+        for name, writer in writers:
             try:
                 writer(staging / name)
                 exports[name] = "written"
@@ -147,6 +150,22 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
         plot_training(run, staging / "training.png")
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
         (staging / "report.json").write_text(text + "\n", encoding="utf-8")
+
+    replace_dir_atomically(out_dir, write)
+    return warnings
+
+
+def replace_dir_atomically(out_dir: str | Path, fill) -> None:
+    """Fill a staging directory with ``fill(staging)``, then rename it to ``out_dir``.
+
+    An existing ``out_dir`` is replaced as a whole (the caller checked ``--force``); on any
+    error, or Ctrl-C, the staging directory is removed and ``out_dir`` is left as it was.
+    """
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
+    try:
+        fill(staging)
         old = None
         if out_dir.exists():
             old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
@@ -157,4 +176,3 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return warnings
