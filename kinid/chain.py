@@ -101,6 +101,34 @@ class TrackedChain(torch.nn.Module):
                 best, best_depth = index, depth
         return best
 
+    def tracked_parents(self) -> list[int]:
+        """For each tracked body, the index of the nearest tracked body above it (or -1)."""
+        index = {name: i for i, name in enumerate(self.bodies)}
+        out = []
+        for name in self.bodies:
+            parent = self.model.parent(name)
+            while parent is not None and parent not in index:
+                parent = self.model.parent(parent)
+            out.append(-1 if parent is None else index[parent])
+        return out
+
+    def dof_bodies(self) -> list[int]:
+        """For each column of q, the tracked body whose pose (in its tracked parent) it moves.
+
+        That is the only tracked body the joint's subtree reaches first; ``-1`` when the subtree
+        reaches several or none, or the joint mimics another.
+        """
+        from kinid.report import _nearest_tracked_below
+
+        index = {name: i for i, name in enumerate(self.bodies)}
+        out = [-1] * self.model.n_dof
+        for frame in self.model.frame_names:
+            for joint in self.model.frame_joint_names(frame):
+                below = _nearest_tracked_below(self.model, frame, index)
+                for column in self.model.joint_columns(joint):
+                    out[column] = index[below[0]] if len(below) == 1 else -1
+        return out
+
     @property
     def anchor_name(self) -> str | None:
         """Name of the anchoring body, or None."""

@@ -10,7 +10,7 @@ the model and the training data) plus string options from the command line
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import torch
@@ -48,6 +48,10 @@ class EncoderContext:
         train: All training frames as one batch, e.g. to fit an input normalisation.
         variational: Whether the regularizer needs a log-variance (:attr:`Latent.logvar`).
         dtype: Floating dtype of the run.
+        tracked_parents: For each tracked body, the index of the nearest tracked body above it
+            in the model tree (``-1`` for none).
+        dof_bodies: For each column of q, the tracked body whose pose relative to its tracked
+            parent the joint moves (``-1`` when not unique).
     """
 
     joint_names: list[str]
@@ -59,6 +63,8 @@ class EncoderContext:
     train: Batch
     variational: bool = False
     dtype: torch.dtype = torch.float64
+    tracked_parents: list[int] = field(default_factory=list)
+    dof_bodies: list[int] = field(default_factory=list)
 
     @property
     def n_dof(self) -> int:

@@ -12,6 +12,7 @@ from torch import Tensor
 
 __all__ = [
     "normalize",
+    "so3_log",
     "skew",
     "quat_to_matrix",
     "so3_exp",
@@ -74,6 +75,31 @@ def so3_exp(rotvec: Tensor) -> Tensor:
     k = skew(rotvec)
     eye = torch.eye(3, dtype=rotvec.dtype, device=rotvec.device)
     return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def so3_log(rot: Tensor) -> Tensor:
+    """Rotation vectors ``(..., 3)`` of rotation matrices ``(..., 3, 3)`` (angle in ``[0, π]``).
+
+    Finite everywhere; exact away from ``θ = π``, where the axis is ill-defined (the direction
+    then comes from the antisymmetric part and may be inaccurate). Meant for features, not for
+    gradients.
+    """
+    vee = (
+        torch.stack(
+            [
+                rot[..., 2, 1] - rot[..., 1, 2],
+                rot[..., 0, 2] - rot[..., 2, 0],
+                rot[..., 1, 0] - rot[..., 0, 1],
+            ],
+            dim=-1,
+        )
+        / 2.0
+    )  # sin θ · axis
+    sin = vee.norm(dim=-1, keepdim=True)
+    cos = ((rot.diagonal(dim1=-2, dim2=-1).sum(-1, keepdim=True) - 1.0) / 2.0).clamp(-1.0, 1.0)
+    angle = torch.atan2(sin, cos)
+    scale = torch.where(sin > 1e-8, angle / sin.clamp(min=1e-8), torch.ones_like(sin))
+    return vee * scale
 
 
 def rodrigues(axis: Tensor, angle: Tensor) -> Tensor:

@@ -203,6 +203,8 @@ class PrepareStage:
             n_train=len(run.dataset.train_frames),
             train=run.dataset.batch(run.dataset.train_frames),
             variational=reg_cls.variational,
+            tracked_parents=run.chain.tracked_parents(),
+            dof_bodies=run.chain.dof_bodies(),
         )
         run.encoder = enc_cls(context, **config.encoder_options).to(device)
         run.regularizer = reg_cls(config.reg_weight, **config.reg_options).to(device)
@@ -215,12 +217,10 @@ class InitialGuessStage:
 
     def run(self, run: IdentifyRun) -> None:
         config = run.config
-        train = run.dataset.batch(
-            run.dataset.train_frames, run.chain.model.frame_transforms[0].pos.device
-        )
-        if run.encoder.warm_start(run.chain, train):
-            pass
-        elif config.warmup_epochs:
+        device = run.model.frame_transforms[0].pos.device
+        train = run.dataset.batch(run.dataset.train_frames, device)
+        warm_started = run.encoder.warm_start(run.chain, train)
+        if not warm_started and config.warmup_epochs:
             settings = replace(
                 config.train,
                 epochs=config.warmup_epochs,

@@ -30,7 +30,7 @@ def _line_point(axis: np.ndarray, point: np.ndarray, reference: np.ndarray) -> n
     return point + axis * float(np.dot(reference - point, axis))
 
 
-def _nearest_tracked_below(model: KinematicModel, body: str, tracked: dict[str, str]) -> list[str]:
+def _nearest_tracked_below(model: KinematicModel, body: str, tracked) -> list[str]:
     """Tracked bodies in ``body``'s subtree with no tracked body between them and ``body``."""
     if body in tracked:
         return [body]

@@ -1,18 +1,33 @@
-"""The ``mlp`` encoder: a multilayer perceptron from measured poses to joint coordinates.
+"""The ``mlp`` encoder: multilayer perceptrons from measured poses to joint coordinates.
 
-Defaults improve on the reference in ways that keep its architecture: inputs are the tracked
-poses in the anchor's measured frame (``input=relative``), standardised over the training frames
-(``normalize=true``), with a measured/missing flag per body; the output is linear around the
-model's pose (no saturating squashing). The reference variant is
-``--encoder-option input=world --encoder-option normalize=false``.
+The reference's network is one MLP (hidden widths 256, 256, 128, 64, LeakyReLU) on the flattened
+4×4 world poses of every tracked body. The defaults keep that architecture but feed it better:
 
-Options: ``hidden`` (widths, default ``256,256,128,64``), ``activation`` (``leaky_relu``,
-``relu``, ``tanh``, ``elu``, ``silu``), ``input`` (``relative`` or ``world``), ``normalize``,
-``precision`` (``float32``, the default and twice as fast on a CPU, or ``float64``; the network's
-output is added to the model's pose in the run's precision either way).
+- ``input=tree`` (default): each tracked body's pose relative to the nearest tracked body above it
+  in the model tree, as its rotation vector (in which a hinge angle is nearly linear), rotation
+  matrix and translation. ``input=relative`` uses the poses in the anchor's frame,
+  ``input=world`` the raw world poses.
+- ``scope=subtree`` (default, needs ``input=tree``): one network per tracked body, predicting the
+  joints between it and its tracked parent from the poses of that body and of the tracked bodies
+  below it (which the joints also move); all of them run as one batched computation. A joint's
+  angle cannot then depend on unrelated bodies (the other finger), which is what makes a single
+  network on every pose overfit short recordings. ``scope=local`` reads only the body itself.
+  Joints that do not sit between one pair of tracked bodies are predicted by a network on all
+  inputs. ``scope=all`` is one network on all inputs.
+- Inputs are standardised over the training frames (``normalize=true``) and carry a
+  measured/missing flag per body; the output is linear around the model's pose (no saturating
+  squashing).
+
+The reference variant is ``-E input=world -E scope=all -E normalize=false``. Other options:
+``hidden`` (widths, default ``256,256,128,64``; per network), ``activation`` (``leaky_relu``,
+``relu``, ``tanh``, ``elu``, ``silu``), ``precision`` (``float32``, the default and twice as
+fast on a CPU, or ``float64``; the output is added to the model's pose in the run's precision
+either way).
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import Tensor
@@ -20,6 +35,8 @@ from torch import Tensor
 import kinid
 from kinid.dataset import Batch
 from kinid.encoder import Encoder, EncoderContext, Latent
+from kinid.errors import ConfigError
+from kinid.geometry import so3_log
 from kinid.options import as_bool, as_int_tuple, parse_options
 
 ACTIVATIONS = {
@@ -29,6 +46,8 @@ ACTIVATIONS = {
     "elu": torch.nn.ELU,
     "silu": torch.nn.SiLU,
 }
+TREE_BLOCK = 15
+"""Tree features per body: rotation vector (3), rotation matrix (9), translation (3)."""
 
 
 def _choice(valid):
@@ -43,59 +62,165 @@ def _choice(valid):
 OPTIONS = {
     "hidden": (as_int_tuple, (256, 256, 128, 64)),
     "activation": (_choice(tuple(ACTIVATIONS)), "leaky_relu"),
-    "input": (_choice(("relative", "world")), "relative"),
+    "input": (_choice(("tree", "relative", "world")), "tree"),
+    "scope": (_choice(("subtree", "local", "all")), "subtree"),
     "normalize": (as_bool, True),
     "precision": (_choice(("float32", "float64")), "float32"),
 }
 
 
+class GroupedMLP(torch.nn.Module):
+    """``G`` independent MLPs of equal shape evaluated together with batched matmuls.
+
+    Input ``(G, b, n_in)``, output ``(G, b, n_out)``.
+    """
+
+    def __init__(self, groups: int, n_in: int, hidden, n_out: int, activation) -> None:
+        super().__init__()
+        widths = [n_in, *hidden, n_out]
+        self.weights = torch.nn.ParameterList()
+        self.biases = torch.nn.ParameterList()
+        for a, b in zip(widths[:-1], widths[1:], strict=True):
+            bound = 1.0 / math.sqrt(a)
+            self.weights.append(
+                torch.nn.Parameter(torch.empty(groups, a, b).uniform_(-bound, bound))
+            )
+            self.biases.append(
+                torch.nn.Parameter(torch.empty(groups, 1, b).uniform_(-bound, bound))
+            )
+        self.activation = activation()
+
+    def forward(self, x: Tensor) -> Tensor:
+        last = len(self.weights) - 1
+        for i, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.baddbmm(bias, x, weight)
+            if i < last:
+                x = self.activation(x)
+        return x
+
+    def scale_output(self, factor: float, bias: float | Tensor = 0.0) -> None:
+        """Shrink the last layer (small initial outputs) and set its bias."""
+        with torch.no_grad():
+            self.weights[-1].mul_(factor)
+            self.biases[-1].copy_(torch.as_tensor(bias).expand_as(self.biases[-1]))
+
+
 class MLPEncoder(Encoder):
-    """Neural inverse kinematics: flattened ``[R | t]`` of every tracked body → q."""
+    """Neural inverse kinematics: tracked poses → q."""
 
     name = "mlp"
-    description = "MLP on the flattened poses (the reference's 256-256-128-64 LeakyReLU network)"
+    description = "MLP neural IK (the reference's 256-256-128-64 LeakyReLU network)"
 
     def __init__(self, context: EncoderContext, **options: str) -> None:
         super().__init__(context)
         self.options = parse_options("encoder 'mlp'", options, OPTIONS)
-        features = self._features(context.train)
-        self.n_features = features.shape[1]
-        if self.options["normalize"]:
-            mean = features.mean(0)
-            std = features.std(0).clamp(min=1e-6)
-        else:
-            mean = torch.zeros(self.n_features, dtype=features.dtype)
-            std = torch.ones(self.n_features, dtype=features.dtype)
+        scope = self.options["scope"]
+        if scope != "all" and self.options["input"] != "tree":
+            if "scope" in options:
+                raise ConfigError(f"encoder 'mlp': scope={scope} needs input=tree (or scope=all)")
+            self.options["scope"] = scope = "all"
         net_dtype = getattr(torch, self.options["precision"])
+        activation = ACTIVATIONS[self.options["activation"]]
+        hidden = self.options["hidden"]
+        n_dof, per_dof = context.n_dof, 2 if context.variational else 1
+        features = self._features(context.train)
+        if self.options["normalize"]:
+            mean, std = features.mean(0), features.std(0).clamp(min=1e-6)
+        else:
+            mean, std = torch.zeros(features.shape[1]), torch.ones(features.shape[1])
         self.register_buffer("input_mean", mean.to(net_dtype))
         self.register_buffer("input_std", std.to(net_dtype))
-        layers: list[torch.nn.Module] = []
-        width = self.n_features
-        for hidden in self.options["hidden"]:
-            layers += [torch.nn.Linear(width, hidden), ACTIVATIONS[self.options["activation"]]()]
-            width = hidden
-        self.body = torch.nn.Sequential(*layers)
-        outputs = context.n_dof * (2 if context.variational else 1)
-        self.head = torch.nn.Linear(width, outputs)
-        with torch.no_grad():  # start at the model's pose with small, unsaturated outputs
-            self.head.weight.mul_(0.01)
-            self.head.bias.zero_()
-            if context.variational:
-                self.head.bias[context.n_dof :] = -6.0  # σ ≈ 0.05 rad
+        # which DOFs each local network predicts
+        owners = context.dof_bodies if scope != "all" else []
+        bodies = sorted({b for b in owners if b >= 0})
+        self.local_bodies = bodies
+        self.local_columns = [[d for d, b in enumerate(owners) if b == body] for body in bodies]
+        self.global_columns = [d for d in range(n_dof) if d >= len(owners) or owners[d] < 0]
+        init_logvar = -6.0  # σ ≈ 0.05 rad
+        if bodies:
+            n_bodies = context.n_bodies
+            seen = self._visible(bodies, n_bodies, scope)  # (G, n_bodies) bool
+            columns = torch.zeros(len(bodies), features.shape[1])
+            for g in range(len(bodies)):
+                for body in torch.nonzero(seen[g]).flatten().tolist():
+                    columns[g, body * TREE_BLOCK : (body + 1) * TREE_BLOCK] = 1.0
+                    columns[g, n_bodies * TREE_BLOCK + body] = 1.0
+            self.register_buffer("group_inputs", columns.unsqueeze(1))  # (G, 1, n_features)
+            width = max(len(c) for c in self.local_columns)
+            bias = torch.zeros(width * per_dof)
+            bias[width:] = init_logvar
+            self.local = GroupedMLP(
+                len(bodies), features.shape[1], hidden, width * per_dof, activation
+            )
+            self.local.scale_output(0.01, bias)
+            self.local_width = width
+        if self.global_columns:
+            k = len(self.global_columns)
+            bias = torch.zeros(k * per_dof)
+            bias[k:] = init_logvar
+            self.full = GroupedMLP(1, features.shape[1], hidden, k * per_dof, activation)
+            self.full.scale_output(0.01, bias)
         self.to(net_dtype)
         self.register_buffer("q_center", context.q_center.to(context.dtype))
 
+    def _visible(self, bodies: list[int], n_bodies: int, scope: str) -> Tensor:
+        """Which tracked bodies each local network reads: its own, or its tracked subtree."""
+        parents = self.context.tracked_parents or [-1] * n_bodies
+        seen = torch.zeros(len(bodies), n_bodies, dtype=torch.bool)
+        for g, body in enumerate(bodies):
+            for other in range(n_bodies):
+                walk = other
+                while walk >= 0 and walk != body and scope == "subtree":
+                    walk = parents[walk]
+                seen[g, other] = walk == body
+        return seen
+
     def _features(self, batch: Batch) -> Tensor:
+        flags = batch.mask.to(batch.world.dtype)
+        if self.options["input"] == "tree":
+            return torch.cat([self._tree_features(batch), flags], dim=1)
         poses = batch.relative if self.options["input"] == "relative" else batch.world
-        flags = batch.mask.to(poses.dtype)
         return torch.cat([poses.flatten(1), flags], dim=1)
+
+    def _tree_features(self, batch: Batch) -> Tensor:
+        """Per body: rotation vector, rotation matrix and translation in its tracked parent."""
+        world = batch.world
+        parents = self.context.tracked_parents or [-1] * world.shape[1]
+        features = []
+        for index, parent in enumerate(parents):
+            pose = world[:, index]
+            mask = batch.mask[:, index]
+            if parent >= 0:
+                ref = world[:, parent]
+                rot_t = ref[..., :3].transpose(-1, -2)
+                rot = rot_t @ pose[..., :3]
+                trans = (rot_t @ (pose[..., 3] - ref[..., 3]).unsqueeze(-1)).squeeze(-1)
+                mask = mask & batch.mask[:, parent]
+            else:
+                rot, trans = pose[..., :3], pose[..., 3]
+            block = torch.cat([so3_log(rot), rot.flatten(1), trans], dim=1)
+            features.append(block * mask.unsqueeze(1).to(block.dtype))
+        return torch.cat(features, dim=1)
 
     def forward(self, batch: Batch) -> Latent:
         x = (self._features(batch).to(self.input_mean.dtype) - self.input_mean) / self.input_std
-        out = self.head(self.body(x)).to(self.q_center.dtype)
-        n = self.context.n_dof
-        mean = self.q_center + out[:, :n]
-        logvar = out[:, n:] if self.context.variational else None
+        b, n_dof = x.shape[0], self.context.n_dof
+        variational = self.context.variational
+        mean = self.q_center.expand(b, n_dof).clone()
+        logvar = torch.zeros_like(mean) if variational else None
+        if self.local_bodies:
+            out = self.local(x.unsqueeze(0) * self.group_inputs).to(mean.dtype)  # (G, b, w·k)
+            width = self.local_width
+            for g, columns in enumerate(self.local_columns):
+                mean[:, columns] = mean[:, columns] + out[g, :, : len(columns)]
+                if variational:
+                    logvar[:, columns] = out[g, :, width : width + len(columns)]
+        if self.global_columns:
+            out = self.full(x.unsqueeze(0))[0].to(mean.dtype)
+            k = len(self.global_columns)
+            mean[:, self.global_columns] = mean[:, self.global_columns] + out[:, :k]
+            if variational:
+                logvar[:, self.global_columns] = out[:, k:]
         return Latent(mean=mean, logvar=logvar)
 
 

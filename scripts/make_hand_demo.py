@@ -3,7 +3,8 @@
 The demo recording is simulated from a "true" hand that differs from ``models/hand.urdf``: every
 joint axis is tilted by 6° in a random direction and every pivot moved by 3 mm (seed 0), so
 ``kinid identify --robot models/hand.urdf --data models/hand_demo.npz`` has real work to do.
-1500 frames at 100 Hz, 0.3 mm / 0.1° noise, the seven bodies the real hand recording tracks.
+1500 frames at 20 Hz (75 s of motion, so the held-out last 10 % is no extrapolation),
+0.3 mm / 0.1° noise, the seven bodies the real hand recording tracks.
 Stored as compressed float32 to keep the repository small.
 
     python scripts/make_hand_demo.py
@@ -40,7 +41,7 @@ def main() -> None:
             shift = rng.normal(size=3)
             joint.point.add_(torch.tensor(0.003 * shift / np.linalg.norm(shift)))
     recording, truth, _ = kinid.simulate(
-        model, 1500, noise_mm=0.3, noise_deg=0.1, seed=0, track=BODIES
+        model, 1500, rate=20.0, noise_mm=0.3, noise_deg=0.1, seed=0, track=BODIES
     )
     arrays = {name: pose.astype(np.float32) for name, pose in recording.poses.items()}
     np.savez_compressed(REPO / "models" / "hand_demo.npz", time=recording.time, **arrays)
