@@ -259,8 +259,9 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     "encoder_options",
     multiple=True,
     metavar="KEY=VALUE",
-    help="Encoder option, repeatable (mlp: hidden=256,256,128,64 input=relative|world "
-    "normalize=true activation=leaky_relu precision=float32).",
+    help="Encoder option, repeatable (mlp: hidden=256,256,128,64 input=tree|relative|world "
+    "scope=subtree|local|all normalize=true activation=leaky_relu precision=float32; "
+    "direct: ik_iterations=50).",
 )
 @click.option(
     "-R",

@@ -141,6 +141,19 @@ def test_identified_models_load_in_yourdfpy_and_mujoco(run_dir):
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "knee_flexion") >= 0
 
 
+def test_identified_urdf_matches_pytorch_kinematics(run_dir):
+    import pytorch_kinematics as pk
+    import torch
+
+    import kinid
+
+    chain = pk.build_chain_from_urdf((run_dir / "identified.urdf").read_bytes())
+    ours = kinid.load_robot(run_dir / "identified.urdf")
+    q = torch.linspace(0.0, 1.5, 5, dtype=torch.float64).unsqueeze(1)
+    theirs = chain.to(dtype=torch.float64).forward_kinematics(q)["tibia"].get_matrix()
+    assert torch.allclose(ours(q, frames=["tibia"])["tibia"], theirs, atol=1e-5)
+
+
 def test_default_out_is_numbered_under_kinid_runs(sim, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     shutil.copy(sim / "data.npz", tmp_path / "data.npz")

@@ -140,8 +140,10 @@ def _first_line(path: Path) -> str:
 
 def sniff_motive(path: Path) -> bool:
     """Whether ``path`` starts like a Motive CSV export (first cell ``Format Version``)."""
-    line = _first_line(path)
-    cells = next(csv.reader([line]), [])
+    try:
+        cells = next(csv.reader([_first_line(path)]), [])
+    except csv.Error:
+        return False
     return bool(cells) and cells[0].strip() == _SIGNATURE
 
 
@@ -381,8 +383,9 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
                 )
             row = []
             for name, columns in bodies.items():
-                for index in columns:
-                    row.append(_cell(cells[index], path, line, name, frame_row[index].strip()))
+                for (kind, axis), index in zip(_COMPONENTS, columns, strict=True):
+                    column = f"{kind.capitalize()} {axis}"
+                    row.append(_cell(cells[index], path, line, name, column))
             stamps.append(stamp)
             values.append(row)
             lines.append(line)
