@@ -479,3 +479,177 @@ def simulate(robot, out, frames, rate, noise_mm, noise_deg, seed, track, force) 
 
     replace_dir_atomically(out, write)
     click.echo(f"wrote {out / 'data.npz'} ({recording.summary()}) and {out / 'truth.json'}")
+
+
+@cli.command()
+@click.option(
+    "--robot",
+    "robots",
+    required=True,
+    multiple=True,
+    type=click.Path(path_type=Path),
+    help="Starting model (repeatable: one grid row per model).",
+)
+@click.option(
+    "--data",
+    "data",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="The recording every run uses.",
+)
+@click.option(
+    "--reg",
+    "regs",
+    multiple=True,
+    default=("ae", "ica", "vae"),
+    show_default=True,
+    help="Regularizers (repeatable).",
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Independent runs per cell (seeds 0..N-1).",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Runs in parallel [default: the number of CPU cores].",
+)
+@click.option("--out", "out", required=True, type=click.Path(path_type=Path))
+@click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
+@click.option("--epochs", type=click.IntRange(min=0), default=300, show_default=True)
+@click.option("--encoder", default="mlp", show_default=True)
+@click.option("--map", "mapping", multiple=True, metavar="DATA=MODEL")
+@click.option("--units", type=click.Choice(["m", "cm", "mm"]), default=None)
+@click.option("--format", "data_format", default=None)
+@click.option("-q", "--quiet", is_flag=True)
+def compare(
+    robots, data, regs, seeds, jobs, out, force, epochs, encoder, mapping, units, data_format, quiet
+) -> None:
+    """Run a grid of models × regularizers × seeds on one recording; tables and figures."""
+    import shutil
+
+    from kinid.compare import make_grid, run_grid
+    from kinid.io.recording_io import read_recording
+    from kinid.loader import load_robot
+    from kinid.outputs import check_output_dir
+    from kinid.plugins import regularizers
+
+    check_output_dir(out, force)
+    for reg in regs:
+        regularizers().get(reg, context="--reg")
+    read = {"format": data_format, "units": units, "mapping": _parse_map(mapping) or None}
+    recording = read_recording(data, **read)  # fail early on bad data
+    for robot in robots:
+        load_robot(robot)
+    if not quiet:
+        click.echo(f"data: {data}: {recording.summary()}", err=True)
+    labels = _labels(robots)
+    tasks = make_grid(
+        robots,
+        data,
+        list(regs),
+        seeds,
+        out,
+        labels=labels,
+        config={"epochs": epochs, "encoder": encoder},
+        read=read,
+    )
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    (out / "grid.json").write_text(json.dumps([t.__dict__ for t in tasks], indent=2) + "\n")
+    done = [0]
+
+    def progress(record):
+        done[0] += 1
+        if quiet:
+            return
+        task = record["task"]
+        what = (
+            f"error: {record['error']}"
+            if "error" in record
+            else f"val_mse {record['metrics']['val_mse']:.3g} in {record['seconds']:.0f} s"
+        )
+        click.echo(
+            f"[{done[0]}/{len(tasks)}] {task['label']} {task['reg']} seed {task['seed']}: {what}",
+            err=True,
+        )
+
+    run_grid(tasks, jobs=jobs, progress=progress)
+    table = _write_grid_outputs(out, tasks)
+    if not quiet:
+        click.echo(table)
+        click.echo(f"wrote {out}/: table.md, table.csv, figures, runs/")
+
+
+def _labels(robots) -> list[str]:
+    stems = [Path(r).stem for r in robots]
+    if len(set(stems)) == len(stems):
+        return stems
+    return [f"{i}-{stem}" for i, stem in enumerate(stems)]
+
+
+def _write_grid_outputs(out: Path, tasks) -> str:
+    """table.md, table.csv and the figures of a finished grid."""
+    from kinid.compare import csv_table, markdown_table, summarize
+    from kinid.loader import load_robot
+    from kinid.plotting import plot_angle_trajectories, plot_axes_3d, plot_loss_curves
+
+    rows = summarize(tasks)
+    table = markdown_table(rows)
+    (out / "table.md").write_text(table)
+    (out / "table.csv").write_text(csv_table(rows))
+    runs: dict = {}
+    for task in tasks:
+        if (Path(task.out) / "report.json").exists():
+            runs.setdefault(task.cell, []).append(Path(task.out))
+    if runs:
+        plot_loss_curves(runs, out / "loss_curves.png")
+    for label in sorted({t.label for t in tasks}):
+        first = {reg: dirs[0] for (model, reg), dirs in runs.items() if model == label}
+        if not first:
+            continue
+        robot = next(t.robot for t in tasks if t.label == label)
+        reg, run_dir = sorted(first.items())[0]
+        plot_axes_3d(
+            load_robot(robot),
+            load_robot(run_dir / "identified.urdf"),
+            out / f"axes_{label}.png",
+            title=f"{label} ({reg}, seed 0): initial vs identified",
+        )
+        if len(first) > 1:
+            plot_angle_trajectories(
+                {reg: d for reg, d in sorted(first.items())}, out / f"angles_{label}.png"
+            )
+    return table
+
+
+@cli.command()
+@click.argument("directory", type=click.Path(path_type=Path, exists=True, file_okay=False))
+def plot(directory: Path) -> None:
+    """Redraw the figures of a `kinid identify` or `kinid compare` output directory."""
+    from kinid.compare import GridTask
+    from kinid.errors import DataError
+    from kinid.loader import load_robot
+    from kinid.plotting import plot_axes_3d
+
+    if (directory / "grid.json").exists():
+        tasks = [GridTask(**t) for t in json.loads((directory / "grid.json").read_text())]
+        _write_grid_outputs(directory, tasks)
+        click.echo(f"redrew the figures of {directory}")
+        return
+    report_path = directory / "report.json"
+    if not report_path.exists():
+        raise DataError(
+            "not a kinid identify or compare output (no report.json or grid.json)", path=directory
+        )
+    report = json.loads(report_path.read_text())
+    source = report["model"]["source"]
+    plot_axes_3d(
+        load_robot(source), load_robot(directory / "identified.urdf"), directory / "axes.png"
+    )
+    click.echo(f"wrote {directory / 'axes.png'}")

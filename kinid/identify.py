@@ -16,6 +16,7 @@ Exporting the result is :func:`kinid.outputs.write_run`.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -134,10 +135,14 @@ class IdentifyRun:
         regularizer: The regularizer (``prepare``).
         geometry: Parameters being learned (``prepare``).
         outcome: What the autoencoder stage did.
+        warmup: What the encoder warm-up of the initial-guess stage did.
         angles: ``(m, n_dof)`` encoded coordinates of every frame, NaN where not encodable.
         report: The ``report.json`` content (``report``).
         start_metrics: Errors of the starting geometry (``initial guess``).
         timing: Seconds per stage.
+        progress: Called with ``(stage label, history row)`` during training.
+        generator: The run's random generator (batch order).
+        initial: A copy of the model as it was before the run.
     """
 
     model: KinematicModel
@@ -156,6 +161,7 @@ class IdentifyRun:
     timing: dict[str, float] = field(default_factory=dict)
     progress: Callable[[str, HistoryRow], None] | None = None
     generator: torch.Generator | None = None
+    initial: KinematicModel | None = None
 
 
 class Stage(Protocol):
@@ -409,6 +415,7 @@ def identify(
     config = config or IdentifyConfig()
     config.validate()
     run = IdentifyRun(model=model, recording=recording, config=config, progress=progress)
+    run.initial = copy.deepcopy(model)
     start = time.perf_counter()
     for stage in stages:
         began = time.perf_counter()

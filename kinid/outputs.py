@@ -2,8 +2,8 @@
 
 :func:`write_run` builds every file in a hidden staging directory next to the target and renames
 it into place at the end, so a crash or Ctrl-C never leaves a half-written output directory.
-Files: ``report.json``, ``identified.urdf``, ``identified.xml``, ``angles.csv``, ``history.csv``
-and ``training.png``.
+Files: ``report.json``, ``identified.urdf``, ``identified.xml``, ``angles.csv``, ``history.csv``,
+``training.png`` and ``axes.png`` (the joint axes drawn on the bodies, initial vs identified).
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ OUTPUT_FILES = (
     "angles.csv",
     "history.csv",
     "training.png",
+    "axes.png",
 )
 
 
@@ -127,7 +128,7 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
     Raises:
         OutputExistsError: ``out_dir`` is a file, or a non-empty directory without ``force``.
     """
-    from kinid.plotting import plot_training
+    from kinid.plotting import plot_axes_3d, plot_training
 
     out_dir = Path(out_dir)
     check_output_dir(out_dir, force)
@@ -148,6 +149,8 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
         (staging / "angles.csv").write_text(angles_csv(run), encoding="utf-8")
         (staging / "history.csv").write_text(history_csv(run), encoding="utf-8")
         plot_training(run, staging / "training.png")
+        if run.initial is not None:
+            plot_axes_3d(run.initial, run.model, staging / "axes.png")
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
         (staging / "report.json").write_text(text + "\n", encoding="utf-8")
 
