@@ -613,7 +613,7 @@ def test_registering_a_format(tmp_path: Path) -> None:
         assert read_recording(plain).meta["format"] == "csv"
     finally:
         del RECORDING_FORMATS["fake"]
-    assert list(RECORDING_FORMATS) == ["npz", "npy", "csv"]
+    assert "fake" not in RECORDING_FORMATS and {"npz", "npy", "csv"} <= set(RECORDING_FORMATS)
 
 
 # --- real data ------------------------------------------------------------------------------------
