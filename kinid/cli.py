@@ -301,6 +301,14 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     help="... weighs as much as this rotation error.",
 )
 @click.option(
+    "--init",
+    type=click.Choice(["auto", "file", "functional"]),
+    default="auto",
+    show_default=True,
+    help="Starting geometry: the file's, or the first joint below the tracked root placed on "
+    "the data's functional axis and pivot (auto: functional for two tracked bodies).",
+)
+@click.option(
     "--learn",
     default=None,
     metavar="GROUPS",
@@ -351,6 +359,7 @@ def identify(**opts) -> None:
         seed=opts["seed"],
         device=opts["device"],
         learn=learn,
+        init=opts["init"],
         train=TrainSettings(
             epochs=opts["epochs"],
             time_budget=opts["time_budget"],

@@ -46,6 +46,9 @@ __all__ = [
     "TRAINING_LOSS",
 ]
 
+INIT_METHODS = ("auto", "file", "functional")
+"""Values of :attr:`IdentifyConfig.init`."""
+
 TRAINING_LOSS = (
     "mean over measured (frame, body) pairs of |Δp|²/pos_scale² + ‖ΔR‖²_F/(2·rot_scale²)"
 )
@@ -67,6 +70,11 @@ class IdentifyConfig:
         device: ``cpu`` or ``cuda`` (``cuda:N``).
         learn: Parameter groups to learn; None means every group except ``body_transforms``
             (which the joint lines and tracker offsets make redundant).
+        init: Starting geometry: ``file`` (the model file's, trackers at the body frames),
+            ``functional`` (the first joint below the tracked root placed on the functional
+            axis and pivot of the data, trackers aligned at a reference frame; needs a tracked
+            root with one tracked child), or ``auto`` (``functional`` for a recording of a root
+            and one tracked child, such as a knee; else ``file``).
         warmup_epochs: Epochs fitting only the encoder to the starting geometry.
         train: Settings of the autoencoder stage.
     """
@@ -80,6 +88,7 @@ class IdentifyConfig:
     seed: int = 0
     device: str = "cpu"
     learn: tuple[str, ...] | None = None
+    init: str = "auto"
     warmup_epochs: int = 20
     train: TrainSettings = field(default_factory=TrainSettings)
 
@@ -94,6 +103,7 @@ class IdentifyConfig:
             (0.0 <= self.val_fraction < 1.0, "--val-fraction must be in [0, 1)"),
             (t.epochs >= 0, "--epochs must be >= 0"),
             (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
+            (self.init in INIT_METHODS, f"--init must be one of {', '.join(INIT_METHODS)}"),
             (t.batch_size > 0, "--batch-size must be > 0"),
             (t.lr > 0 and math.isfinite(t.lr), "--lr must be a positive number"),
             (t.geometry_lr > 0 and math.isfinite(t.geometry_lr), "--geometry-lr must be > 0"),
@@ -143,6 +153,7 @@ class IdentifyRun:
         progress: Called with ``(stage label, history row)`` during training.
         generator: The run's random generator (batch order).
         initial: A copy of the model as it was before the run.
+        initial_guess: How the starting geometry was chosen (``method`` and its diagnostics).
     """
 
     model: KinematicModel
@@ -162,6 +173,7 @@ class IdentifyRun:
     progress: Callable[[str, HistoryRow], None] | None = None
     generator: torch.Generator | None = None
     initial: KinematicModel | None = None
+    initial_guess: dict = field(default_factory=dict)
 
 
 class Stage(Protocol):
@@ -223,6 +235,7 @@ class InitialGuessStage:
 
     def run(self, run: IdentifyRun) -> None:
         config = run.config
+        run.initial_guess = functional_start(run)
         device = run.model.frame_transforms[0].pos.device
         train = run.dataset.batch(run.dataset.train_frames, device)
         warm_started = run.encoder.warm_start(run.chain, train)
@@ -295,6 +308,7 @@ class ReportStage:
             "joints": joint_geometry(run.model, tracked, world_from_model),
             "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
             "start_metrics": run.start_metrics.get("summary", {}),
+            "initial_guess": run.initial_guess,
             "training_loss": TRAINING_LOSS
             if not run.regularizer.variational
             else "Gaussian NLL of the scaled residual (learnable std) + weight·KL",
@@ -349,6 +363,105 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     AutoencoderStage(),
     ReportStage(),
 )
+
+
+def _set_transform(transform, matrix: np.ndarray) -> None:
+    from kinid.geometry import np_matrix_to_quat
+
+    with torch.no_grad():
+        transform.quat_raw.copy_(torch.as_tensor(np_matrix_to_quat(matrix[:3, :3])))
+        transform.pos.copy_(torch.as_tensor(matrix[:3, 3]))
+
+
+def functional_start(run: IdentifyRun) -> dict:
+    """Place the first joint below the anchor on the data's functional axis and pivot.
+
+    The anchor's tracker offset (a gauge of the whole chain) is chosen so that the model's first
+    joint line below the anchor lands on the functional hinge axis and pivot of the relative
+    motion (:mod:`kinid.functional`), and the child's tracker offset so that the model reproduces
+    the data at the frame of median angle with the encoder's starting coordinates. The joints'
+    own parameters are not touched.
+
+    Returns:
+        ``{"method": "file"}`` or the functional diagnostics (axis planarity, pivot RMS).
+
+    Raises:
+        ConfigError: ``--init functional`` without a tracked root that has one tracked child.
+    """
+    from kinid.functional import hinge_axis, pivot_point, relative_poses, rotation_between
+
+    config, chain, model = run.config, run.chain, run.model
+    parents = chain.tracked_parents()
+    children = [i for i, p in enumerate(parents) if chain.anchor is not None and p == chain.anchor]
+    possible = chain.anchor is not None and len(children) == 1
+    if config.init == "file" or (config.init == "auto" and not possible):
+        return {"method": "file"}
+    if not possible:
+        raise ConfigError(
+            "--init functional needs a tracked root segment with exactly one tracked child; "
+            f"tracked: {', '.join(chain.bodies)}"
+        )
+    anchor_name, child_name = chain.bodies[chain.anchor], chain.bodies[children[0]]
+    frames = run.dataset.train_frames
+    parent_poses = run.recording.poses[anchor_name][frames]
+    child_poses = run.recording.poses[child_name][frames]
+    relative = relative_poses(parent_poses, child_poses)
+    axis_a, _, planarity = hinge_axis(relative)
+    pivot_a, _, pivot_rms = pivot_point(relative)
+    # the model's first moving joint between the two bodies, and its line in the anchor body
+    path, frame = [], child_name
+    while frame is not None and frame != anchor_name:
+        path.append(frame)
+        frame = model.parent(frame)
+    joint = next(
+        (j for f in reversed(path) for j in model.frame_joint_names(f) if model.joint(j).ndof),
+        None,
+    )
+    if joint is None or getattr(model.joint(joint), "axis", None) is None:
+        return {"method": "file", "note": "no joint with an axis between the tracked bodies"}
+    with torch.no_grad():
+        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
+        joint_pose = model.joint_frame_poses(zeros)[joint].cpu().double().numpy()
+        q0 = model.qpos0()
+        body_names = [anchor_name, child_name]
+        at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
+        at_zero = model(zeros, frames=[anchor_name])[anchor_name].cpu().double().numpy()
+        module = model.joint(joint)
+        axis_j = module.axis.cpu().double().numpy()
+        point_j = getattr(module, "point", torch.zeros(3)).detach().cpu().double().numpy()
+    in_anchor = np.linalg.inv(at_zero) @ joint_pose
+    axis_m = in_anchor[:3, :3] @ axis_j
+    point_m = in_anchor[:3, :3] @ point_j + in_anchor[:3, 3]
+    rotation = rotation_between(axis_m, axis_a)
+    measured_from_body = np.eye(4)
+    measured_from_body[:3, :3] = rotation
+    measured_from_body[:3, 3] = pivot_a - rotation @ point_m
+    anchor_offset = np.linalg.inv(measured_from_body)  # tracker pose in the anchor body
+    index = {n: i for i, n in enumerate(model.frame_names)}
+    _set_transform(model.frame_transforms[index[chain.trackers[chain.anchor]]], anchor_offset)
+    # the child's tracker: exact at the frame of median angle about the axis
+    usable = np.isfinite(relative).all(axis=(1, 2))
+    rel = relative[usable]
+    reference = rel[len(rel) // 2, :3, :3]
+    vee = np.einsum("mij,kj->mik", rel[:, :3, :3], reference)
+    angle = (
+        0.5
+        * np.stack(
+            [vee[:, 2, 1] - vee[:, 1, 2], vee[:, 0, 2] - vee[:, 2, 0], vee[:, 1, 0] - vee[:, 0, 1]],
+            1,
+        )
+        @ axis_a
+    )
+    chosen = rel[int(np.argsort(angle)[len(angle) // 2])]
+    child_offset = np.linalg.inv(at_q0[child_name]) @ at_q0[anchor_name] @ anchor_offset @ chosen
+    _set_transform(model.frame_transforms[index[chain.trackers[children[0]]]], child_offset)
+    return {
+        "method": "functional",
+        "joint": joint,
+        "bodies": [anchor_name, child_name],
+        "axis_planarity": planarity,
+        "pivot_rms_mm": pivot_rms,
+    }
 
 
 def _encoder_options(encoder) -> dict:

@@ -66,7 +66,9 @@ def test_knee_axis_recovered_within_one_degree(knee_recording, reg):
         )
         > 7.9
     )
-    config = IdentifyConfig(reg=reg, seed=1, warmup_epochs=10, train=TrainSettings(epochs=50))
+    config = IdentifyConfig(
+        reg=reg, seed=1, init="file", warmup_epochs=10, train=TrainSettings(epochs=50)
+    )
     run = identify(start, recording, config)
     for side in ("parent", "child"):
         assert _axis_error_deg(truth, run.report, "knee_flexion", side) < 1.0
@@ -174,3 +176,29 @@ def test_unknown_plugin_names_list_the_available(knee_recording):
         identify(_tilted_knee(0.0), recording, IdentifyConfig(encoder="nope"))
     with pytest.raises(kinid.ConfigError, match="unknown option 'width'"):
         identify(_tilted_knee(0.0), recording, IdentifyConfig(encoder_options={"width": "3"}))
+
+
+def test_functional_start_finds_a_knee_whose_trackers_are_far_from_the_model(knee_recording):
+    """Clusters 15 cm and 40° away from the segment frames: the file start is hopeless."""
+    recording, truth = knee_recording
+    from kinid.recording import Recording
+
+    offset = np.eye(4)
+    offset[:3, :3] = np_quat_to_matrix(np_axis_angle_quat(np.array([1.0, 1.0, 0.0]), 0.7))
+    offset[:3, 3] = [0.05, 0.1, 0.1]
+    moved = Recording(
+        {"femur": recording.poses["femur"] @ offset, "tibia": recording.poses["tibia"] @ offset},
+        recording.time,
+    ).select(np.arange(2000))
+    config = IdentifyConfig(seed=0, warmup_epochs=10, train=TrainSettings(epochs=20))
+    run = identify(_tilted_knee(8.0), moved, config)
+    guess = run.report["initial_guess"]
+    assert guess["method"] == "functional" and guess["axis_planarity"] > 0.99
+    assert run.report["start_metrics"]["val_pos_rmse_mm"] < 5.0
+    assert run.report["metrics"]["val_pos_rmse_mm"] < 3.0
+    # the axis in the tibia cluster's frame: the true axis seen through the cluster offset
+    true_axis = offset[:3, :3].T @ np.array(truth["joints"]["knee_flexion"]["axis_in_child"])
+    found = np.array(run.report["joints"]["knee_flexion"]["axis_in_child"])
+    assert np.degrees(np.arccos(min(1.0, abs(float(true_axis @ found))))) < 1.0
+    with pytest.raises(kinid.ConfigError, match="--init must be one of"):
+        IdentifyConfig(init="magic").validate()
