@@ -127,6 +127,8 @@ def main() -> None:
                     str(out / "knee" / "data.npz"),
                     "--reg",
                     reg,
+                    "--init",
+                    "file",  # measure the autoencoder, not the functional start
                     "--out",
                     str(target),
                     "-q",
