@@ -662,3 +662,52 @@ def plot(directory: Path) -> None:
         load_robot(source), load_robot(directory / "identified.urdf"), directory / "axes.png"
     )
     click.echo(f"wrote {directory / 'axes.png'}")
+
+
+@cli.command("data")
+@click.argument("data_path", metavar="DATA", type=click.Path(path_type=Path))
+@click.option("--format", "data_format", default=None, help="Data format [default: detected].")
+@click.option("--units", type=click.Choice(["m", "cm", "mm"]), default=None)
+@click.option("--allow-pickle", is_flag=True, help="Allow a pickled .npy (trusted files only).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
+def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_json: bool) -> None:
+    """Describe a recording: format, frames, bodies, rate, missing share per body."""
+    import numpy as np
+
+    from kinid.io.recording_io import read_recording
+
+    recording = read_recording(
+        data_path, format=data_format, units=units, allow_pickle=allow_pickle
+    )
+    tracked = recording.tracked()
+    info = {
+        "file": str(data_path),
+        "format": recording.meta.get("format"),
+        "frames": recording.n_frames,
+        "rate_hz": recording.rate(),
+        "units_in_file": recording.units,
+        "missing_fraction": recording.missing_fraction(),
+        "bodies": {
+            name: {
+                "missing_fraction": float(1.0 - flags.mean()),
+                "position_range_m": float(
+                    np.nanmax(np.ptp(recording.poses[name][flags][:, :3, 3], axis=0))
+                ),
+            }
+            for name, flags in tracked.items()
+        },
+        "meta": recording.meta,
+    }
+    if as_json:
+        click.echo(json.dumps(info, indent=2, default=str))
+        return
+    click.echo(f"{data_path}: {info['format']}, {recording.summary()}")
+    click.echo(f"  units in the file: {recording.units} (poses are read in metres)")
+    for name, body in info["bodies"].items():
+        click.echo(
+            f"  {name}: {100 * body['missing_fraction']:.1f} % missing, "
+            f"moves over {1e3 * body['position_range_m']:.1f} mm"
+        )
+    extra = {k: v for k, v in recording.meta.items() if k != "format"}
+    if extra:
+        click.echo("  " + ", ".join(f"{k}: {v}" for k, v in extra.items()))

@@ -106,13 +106,15 @@ def plot_loss_curves(runs: dict[tuple[str, str], list[Path]], path: str | Path) 
     plt.close(fig)
 
 
-def plot_angle_trajectories(runs: dict[str, Path], path: str | Path, seconds: float = 30.0) -> None:
+def plot_angle_trajectories(
+    runs: dict[str, Path], path: str | Path, seconds: float | None = None
+) -> None:
     """Encoded joint angles over time of several runs (e.g. AE vs AE+ICA), one panel per joint.
 
     Args:
         runs: Legend label → run directory (with ``angles.csv``).
         path: PNG file to write.
-        seconds: Length of the excerpt shown (from the start of the recording).
+        seconds: Length of the excerpt shown from the start of the recording (all when None).
     """
     import math
 
@@ -133,7 +135,7 @@ def plot_angle_trajectories(runs: dict[str, Path], path: str | Path, seconds: fl
         for label, rows in tables.items():
             times = [float(r["time"]) if "time" in r else i for i, r in enumerate(rows)]
             start = times[0] if times else 0.0
-            keep = [i for i, t in enumerate(times) if t - start <= seconds]
+            keep = [i for i, t in enumerate(times) if seconds is None or t - start <= seconds]
             values = [
                 math.degrees(float(rows[i][joint])) if rows[i][joint] else math.nan for i in keep
             ]
@@ -146,7 +148,9 @@ def plot_angle_trajectories(runs: dict[str, Path], path: str | Path, seconds: fl
     plt.close(fig)
 
 
-def plot_axes_3d(initial, identified, path: str | Path, title: str = "", half_length=0.03) -> None:
+def plot_axes_3d(
+    initial, identified, path: str | Path, title: str = "", half_length: float | None = None
+) -> None:
     """The model's bodies at q = 0 with each joint axis drawn as a line, initial vs identified.
 
     Args:
@@ -154,7 +158,8 @@ def plot_axes_3d(initial, identified, path: str | Path, title: str = "", half_le
         identified: The identified model (same bodies and joints).
         path: PNG file to write.
         title: Figure title.
-        half_length: Half the drawn length of each axis line, metres.
+        half_length: Half the drawn length of each axis line, metres (default: 8 % of the
+            model's size).
     """
     import numpy as np
     import torch
@@ -165,13 +170,21 @@ def plot_axes_3d(initial, identified, path: str | Path, title: str = "", half_le
     with torch.no_grad():
         q = torch.zeros(identified.n_dof, dtype=torch.float64)
         poses = {n: p.numpy() for n, p in identified(q).items()}
-    for name in identified.frame_names:
+
+    def is_tracker(name: str) -> bool:  # trackers read back from a file are plain links
+        return identified.frame_kind(name) == "tracker" or name.endswith("__tracker")
+
+    bodies = [n for n in identified.frame_names if not is_tracker(n)]
+    for name in bodies:
         parent = identified.parent(name)
-        if parent is None or identified.frame_kind(name) == "tracker":
+        if parent is None:
             continue
         a, b = poses[parent][:3, 3], poses[name][:3, 3]
         ax.plot(*np.stack([a, b]).T, color="0.3", lw=2.5, solid_capstyle="round")
         ax.scatter(*b, color="0.3", s=12)
+    extent = np.stack([poses[n][:3, 3] for n in bodies])
+    size = max(float(np.ptp(extent, axis=0).max()), 0.05)
+    half_length = half_length or 0.08 * size
     for model, style, label in ((initial, "--", "initial"), (identified, "-", "identified")):
         with torch.no_grad():
             frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
@@ -196,7 +209,7 @@ def plot_axes_3d(initial, identified, path: str | Path, title: str = "", half_le
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    points = np.stack([p[:3, 3] for n, p in poses.items()])
+    points = np.stack([poses[n][:3, 3] for n in bodies])
     centre, span = points.mean(0), max(float(np.ptp(points, axis=0).max()), 0.05)
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
         setter(c - span / 2, c + span / 2)

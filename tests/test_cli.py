@@ -163,3 +163,23 @@ def test_failed_export_leaves_nothing_behind(chain_xml, tmp_path):
     assert result.exit_code == 1
     assert "URDF has no ball" in result.output and "Traceback" not in result.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["chain.xml"]
+
+
+def test_data_command_describes_a_recording(tmp_path):
+    import json
+
+    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
+    recording, _, _ = kinid.simulate(model, 100, seed=0)
+    recording.poses["tibia"][:10] = float("nan")
+    path = tmp_path / "rec.npz"
+    kinid.write_recording(recording, path)
+    result = CliRunner().invoke(cli, ["data", str(path)])
+    assert result.exit_code == 0, result.output
+    assert "npz, 100 frames, 2 bodies (femur, tibia), 100 Hz" in result.output
+    assert "tibia: 10.0 % missing" in result.output
+    info = json.loads(CliRunner().invoke(cli, ["data", str(path), "--json"]).output)
+    assert (
+        info["bodies"]["tibia"]["missing_fraction"] == pytest.approx(0.1) and info["frames"] == 100
+    )
+    missing = CliRunner().invoke(cli, ["data", str(tmp_path / "nope.npz")])
+    assert missing.exit_code == 1 and len(missing.output.strip().splitlines()) == 1
