@@ -711,3 +711,62 @@ def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_jso
     extra = {k: v for k, v in recording.meta.items() if k != "format"}
     if extra:
         click.echo("  " + ", ".join(f"{k}: {v}" for k, v in extra.items()))
+
+
+@cli.command()
+@click.option(
+    "--report",
+    "report_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="report.json of kinid identify (or its output directory).",
+)
+@click.option(
+    "--truth",
+    "truth_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="truth.json of kinid simulate.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+def evaluate(report_path: Path, truth_path: Path, as_json: bool) -> None:
+    """Axis (deg) and line (mm) errors of identified joints against a known truth."""
+    from kinid.errors import DataError
+    from kinid.evaluate import compare_joints, summary
+
+    if report_path.is_dir():
+        report_path = report_path / "report.json"
+    loaded = []
+    for path in (report_path, truth_path):
+        try:
+            loaded.append(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as exc:
+            raise DataError(f"cannot read JSON: {exc}", path=path) from exc
+    errors = compare_joints(*loaded)
+    total = summary(errors)
+    if as_json:
+        click.echo(json.dumps({"joints": errors, "summary": total}, indent=2))
+        return
+    width = max([len(n) for n in errors] + [5])
+    click.echo(f"{'joint':<{width}}  side    frame            axis (deg)  line (mm)")
+    for name, sides in errors.items():
+        for side, entry in sides.items():
+            if entry is None:
+                continue
+            axis = "-" if entry["axis_deg"] is None else f"{entry['axis_deg']:.4f}"
+            click.echo(
+                f"{name:<{width}}  {side:<6}  {entry['frame']:<15}  {axis:>10}  "
+                f"{entry['line_mm']:>9.4f}"
+            )
+    if total["entries"] == 0:
+        click.echo("no gauge-free entries in common (different frames or joint names?)")
+        return
+    axis_text = (
+        ""
+        if total["max_axis_deg"] is None
+        else f"axis error max {total['max_axis_deg']:.4f}° mean {total['mean_axis_deg']:.4f}°, "
+    )
+    click.echo(
+        f"{total['entries']} entries: {axis_text}line error max {total['max_line_mm']:.4f}"
+        f" mm mean {total['mean_line_mm']:.4f} mm"
+    )

@@ -58,6 +58,34 @@ def _nearest_tracked_above(model: KinematicModel, body: str, tracked: dict[str, 
     return None
 
 
+def _moving_joints_between(
+    model: KinematicModel, body: str, joint: str, parent: str | None, child: str | None
+) -> tuple[int | None, int | None]:
+    """Moving joints between ``joint`` and its parent / child frame (None without that frame).
+
+    Zero on a side means the entry on that side is free of the other joints' gauges.
+    """
+
+    def moving(frame: str) -> list[str]:
+        return [j for j in model.frame_joint_names(frame) if model.joint(j).ndof]
+
+    own = moving(body)
+    position = own.index(joint)
+    to_parent = None
+    if parent is not None:
+        to_parent, frame = position, model.parent(body)
+        while frame is not None and frame != parent:
+            to_parent += len(moving(frame))
+            frame = model.parent(frame)
+    to_child = None
+    if child is not None:
+        to_child, frame = len(own) - position - 1, child
+        while frame is not None and frame != body:
+            to_child += len(moving(frame))
+            frame = model.parent(frame)
+    return to_parent, to_child
+
+
 def _joint_line(module) -> tuple[np.ndarray | None, np.ndarray]:
     """Axis (or None) and a point of a joint, in the frame it acts in."""
     axis = getattr(module, "axis", None)
@@ -123,6 +151,8 @@ def joint_geometry(
             if axis_w is not None:
                 point_w = _line_point(axis_w, point_w, reference)
             entry: dict = {"type": module.type_name}
+            between = _moving_joints_between(model, body, name, parent, child)
+            entry["joints_to_parent"], entry["joints_to_child"] = between
             for side in ("parent", "child"):
                 if side not in frames:
                     entry.update({f"{side}_frame": None, f"axis_in_{side}": None})
