@@ -10,6 +10,7 @@ frame: Gaussian position noise of ``noise_mm`` per axis, and a rotation ``R · e
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 
@@ -17,12 +18,12 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError, UnknownNameError
-from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
 from kinid.model import TRACKER, KinematicModel
 from kinid.recording import Recording
 from kinid.report import joint_geometry
 
-__all__ = ["simulate", "default_tracked_bodies", "smooth_signal"]
+__all__ = ["simulate", "perturb", "default_tracked_bodies", "smooth_signal"]
 
 MAX_ANGLE = math.radians(60.0)
 MAX_SLIDE = 0.05
@@ -80,6 +81,50 @@ def _rotations(rotvecs: np.ndarray) -> np.ndarray:
     return out
 
 
+def _random_offset(rng: np.random.Generator, max_deg: float, max_mm: float) -> np.ndarray:
+    axis = rng.normal(size=3)
+    angle = math.radians(max_deg) * rng.uniform(0.0, 1.0)
+    out = np.eye(4)
+    out[:3, :3] = np_quat_to_matrix(np_axis_angle_quat(axis / np.linalg.norm(axis), angle))
+    direction = rng.normal(size=3)
+    out[:3, 3] = 1e-3 * max_mm * rng.uniform(0.0, 1.0) * direction / np.linalg.norm(direction)
+    return out
+
+
+def _gaps(rng: np.random.Generator, frames: int, share: float) -> np.ndarray:
+    """A boolean mask of about ``share`` of the frames, in gaps of 5-50 frames."""
+    mask = np.zeros(frames, dtype=bool)
+    while mask.mean() < share:
+        length = int(rng.integers(5, 51))
+        start = int(rng.integers(0, max(frames - length, 1)))
+        mask[start : start + length] = True
+    return mask
+
+
+def perturb(model: KinematicModel, degrees: float, mm: float, seed: int = 0) -> KinematicModel:
+    """A start model: a copy with its joint axes tilted and its joint points moved.
+
+    Every axis is tilted by ``degrees`` in a random direction and every point moved by ``mm`` in
+    a random direction (seeded), which is what a user starts an identification from.
+    """
+    rng = np.random.default_rng(seed)
+    start = copy.deepcopy(model)
+    with torch.no_grad():
+        for joint in start.joints().values():
+            if not hasattr(joint, "axis_raw") and not hasattr(joint, "point"):
+                continue
+            if hasattr(joint, "axis_raw"):
+                axis = joint.axis.cpu().double().numpy()
+                normal = np.cross(axis, rng.normal(size=3))
+                normal /= np.linalg.norm(normal)
+                tilt = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
+                joint.axis_raw.copy_(torch.as_tensor(tilt @ axis))
+            if hasattr(joint, "point"):
+                shift = rng.normal(size=3)
+                joint.point.add_(torch.as_tensor(1e-3 * mm * shift / np.linalg.norm(shift)))
+    return start
+
+
 def simulate(
     model: KinematicModel,
     frames: int = 5000,
@@ -90,6 +135,10 @@ def simulate(
     seed: int = 0,
     track: Sequence[str] | None = None,
     root_motion: bool = True,
+    dropout: float = 0.0,
+    tracker_offsets: bool = False,
+    max_offset_deg: float = 25.0,
+    max_offset_mm: float = 30.0,
 ) -> tuple[Recording, dict, np.ndarray]:
     """A synthetic recording of ``model`` and its true joint geometry.
 
@@ -102,11 +151,17 @@ def simulate(
         seed: Random seed.
         track: Bodies to record; :func:`default_tracked_bodies` when None.
         root_motion: Move the whole model in the world.
+        dropout: Share of frames each body is missing, in gaps of 5-50 frames.
+        tracker_offsets: Record each body through an unknown cluster frame: a random rotation
+            of up to ``max_offset_deg`` and offset of up to ``max_offset_mm`` from the body frame.
+        max_offset_deg: Largest tracker rotation.
+        max_offset_mm: Largest tracker offset.
 
     Returns:
-        ``(recording, truth, q)``: the recording (bodies named as in the model, each measured
-        frame is the body's own frame), ``truth`` in ``report.json``'s format (``{"joints":
-        ..., "simulation": ...}``) and the true ``(frames, n_dof)`` coordinates.
+        ``(recording, truth, q)``: the recording (bodies named as in the model), ``truth`` in
+        ``report.json``'s format (``{"joints": ..., "simulation": ...}``, the joints expressed in
+        the measured frames, so with tracker offsets in the cluster frames) and the true
+        ``(frames, n_dof)`` coordinates.
 
     Raises:
         ConfigError: Non-positive frames or rate, negative noise.
@@ -114,6 +169,8 @@ def simulate(
     """
     if frames < 1 or rate <= 0 or noise_mm < 0 or noise_deg < 0:
         raise ConfigError("simulate: frames and rate must be > 0 and noise must be >= 0")
+    if not 0.0 <= dropout < 1.0:
+        raise ConfigError("simulate: --dropout must be in [0, 1)")
     bodies = list(track) if track else default_tracked_bodies(model)
     for name in bodies:
         if name not in model.frame_names:
@@ -130,6 +187,12 @@ def simulate(
         motion[:, :3, :3] = root_rot
         motion[:, :3, 3] = root_pos
         poses = {n: motion @ p for n, p in poses.items()}
+    offsets = {}
+    if tracker_offsets:  # own random stream: the motion and noise of a seed do not change
+        offset_rng = np.random.default_rng([seed, 1])
+        for name in bodies:
+            offsets[name] = _random_offset(offset_rng, max_offset_deg, max_offset_mm)
+            poses[name] = poses[name] @ offsets[name]
     measured = {}
     for name, pose in poses.items():
         noisy = pose.copy()
@@ -137,9 +200,20 @@ def simulate(
         noise_rot = _rotations(rng.normal(0.0, math.radians(noise_deg), size=(frames, 3)))
         noisy[:, :3, :3] = pose[:, :3, :3] @ noise_rot
         measured[name] = noisy
+    if dropout > 0:
+        gap_rng = np.random.default_rng([seed, 2])
+        for name in bodies:
+            measured[name][_gaps(gap_rng, frames, dropout)] = np.nan
     recording = Recording.from_arrays(measured, time, meta={"simulated": True})
+    frames_model, tracked = model, {name: name for name in bodies}
+    if offsets:
+        frames_model = copy.deepcopy(model)
+        for name, offset in offsets.items():
+            tracked[name] = frames_model.add_tracker(
+                name, pos=offset[:3, 3], quat=np_matrix_to_quat(offset[:3, :3])
+            )
     truth = {
-        "joints": joint_geometry(model, {name: name for name in bodies}),
+        "joints": joint_geometry(frames_model, tracked),
         "simulation": {
             "model": model.source or model.name,
             "frames": frames,
@@ -149,6 +223,8 @@ def simulate(
             "seed": seed,
             "tracked": bodies,
             "root_motion": root_motion,
+            "dropout": dropout,
+            "tracker_offsets": {n: o.tolist() for n, o in offsets.items()},
         },
     }
     return recording, truth, q

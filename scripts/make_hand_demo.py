@@ -13,33 +13,19 @@ Stored as compressed float32 to keep the repository small.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
-import torch
 
 import kinid
-from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+from kinid.simulate import perturb
 
 REPO = Path(__file__).resolve().parents[1]
 BODIES = ["ZF_MCP", "ZF_PIP2", "ZF_PIP1", "ZF_DIP", "DAU_MCP", "DAU_PIP", "DAU_DIP"]
 
 
 def main() -> None:
-    rng = np.random.default_rng(0)
-    model = kinid.load_robot(REPO / "models" / "hand.urdf")
-    with torch.no_grad():
-        for joint in model.joints().values():
-            if not hasattr(joint, "axis_raw"):
-                continue
-            axis = joint.axis.numpy()
-            normal = np.cross(axis, rng.normal(size=3))
-            normal /= np.linalg.norm(normal)
-            tilt = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(6.0)))
-            joint.axis_raw.copy_(torch.tensor(tilt @ axis))
-            shift = rng.normal(size=3)
-            joint.point.add_(torch.tensor(0.003 * shift / np.linalg.norm(shift)))
+    model = perturb(kinid.load_robot(REPO / "models" / "hand.urdf"), 6.0, 3.0, seed=0)
     recording, truth, _ = kinid.simulate(
         model, 1500, rate=20.0, noise_mm=0.3, noise_deg=0.1, seed=0, track=BODIES
     )

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 import kinid
 from kinid.simulate import default_tracked_bodies, simulate
@@ -59,5 +58,49 @@ def test_default_tracked_bodies_and_bad_arguments():
         simulate(_model("knee_1dof.urdf"), 10, track=["shin"])
     with pytest.raises(kinid.ConfigError):
         simulate(_model("knee_1dof.urdf"), 0)
-    with torch.no_grad():
-        pass
+
+
+def test_dropouts_come_in_gaps_of_the_requested_share():
+    model = _model("knee_1dof.urdf")
+    clean, _, _ = simulate(model, 5000, seed=4)
+    rec, truth, _ = simulate(model, 5000, seed=4, dropout=0.02)
+    missing = ~rec.tracked()["tibia"]
+    assert 0.02 <= missing.mean() < 0.04
+    starts = np.flatnonzero(np.diff(missing.astype(int)) == 1)
+    assert len(starts) < missing.sum() / 4  # gaps, not scattered frames
+    kept = ~missing
+    assert np.array_equal(rec.poses["tibia"][kept], clean.poses["tibia"][kept])  # same stream
+    assert truth["simulation"]["dropout"] == 0.02
+    with pytest.raises(kinid.ConfigError):
+        simulate(model, 10, dropout=1.0)
+
+
+def test_tracker_offsets_move_the_measured_frames_and_the_truth_with_them():
+    model = _model("knee_1dof.urdf")
+    plain, plain_truth, _ = simulate(model, 200, seed=5, noise_mm=0.0, noise_deg=0.0)
+    rec, truth, _ = simulate(model, 200, seed=5, noise_mm=0.0, noise_deg=0.0, tracker_offsets=True)
+    offsets = {k: np.array(v) for k, v in truth["simulation"]["tracker_offsets"].items()}
+    for body in ("femur", "tibia"):
+        assert np.allclose(rec.poses[body], plain.poses[body] @ offsets[body], atol=1e-12)
+        rot = offsets[body][:3, :3]
+        angle = math.degrees(math.acos((np.trace(rot) - 1) / 2))
+        assert angle <= 25.0 + 1e-9 and np.linalg.norm(offsets[body][:3, 3]) <= 0.03 + 1e-12
+    tibia = offsets["tibia"]
+    axis_plain = np.array(plain_truth["joints"]["knee_flexion"]["axis_in_child"])
+    axis = np.array(truth["joints"]["knee_flexion"]["axis_in_child"])
+    assert np.allclose(axis, tibia[:3, :3].T @ axis_plain, atol=1e-12)
+
+
+def test_perturb_tilts_every_axis_by_the_given_angle():
+    from kinid.simulate import perturb
+
+    model = _model("arm_6dof.urdf")
+    start = perturb(model, 10.0, 5.0, seed=1)
+    for name, joint in model.joints().items():
+        if not hasattr(joint, "axis_raw"):
+            continue
+        a = joint.axis.detach().numpy()
+        b = start.joint(name).axis.detach().numpy()
+        assert math.degrees(math.acos(min(1.0, float(a @ b)))) == pytest.approx(10.0, abs=1e-9)
+        moved = start.joint(name).point.detach().numpy() - joint.point.detach().numpy()
+        assert np.linalg.norm(moved) == pytest.approx(0.005, abs=1e-12)

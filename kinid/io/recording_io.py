@@ -628,4 +628,4 @@ register_recording_format(
         writer=_write_csv,
     )
 )
-from kinid.io import motive, testbench_csv  # noqa: E402, F401 -- registers "motive", "testbench"
+from kinid.io import c3d, motive, testbench_csv  # noqa: E402, F401 -- registers these formats

@@ -1,0 +1,595 @@
+"""Reader for C3D marker files (format ``c3d``): rigid-body poses from marker clusters.
+
+A C3D file holds 3-D marker trajectories, not poses. This reader (which needs the optional
+``ezc3d`` package: ``pip install ezc3d``) groups the markers into *segments* (rigid clusters of at
+least three markers each) and fits, in every frame, the rigid motion that carries the segment's
+reference marker coordinates onto the measured ones (least squares, Kabsch/Umeyama without
+scaling). Each segment becomes one recording body; its pose maps segment coordinates to world
+coordinates (``p_world = R p_segment + t``).
+
+Cluster definition
+------------------
+Which markers form which segment comes from, in this order:
+
+1. the ``clusters`` argument of :func:`read_c3d` (a dict or the path of a JSON file);
+2. a *sidecar* JSON file next to the C3D file: for ``walk.c3d`` either ``walk.clusters.json`` or
+   ``walk_clusters.json`` (both existing is an error; :data:`SIDECAR_SUFFIXES`). This is the
+   only way to give a definition through :func:`kinid.read_recording` and the CLI;
+3. else the marker labels: every label of the form ``SEGMENT:MARKER`` (split at its *last*
+   colon, as Vicon and Motive prefix marker names) puts the marker in segment ``SEGMENT``;
+   labels without a colon are ignored. Underscores are *not* split (``L_ASIS`` is one name).
+   Note that a Vicon ``Subject:Marker`` prefix names a whole subject, not one rigid segment;
+   such files need a cluster definition. A file with no colon label and no definition is an
+   error.
+
+The JSON (or dict) looks like this::
+
+    {
+      "segments": {"femur": ["FEM1", "FEM2", "FEM3", "FEM4"], "tibia": ["TIB1", "TIB2", "TIB3"]},
+      "reference": {"femur": {"FEM1": [60.0, 0.0, 5.0], "FEM2": [0.0, 80.0, 0.0], ...}}
+    }
+
+- ``segments`` (required): segment name → its marker labels (as in the file, compared after
+  stripping surrounding spaces): at least three distinct labels, and a label in one segment only.
+- ``reference`` (optional, per segment): the coordinates ``[x, y, z]`` of each of the segment's
+  markers (all of them) in the segment frame, in the length unit of the file's numbers (the
+  ``POINT:UNITS`` of the file, or ``units=`` when given). The recovered pose is then the pose of
+  exactly that frame.
+- Without a reference a segment's frame is defined by the **first frame in which all of its
+  markers are visible**: the origin at the markers' centroid in that frame and the axes parallel
+  to the world axes in that frame (so the pose is ``R = I``, ``t = centroid`` there). Its marker
+  coordinates in that frame are the reference for every other frame. A segment never fully
+  visible then is an error (give a ``reference``). ``meta["reference_frames"]`` says which frame
+  each segment used (None where a reference was given).
+
+Poses per frame
+---------------
+- A marker is missing in a frame when a coordinate is NaN (ezc3d turns C3D gaps, points with a
+  negative residual, into NaN), its residual is negative, or all three coordinates are exactly 0
+  (how several exporters write gaps).
+- The pose is fitted on the visible markers of the segment. With fewer than three visible, or
+  with the visible ones (nearly) collinear in the reference (their spread across the best line
+  below :data:`COLLINEAR_TOLERANCE` times their spread along it), the segment is missing (NaN)
+  in that frame. A best fit that would be a reflection is corrected to the best proper rotation.
+  A segment never reconstructed is left out and listed in ``meta["untracked_bodies"]``.
+- Time stamps are ``frame index / POINT:RATE`` (seconds, 0 at the file's first frame).
+- Length unit: ``POINT:UNITS`` (``mm``, ``cm``, ``m``; also spelled out); ``units=`` overrides
+  it, and a file without a usable ``POINT:UNITS`` needs ``units=``.
+
+``meta`` holds ``frame_rate`` (Hz), ``marker_count`` (markers in the file), ``segments`` (segment
+→ marker labels), ``cluster_source`` (the JSON file, ``"argument"`` or ``"labels"``),
+``reference_frames``, ``rms_residual_mm`` (segment → mean over reconstructed frames of the RMS
+distance between fitted and measured markers, in mm; a large value means the cluster is not rigid
+or mislabelled), ``reconstructed_fraction`` (segment → share of frames with a pose) and
+``unused_markers`` (file markers in no segment).
+
+Errors (:class:`kinid.DataError`, naming the C3D or JSON file and the segment): ezc3d missing, a
+file that is not C3D or is damaged or truncated, no 3-D points, a cluster marker the file lacks
+(listing the file's markers), a label the file holds twice, a segment with fewer than three
+markers, collinear reference markers, invalid JSON or a definition of the wrong shape.
+(A deliberately malformed C3D header can still make the ezc3d library itself misbehave.)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinid.errors import DataError
+from kinid.io.recording_io import RecordingFormat, register_recording_format
+from kinid.recording import UNIT_SCALES, Recording
+
+__all__ = [
+    "C3D_LENGTH_UNITS",
+    "COLLINEAR_TOLERANCE",
+    "SIDECAR_SUFFIXES",
+    "fit_cluster_poses",
+    "read_c3d",
+]
+
+C3D_LENGTH_UNITS: dict[str, str] = {
+    "mm": "mm",
+    "millimeter": "mm",
+    "millimeters": "mm",
+    "millimetre": "mm",
+    "millimetres": "mm",
+    "cm": "cm",
+    "centimeter": "cm",
+    "centimeters": "cm",
+    "centimetre": "cm",
+    "centimetres": "cm",
+    "m": "m",
+    "meter": "m",
+    "meters": "m",
+    "metre": "m",
+    "metres": "m",
+}
+"""``POINT:UNITS`` values (lower case, stripped) → kinid unit names."""
+
+COLLINEAR_TOLERANCE = 1e-2
+"""Visible markers whose RMS spread across their best-fit line is below this fraction of their
+RMS spread along it are collinear: the rotation about that line is undetermined."""
+
+SIDECAR_SUFFIXES = (".clusters.json", "_clusters.json")
+"""Endings that, appended to a C3D file's stem, name its cluster-definition sidecar."""
+
+_DEFINITION_KEYS = ("segments", "reference")
+_MAX_LISTED = 60
+
+ClusterSpec = dict[str, tuple[list[str], np.ndarray | None]]
+"""Segment → (marker labels, ``(n, 3)`` reference coordinates or None)."""
+
+
+# --- pose fitting -----------------------------------------------------------------------------
+
+
+def fit_cluster_poses(
+    reference: np.ndarray, points: np.ndarray, visible: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid poses of one marker cluster in every frame (Kabsch, no scaling).
+
+    Args:
+        reference: ``(n, 3)`` marker coordinates in the segment frame.
+        points: ``(m, n, 3)`` measured marker positions (world frame), same unit.
+        visible: ``(m, n)`` bool, the markers to use per frame; by default those with finite
+            coordinates.
+
+    Returns:
+        ``(m, 4, 4)`` poses with ``points ≈ R reference + t`` (NaN where fewer than three
+        markers are visible or they are collinear in the reference) and ``(m,)`` RMS residuals
+        over the visible markers (NaN where the pose is).
+    """
+    reference = np.asarray(reference, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    if visible is None:
+        visible = np.isfinite(points).all(axis=2)
+    visible = np.asarray(visible, dtype=bool) & np.isfinite(points).all(axis=2)
+    weight = visible.astype(np.float64)  # (m, n)
+    count = weight.sum(axis=1)  # (m,)
+    safe = np.maximum(count, 1.0)[:, None]
+    measured = np.where(visible[..., None], points, 0.0)  # (m, n, 3)
+    p_mean = (weight[..., None] * measured).sum(axis=1) / safe  # (m, 3)
+    q_mean = weight @ reference / safe  # (m, 3)
+    dq = (reference[None] - q_mean[:, None]) * weight[..., None]  # (m, n, 3)
+    dp = (measured - p_mean[:, None]) * weight[..., None]
+    # Degeneracy from the known reference geometry of the visible subset.
+    spread = np.linalg.eigvalsh(np.einsum("fni,fnj->fij", dq, dq))  # (m, 3) ascending
+    ok = (count >= 3) & (spread[:, 2] > 0) & (spread[:, 1] > COLLINEAR_TOLERANCE**2 * spread[:, 2])
+    cross = np.einsum("fni,fnj->fij", dq, dp)  # (m, 3, 3) = Σ (q - q̄)(p - p̄)ᵀ
+    u, _, vt = np.linalg.svd(cross)
+    v = np.swapaxes(vt, 1, 2)
+    ut = np.swapaxes(u, 1, 2)
+    sign = np.where(np.linalg.det(v) * np.linalg.det(u) < 0, -1.0, 1.0)  # det(V Uᵀ)
+    v[:, :, 2] *= sign[:, None]
+    rotation = v @ ut  # (m, 3, 3)
+    translation = p_mean - np.einsum("fij,fj->fi", rotation, q_mean)
+    fitted = np.einsum("fij,nj->fni", rotation, reference) + translation[:, None]
+    error = ((fitted - measured) ** 2).sum(axis=2) * weight
+    rms = np.sqrt(error.sum(axis=1) / safe[:, 0])
+    poses = np.zeros((len(points), 4, 4))
+    poses[:, :3, :3] = rotation
+    poses[:, :3, 3] = translation
+    poses[:, 3, 3] = 1.0
+    poses[~ok] = np.nan
+    rms[~ok] = np.nan
+    return poses, rms
+
+
+# --- cluster definitions ----------------------------------------------------------------------
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _parse_definition(data: object, where: Path) -> ClusterSpec:
+    """Validate a ``{"segments": ..., "reference": ...}`` definition; ``where`` names it."""
+    shape = '{"segments": {"<segment>": ["<marker>", ...]}, "reference": {...}}'
+    if not isinstance(data, Mapping):
+        raise DataError(
+            f"the cluster definition must be a JSON object {shape}; got {type(data).__name__}",
+            path=where,
+        )
+    unknown = [str(key) for key in data if key not in _DEFINITION_KEYS]
+    if unknown:
+        raise DataError(
+            f"unknown cluster-definition key(s) {', '.join(map(repr, unknown))}; valid keys: "
+            + ", ".join(_DEFINITION_KEYS),
+            path=where,
+        )
+    segments = data.get("segments")
+    if not isinstance(segments, Mapping) or not segments:
+        raise DataError(
+            f"the cluster definition needs a non-empty 'segments' object: {shape}", path=where
+        )
+    spec: ClusterSpec = {}
+    owner: dict[str, str] = {}
+    for name, markers in segments.items():
+        name = str(name)
+        if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):
+            raise DataError(
+                "a segment's markers must be a list of marker labels (strings)",
+                path=where,
+                body=name,
+            )
+        labels = [m.strip() for m in markers]
+        if len(set(labels)) != len(labels):
+            twice = sorted({m for m in labels if labels.count(m) > 1})
+            raise DataError(f"marker(s) listed twice: {', '.join(twice)}", path=where, body=name)
+        if len(labels) < 3:
+            raise DataError(
+                f"the segment has {len(labels)} marker(s) ({', '.join(labels) or 'none'}); a "
+                "rigid-body pose needs at least 3 non-collinear markers",
+                path=where,
+                body=name,
+            )
+        for label in labels:
+            if label in owner:
+                raise DataError(
+                    f"marker {label!r} is also in segment {owner[label]!r}; a marker belongs to "
+                    "one segment",
+                    path=where,
+                    body=name,
+                )
+            owner[label] = name
+        spec[name] = (labels, None)
+    references = data.get("reference", {})
+    if not isinstance(references, Mapping):
+        raise DataError("'reference' must be an object: segment → {marker: [x, y, z]}", path=where)
+    for name, coordinates in references.items():
+        name = str(name)
+        if name not in spec:
+            raise DataError(
+                f"'reference' names segment {name!r}, which 'segments' lacks; segments: "
+                + ", ".join(spec),
+                path=where,
+            )
+        labels = spec[name][0]
+        if not isinstance(coordinates, Mapping):
+            raise DataError(
+                "a segment's reference must be an object {marker: [x, y, z]}",
+                path=where,
+                body=name,
+            )
+        keys = [str(k).strip() for k in coordinates]
+        lacking = [m for m in labels if m not in keys]
+        extra = [k for k in keys if k not in labels]
+        if lacking or extra:
+            raise DataError(
+                "the reference must give exactly the segment's markers "
+                f"({', '.join(labels)}); "
+                + "; ".join(
+                    part
+                    for part in (
+                        f"lacking {', '.join(lacking)}" if lacking else "",
+                        f"not in the segment: {', '.join(extra)}" if extra else "",
+                    )
+                    if part
+                ),
+                path=where,
+                body=name,
+            )
+        by_label = {str(k).strip(): v for k, v in coordinates.items()}
+        rows = []
+        for label in labels:
+            xyz = by_label[label]
+            if (
+                not isinstance(xyz, list)
+                or len(xyz) != 3
+                or not all(_is_number(c) and math.isfinite(c) for c in xyz)
+            ):
+                raise DataError(
+                    f"the reference of marker {label!r} must be [x, y, z], three finite "
+                    f"numbers; got {json.dumps(xyz)[:60]}",
+                    path=where,
+                    body=name,
+                )
+            rows.append([float(c) for c in xyz])
+        reference = np.array(rows)
+        _check_not_collinear(reference, where, name, "the reference markers")
+        spec[name] = (labels, reference)
+    return spec
+
+
+def _check_not_collinear(reference: np.ndarray, where: Path, segment: str, what: str) -> None:
+    centred = reference - reference.mean(axis=0)
+    spread = np.linalg.eigvalsh(centred.T @ centred)
+    if not (spread[2] > 0 and spread[1] > COLLINEAR_TOLERANCE**2 * spread[2]):
+        raise DataError(
+            f"{what} are collinear (or coincide); a rigid-body pose needs at least 3 "
+            "non-collinear markers",
+            path=where,
+            body=segment,
+        )
+
+
+def _load_definition_file(path: Path) -> object:
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except FileNotFoundError:
+        raise DataError("no such cluster-definition file", path=path) from None
+    except IsADirectoryError:
+        raise DataError(
+            "is a directory, expected a cluster-definition JSON file", path=path
+        ) from None
+    except OSError as exc:
+        raise DataError(f"cannot read the file: {exc.strerror or exc}", path=path) from exc
+    except UnicodeDecodeError as exc:
+        raise DataError(f"is not UTF-8 text (byte {exc.start})", path=path) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataError(
+            f"line {exc.lineno} column {exc.colno}: not valid JSON ({exc.msg})", path=path
+        ) from None
+
+
+def _sidecar(path: Path) -> Path | None:
+    found = [path.with_name(path.stem + s) for s in SIDECAR_SUFFIXES]
+    found = [p for p in found if p.is_file()]
+    if len(found) > 1:
+        raise DataError(
+            f"two cluster-definition sidecars: {found[0].name} and {found[1].name}; keep one",
+            path=path,
+        )
+    return found[0] if found else None
+
+
+def _listing(labels: list[str]) -> str:
+    shown = ", ".join(repr(label) for label in labels[:_MAX_LISTED]) or "(none)"
+    more = len(labels) - _MAX_LISTED
+    return shown + (f", ... ({more} more)" if more > 0 else "")
+
+
+def _from_labels(labels: list[str], path: Path) -> ClusterSpec:
+    groups: dict[str, list[str]] = {}
+    for label in labels:
+        segment, colon, marker = label.rpartition(":")
+        if colon and segment.strip() and marker.strip():
+            groups.setdefault(segment.strip(), []).append(label)
+    if not groups:
+        raise DataError(
+            "no cluster definition: no sidecar ("
+            + " or ".join(path.stem + s for s in SIDECAR_SUFFIXES)
+            + ") next to the file and no marker label of the form SEGMENT:MARKER; write a "
+            'sidecar {"segments": {"<segment>": ["<marker>", ...]}}; markers in the file: '
+            + _listing(labels),
+            path=path,
+        )
+    for segment, members in groups.items():
+        if len(members) < 3:
+            raise DataError(
+                f"the segment (from the marker labels SEGMENT:MARKER) has {len(members)} "
+                f"marker(s) ({', '.join(members)}); a rigid-body pose needs at least 3; give a "
+                "cluster definition (sidecar JSON) instead",
+                path=path,
+                body=segment,
+            )
+    return {segment: (members, None) for segment, members in groups.items()}
+
+
+# --- the C3D file -----------------------------------------------------------------------------
+
+
+def _value(parameters: Mapping[str, Any], name: str) -> Any:
+    entry = parameters.get(name)
+    return None if entry is None else entry.get("value")
+
+
+def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | None]:
+    """Labels, ``(frames, markers, 3)`` positions (NaN where missing), rate, POINT:UNITS."""
+    try:
+        import ezc3d
+    except ImportError as exc:
+        raise DataError(
+            "reading C3D files needs the ezc3d package, which is not installed: pip install ezc3d",
+            path=path,
+        ) from exc
+    with path.open("rb") as handle:
+        head = handle.read(512)
+    if len(head) < 512 or head[1] != 0x50:
+        raise DataError(
+            "is not a C3D file (its 512-byte header lacks the C3D signature 0x50 in byte 2)",
+            path=path,
+        )
+    try:
+        c3d = ezc3d.c3d(str(path))
+        point = c3d["parameters"]["POINT"]
+        raw = np.asarray(c3d["data"]["points"], dtype=np.float64)  # (4, markers, frames)
+        residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
+        header = c3d["header"]["points"]
+    except Exception as exc:  # ezc3d raises OSError, RuntimeError, ValueError, ...
+        raise DataError(
+            f"cannot read as a C3D file ({type(exc).__name__}: {exc}); damaged or not C3D?",
+            path=path,
+        ) from exc
+    if raw.ndim != 3 or raw.shape[0] < 3 or raw.shape[1] == 0 or raw.shape[2] == 0:
+        raise DataError(f"the file has no 3-D marker data (points of shape {raw.shape})", path=path)
+    n_markers, n_frames = raw.shape[1], raw.shape[2]
+    expected = int(header.get("last_frame", 0)) - int(header.get("first_frame", 0)) + 1
+    if n_frames < expected:
+        raise DataError(
+            f"the header says {expected} frames but only {n_frames} could be read (a truncated "
+            "file?)",
+            path=path,
+        )
+    labels: list[str] = []
+    for key in ["LABELS", *(f"LABELS{k}" for k in range(2, 100))]:
+        value = _value(point, key)
+        if value is None or len(labels) >= n_markers:
+            break
+        labels.extend(str(label).strip() for label in value)
+    labels = (labels + [""] * n_markers)[:n_markers]
+    points = np.moveaxis(raw[:3], (0, 1, 2), (2, 1, 0))  # (frames, markers, 3)
+    missing = ~np.isfinite(points).all(axis=2) | (points == 0).all(axis=2)
+    if residuals.shape == (1, n_markers, n_frames):
+        missing |= residuals[0].T < 0
+    points = np.where(missing[..., None], np.nan, points)
+    rate_value = _value(point, "RATE")
+    rate = float(np.ravel(rate_value)[0]) if rate_value is not None and len(rate_value) else None
+    if rate is None or not math.isfinite(rate) or rate <= 0:
+        header_rate = float(header.get("frame_rate", 0.0))
+        rate = header_rate if math.isfinite(header_rate) and header_rate > 0 else None
+    units_value = _value(point, "UNITS")
+    unit = None
+    if units_value is not None and len(units_value):
+        unit = str(np.ravel(units_value)[0]).strip()
+    return labels, points, rate, unit
+
+
+def _file_units(found: str | None, units: str | None, path: Path) -> str:
+    if units is not None:
+        if units not in UNIT_SCALES:
+            raise DataError(
+                f"unknown length unit {units!r}; valid: {', '.join(UNIT_SCALES)}", path=path
+            )
+        return units
+    if not found:
+        raise DataError(
+            "the file has no POINT:UNITS parameter; pass the unit of its coordinates "
+            f"explicitly (units=, --units: {', '.join(UNIT_SCALES)})",
+            path=path,
+        )
+    unit = C3D_LENGTH_UNITS.get(found.lower())
+    if unit is None:
+        raise DataError(
+            f"unsupported POINT:UNITS {found!r}; valid: {', '.join(C3D_LENGTH_UNITS)}; or pass "
+            "units= explicitly",
+            path=path,
+        )
+    return unit
+
+
+def read_c3d(
+    path: str | Path,
+    clusters: Mapping[str, Any] | str | Path | None = None,
+    units: str | None = None,
+) -> Recording:
+    """Read a C3D marker file into segment poses (see the module docstring).
+
+    Args:
+        path: The ``.c3d`` file.
+        clusters: The cluster definition: a dict ``{"segments": ..., "reference": ...}`` or the
+            path of such a JSON file. By default the sidecar ``<stem>.clusters.json`` (or
+            ``<stem>_clusters.json``), else the ``SEGMENT:MARKER`` labels.
+        units: ``m``, ``cm`` or ``mm``, overriding the file's ``POINT:UNITS``.
+
+    Returns:
+        The recording in metres, one body per segment, with time stamps when the file has a
+        rate and ``meta`` as the module docstring lists.
+
+    Raises:
+        DataError: ezc3d is not installed, the file is missing, not C3D, damaged or truncated, its
+            unit is unknown, or the cluster definition is invalid or does not fit the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("no such file" if not path.exists() else "is not a file", path=path)
+    labels, points, rate, found_unit = _load_c3d(path)
+    unit = _file_units(found_unit, units, path)
+    if clusters is None:
+        sidecar = _sidecar(path)
+        if sidecar is None:
+            spec, source = _from_labels(labels, path), "labels"
+        else:
+            spec = _parse_definition(_load_definition_file(sidecar), sidecar)
+            source = str(sidecar)
+    elif isinstance(clusters, Mapping):
+        spec, source = _parse_definition(clusters, path), "argument"
+    else:
+        definition = Path(clusters)
+        spec = _parse_definition(_load_definition_file(definition), definition)
+        source = str(definition)
+    index: dict[str, int] = {}
+    twice: set[str] = set()
+    for k, label in enumerate(labels):
+        if label in index:
+            twice.add(label)
+        index[label] = k
+    scale_mm = UNIT_SCALES[unit] * 1e3
+    poses: dict[str, np.ndarray] = {}
+    meta: dict[str, Any] = {
+        "format": "c3d",
+        "frame_rate": rate,
+        "marker_count": len(labels),
+        "segments": {name: list(markers) for name, (markers, _) in spec.items()},
+        "cluster_source": source,
+        "reference_frames": {},
+        "rms_residual_mm": {},
+        "reconstructed_fraction": {},
+    }
+    untracked: list[str] = []
+    for name, (markers, reference) in spec.items():
+        absent = [m for m in markers if m not in index]
+        if absent:
+            raise DataError(
+                f"cluster marker(s) {', '.join(map(repr, absent))} are not in the file; its "
+                f"markers: {_listing(labels)}",
+                path=path,
+                body=name,
+            )
+        doubled = [m for m in markers if m in twice]
+        if doubled:
+            raise DataError(
+                f"the file holds marker label(s) {', '.join(map(repr, doubled))} more than once",
+                path=path,
+                body=name,
+            )
+        track = points[:, [index[m] for m in markers]]  # (frames, n, 3)
+        visible = np.isfinite(track).all(axis=2)
+        frame = None
+        if reference is None:
+            complete = np.flatnonzero(visible.all(axis=1))
+            if complete.size == 0:
+                raise DataError(
+                    f"no frame shows all {len(markers)} markers of the segment "
+                    f"({', '.join(markers)}), so its frame cannot be defined from the data; give "
+                    "its marker coordinates under 'reference' in the cluster definition",
+                    path=path,
+                    body=name,
+                )
+            frame = int(complete[0])
+            reference = track[frame] - track[frame].mean(axis=0)
+            _check_not_collinear(reference, path, name, f"frame {frame}: the markers")
+        pose, rms = fit_cluster_poses(reference, track, visible)
+        good = ~np.isnan(rms)
+        meta["reference_frames"][name] = frame
+        meta["reconstructed_fraction"][name] = float(good.mean())
+        meta["rms_residual_mm"][name] = float(rms[good].mean() * scale_mm) if good.any() else None
+        if good.any():
+            poses[name] = pose
+        else:
+            untracked.append(name)
+    if not poses:
+        raise DataError(
+            "no segment has 3 non-collinear visible markers in any frame (segments: "
+            f"{', '.join(spec)})",
+            path=path,
+        )
+    used = {m for markers, _ in spec.values() for m in markers}
+    meta["unused_markers"] = [label for label in labels if label and label not in used]
+    if untracked:
+        meta["untracked_bodies"] = untracked
+    time = None if rate is None else np.arange(points.shape[0]) / rate
+    return Recording.from_arrays(poses, time, source=path, units=unit, meta=meta)
+
+
+def _read(path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+    """The registry's reader: :func:`read_c3d` with the sidecar or label clusters."""
+    return read_c3d(path, units=units)
+
+
+register_recording_format(
+    RecordingFormat(
+        "c3d",
+        (".c3d",),
+        _read,
+        "C3D marker file (needs ezc3d): segment poses fitted to marker clusters defined in a "
+        "<stem>.clusters.json sidecar or by SEGMENT:MARKER labels",
+    )
+)
