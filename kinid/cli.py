@@ -309,6 +309,12 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     "the data's functional axis and pivot (auto: functional for two tracked bodies).",
 )
 @click.option(
+    "--refine/--no-refine",
+    default=False,
+    show_default=True,
+    help="Levenberg-Marquardt refinement of geometry and angles after the autoencoder.",
+)
+@click.option(
     "--learn",
     default=None,
     metavar="GROUPS",
@@ -360,6 +366,7 @@ def identify(**opts) -> None:
         device=opts["device"],
         learn=learn,
         init=opts["init"],
+        refine=opts["refine"],
         train=TrainSettings(
             epochs=opts["epochs"],
             time_budget=opts["time_budget"],

@@ -8,9 +8,11 @@
 2. ``initial guess``: the starting geometry (the model file's) and its errors, with the
    encoder fitted to it while the geometry is frozen.
 3. ``autoencoder``: encoder and geometry trained together (:class:`kinid.training.Trainer`).
-4. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames.
+4. ``refine`` (with ``refine=True``): Levenberg-Marquardt on geometry and angles
+   (:mod:`kinid.refine`), then the encoder fitted to the refined geometry.
+5. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames.
 
-Further stages (a second-order refinement, canonical gauges) slot in by passing ``stages=``.
+Further stages (canonical gauges, uncertainty) slot in by passing ``stages=``.
 Exporting the result is :func:`kinid.outputs.write_run`.
 """
 
@@ -75,7 +77,10 @@ class IdentifyConfig:
             axis and pivot of the data, trackers aligned at a reference frame; needs a tracked
             root with one tracked child), or ``auto`` (``functional`` for a recording of a root
             and one tracked child, such as a knee; else ``file``).
-        warmup_epochs: Epochs fitting only the encoder to the starting geometry.
+        refine: Refine geometry and the training frames' angles by Levenberg-Marquardt after
+            the autoencoder (:mod:`kinid.refine`), then fit the encoder to the result.
+        warmup_epochs: Epochs fitting only the encoder to the starting geometry (and to the
+            refined one).
         train: Settings of the autoencoder stage.
     """
 
@@ -89,6 +94,7 @@ class IdentifyConfig:
     device: str = "cpu"
     learn: tuple[str, ...] | None = None
     init: str = "auto"
+    refine: bool = False
     warmup_epochs: int = 20
     train: TrainSettings = field(default_factory=TrainSettings)
 
@@ -154,6 +160,7 @@ class IdentifyRun:
         generator: The run's random generator (batch order).
         initial: A copy of the model as it was before the run.
         initial_guess: How the starting geometry was chosen (``method`` and its diagnostics).
+        refinement: The :class:`kinid.refine.RefineOutcome`, when the refine stage ran.
     """
 
     model: KinematicModel
@@ -174,6 +181,7 @@ class IdentifyRun:
     generator: torch.Generator | None = None
     initial: KinematicModel | None = None
     initial_guess: dict = field(default_factory=dict)
+    refinement: object | None = None
 
 
 class Stage(Protocol):
@@ -279,6 +287,36 @@ class AutoencoderStage:
         run.outcome = trainer.run(_forward(run, "autoencoder"))
 
 
+class RefineStage:
+    """Levenberg-Marquardt on geometry and angles, then the encoder fitted to the result."""
+
+    name = "refine"
+
+    def run(self, run: IdentifyRun) -> None:
+        from kinid.refine import RefineSettings, refine
+
+        if not run.config.refine or not run.geometry:
+            return
+        dataset, chain, train = run.dataset, run.chain, run.config.train
+        device = run.model.frame_transforms[0].pos.device
+        batch = dataset.batch(dataset.train_frames, device)
+        start, _ = encode_frames(run.encoder, chain, dataset, dataset.train_frames)
+        settings = RefineSettings(pos_scale=train.pos_scale, rot_scale=train.rot_scale)
+        _, run.refinement = refine(chain, run.geometry, batch, start, settings)
+        if run.encoder.warm_start(chain, batch) or not run.config.warmup_epochs:
+            return
+        refit = replace(
+            train,
+            epochs=run.config.warmup_epochs,
+            eval_every=run.config.warmup_epochs,
+            time_budget=None,
+            final_lr_fraction=0.1,
+            restore_best=False,
+        )
+        trainer = Trainer(chain, run.encoder, run.regularizer, dataset, [], refit, run.generator)
+        trainer.run(_forward(run, "encoder refit"))
+
+
 class ReportStage:
     """Angles of every frame, metrics and the joint geometry in the measured frames."""
 
@@ -309,6 +347,15 @@ class ReportStage:
             "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,
+            "refinement": None
+            if run.refinement is None
+            else {
+                "iterations": run.refinement.iterations,
+                "converged": run.refinement.converged,
+                "cost_start": run.refinement.cost_start,
+                "cost_end": run.refinement.cost_end,
+                "downweighted_pairs": run.refinement.downweighted,
+            },
             "training_loss": TRAINING_LOSS
             if not run.regularizer.variational
             else "Gaussian NLL of the scaled residual (learnable std) + weight·KL",
@@ -361,6 +408,7 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     PrepareStage(),
     InitialGuessStage(),
     AutoencoderStage(),
+    RefineStage(),
     ReportStage(),
 )
 

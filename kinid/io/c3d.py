@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -392,11 +393,19 @@ def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | No
         ) from exc
     with path.open("rb") as handle:
         head = handle.read(512)
-    if len(head) < 512 or head[1] != 0x50:
+        if len(head) == 512 and head[0] >= 2:
+            handle.seek((head[0] - 1) * 512 + 3)
+            processor = handle.read(1)
+        else:
+            processor = b""
+    if len(head) < 512 or head[1] != 0x50 or not processor:
         raise DataError(
-            "is not a C3D file (its 512-byte header lacks the C3D signature 0x50 in byte 2)",
+            "is not a C3D file (its 512-byte header lacks the C3D signature 0x50 in byte 2, or "
+            "its parameter section is missing)",
             path=path,
         )
+    # The frame range as the file's header says (ezc3d adapts its own copy to what it read).
+    first, last = struct.unpack_from(">HH" if processor[0] == 86 else "<HH", head, 6)
     try:
         c3d = ezc3d.c3d(str(path))
         point = c3d["parameters"]["POINT"]
@@ -411,8 +420,8 @@ def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | No
     if raw.ndim != 3 or raw.shape[0] < 3 or raw.shape[1] == 0 or raw.shape[2] == 0:
         raise DataError(f"the file has no 3-D marker data (points of shape {raw.shape})", path=path)
     n_markers, n_frames = raw.shape[1], raw.shape[2]
-    expected = int(header.get("last_frame", 0)) - int(header.get("first_frame", 0)) + 1
-    if n_frames < expected:
+    expected = last - first + 1
+    if last < 0xFFFF and n_frames < expected:  # a longer file keeps its count elsewhere
         raise DataError(
             f"the header says {expected} frames but only {n_frames} could be read (a truncated "
             "file?)",

@@ -1,0 +1,193 @@
+"""Second-order refinement: Levenberg-Marquardt over the geometry and every frame's angles.
+
+After the autoencoder, the geometry θ and the per-frame coordinates q_f are refined jointly on the
+scaled pose residual. Given θ the frames are independent, so the normal equations have an
+arrow structure: small ``(n_dof, n_dof)`` blocks per frame, one ``(p, p)`` block for θ and the
+couplings between them. The frame blocks are eliminated (Schur complement), the reduced system in
+θ is solved, and the frame steps follow by back-substitution. Jacobians come from forward-mode AD
+(one Jacobian-vector product per parameter or DOF over all frames at once). Pairs whose residual
+is far above the typical one are down-weighted (Huber weights, iteratively reweighted), and the
+iteration stops on a convergence test, not a fixed count.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from kinid.dataset import Batch
+from kinid.metrics import pose_residual
+
+__all__ = ["RefineSettings", "RefineOutcome", "refine"]
+
+
+@dataclass
+class RefineSettings:
+    """Settings of the refinement.
+
+    Attributes:
+        max_iterations: Most LM iterations.
+        tolerance: Stop when an accepted step lowers the cost by less than this fraction.
+        huber: Residual norm (in loss units, per pair) above ``huber × median`` gets weight
+            ``huber × median / norm``; 0 disables the robust weights.
+        pos_scale: Position residual scale (metres).
+        rot_scale: Rotation residual scale (radians).
+    """
+
+    max_iterations: int = 100
+    tolerance: float = 1e-10
+    huber: float = 3.0
+    pos_scale: float = 1e-3
+    rot_scale: float = math.radians(0.25)
+
+
+@dataclass
+class RefineOutcome:
+    """What the refinement did.
+
+    Attributes:
+        iterations: LM iterations run.
+        cost_start: Weighted cost before.
+        cost_end: Weighted cost after.
+        converged: Whether the convergence test was met.
+        downweighted: Share of (frame, body) pairs with a robust weight below 1.
+        history: Cost after each iteration.
+    """
+
+    iterations: int = 0
+    cost_start: float = math.nan
+    cost_end: float = math.nan
+    converged: bool = False
+    downweighted: float = 0.0
+    history: list[float] = field(default_factory=list)
+
+
+def _residuals(chain, names, values, q, batch, settings) -> Tensor:
+    state = dict(zip(names, values, strict=True))
+    pred = torch.func.functional_call(chain, state, (q, batch.anchor))
+    res = pose_residual(pred, batch.world, batch.mask, settings.pos_scale, settings.rot_scale)
+    return res  # (m, n, 12)
+
+
+def _weights(residual: Tensor, mask: Tensor, huber: float) -> Tensor:
+    norms = residual.norm(dim=-1)  # (m, n)
+    informative = mask & (norms > 1e-6)  # the anchor's pairs are reproduced (to rounding)
+    if huber <= 0 or not bool(informative.any()):
+        return mask.to(residual.dtype)
+    threshold = huber * norms[informative].median().clamp(min=1e-12)
+    weights = torch.where(norms > threshold, threshold / norms.clamp(min=1e-30), 1.0)
+    return weights * mask.to(residual.dtype)
+
+
+def refine(
+    chain,
+    params: list[torch.nn.Parameter],
+    batch: Batch,
+    q: Tensor,
+    settings: RefineSettings | None = None,
+) -> tuple[Tensor, RefineOutcome]:
+    """Refine ``params`` (in place) and the coordinates ``q`` of the frames of ``batch``.
+
+    Args:
+        chain: The :class:`kinid.chain.TrackedChain`.
+        params: The geometry parameters to refine (members of ``chain``).
+        batch: The frames (normally all training frames).
+        q: ``(m, n_dof)`` starting coordinates (e.g. the encoder's).
+        settings: Refinement settings.
+
+    Returns:
+        The refined ``(m, n_dof)`` coordinates and the outcome.
+    """
+    settings = settings or RefineSettings()
+    lookup = {id(p): name for name, p in chain.named_parameters()}
+    names = [lookup[id(p)] for p in params]
+    sizes = [p.numel() for p in params]
+    shapes = [p.shape for p in params]
+    theta = torch.cat([p.detach().reshape(-1) for p in params])
+    q = q.detach().to(theta.dtype).clone()
+    m, n_dof, n_theta = q.shape[0], q.shape[1], theta.numel()
+    outcome = RefineOutcome()
+
+    def unpack(vector: Tensor) -> list[Tensor]:
+        return [v.reshape(s) for v, s in zip(vector.split(sizes), shapes, strict=True)]
+
+    def residual(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
+        return _residuals(chain, names, unpack(theta_vec), q_mat, batch, settings)
+
+    with torch.no_grad():
+        r = residual(theta, q)
+        weights = _weights(r, batch.mask, settings.huber)
+        cost = float((weights.unsqueeze(-1) * r.square()).sum())
+        outcome.cost_start = cost
+        damping = 1e-3
+        for _ in range(settings.max_iterations):
+            sqrt_w = weights.sqrt().unsqueeze(-1)  # (m, n, 1)
+            rw = (r * sqrt_w).reshape(m, -1)  # (m, k)
+            jq = []
+            for d in range(n_dof):
+                tangent = torch.zeros_like(q)
+                tangent[:, d] = 1.0
+                _, column = torch.func.jvp(lambda qq, tt=theta: residual(tt, qq), (q,), (tangent,))
+                jq.append((column * sqrt_w).reshape(m, -1))
+            jq = torch.stack(jq, dim=-1)  # (m, k, d)
+            jt = []
+            for i in range(n_theta):
+                tangent = torch.zeros_like(theta)
+                tangent[i] = 1.0
+                _, column = torch.func.jvp(lambda tt, qq=q: residual(tt, qq), (theta,), (tangent,))
+                jt.append((column * sqrt_w).reshape(m, -1))
+            jt = torch.stack(jt, dim=-1)  # (m, k, p)
+            u = jq.transpose(1, 2) @ jq  # (m, d, d)
+            w = jt.transpose(1, 2) @ jq  # (m, p, d)
+            v = torch.einsum("mkp,mkr->pr", jt, jt)  # (p, p)
+            g_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
+            g_t = torch.einsum("mkp,mk->p", jt, rw)  # (p,)
+            accepted = False
+            for _attempt in range(12):
+                u_d = (
+                    u
+                    + damping * torch.diag_embed(u.diagonal(dim1=1, dim2=2))
+                    + 1e-12 * torch.eye(n_dof, dtype=u.dtype)
+                )
+                v_d = (
+                    v
+                    + damping * torch.diag(v.diagonal())
+                    + 1e-9 * torch.eye(n_theta, dtype=v.dtype)
+                )
+                u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
+                u_inv_g = torch.linalg.solve(u_d, g_q.unsqueeze(-1))  # (m, d, 1)
+                schur = v_d - (w @ u_inv_wt).sum(0)
+                rhs = -g_t + (w @ u_inv_g).squeeze(-1).sum(0)
+                step_t = torch.linalg.solve(schur, rhs)
+                step_q = -(u_inv_g.squeeze(-1) + (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1))
+                theta_new, q_new = theta + step_t, q + step_q
+                r_new = residual(theta_new, q_new)
+                cost_new = float((weights.unsqueeze(-1) * r_new.square()).sum())
+                if math.isfinite(cost_new) and cost_new < cost:
+                    accepted = True
+                    break
+                damping = min(damping * 10.0, 1e12)
+            outcome.iterations += 1
+            if not accepted:
+                outcome.converged = True  # no descent left at any damping: a minimum
+                break
+            gain = (cost - cost_new) / max(cost, 1e-300)
+            theta, q, r, cost = theta_new, q_new, r_new, cost_new
+            damping = max(damping / 10.0, 1e-12)
+            outcome.history.append(cost)
+            weights = _weights(r, batch.mask, settings.huber)
+            cost = float((weights.unsqueeze(-1) * r.square()).sum())
+            if gain < settings.tolerance:
+                outcome.converged = True
+                break
+        for param, value in zip(params, unpack(theta), strict=True):
+            param.copy_(value)
+        outcome.cost_end = cost
+        mask = batch.mask
+        informative = mask & (r.norm(dim=-1) > 1e-6)
+        if bool(informative.any()):
+            outcome.downweighted = float((weights[informative] < 1.0).double().mean())
+    return q, outcome
