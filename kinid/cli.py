@@ -436,7 +436,14 @@ def _print_summary(run, out: Path) -> None:
             point = joint[f"point_in_{side}"]
             axis_text = "" if axis is None else "axis " + " ".join(f"{v:+.4f}" for v in axis) + " "
             point_text = " ".join(f"{1e3 * v:+.2f}" for v in point)
-            parts.append(f"in {frame}: {axis_text}point ({point_text}) mm")
+            std = joint.get("std", {})
+            error = ""
+            if f"point_in_{side}_mm" in std:
+                axis_std = std.get(f"axis_in_{side}_deg")
+                error = (f" ± {axis_std:.3f}° / " if axis_std is not None else " ± ") + (
+                    f"{std[f'point_in_{side}_mm']:.3f} mm"
+                )
+            parts.append(f"in {frame}: {axis_text}point ({point_text}) mm{error}")
         click.echo("  " + "  |  ".join(parts))
     click.echo(f"wrote {out}/: " + ", ".join(sorted(p.name for p in Path(out).iterdir())))
 

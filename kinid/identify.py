@@ -342,8 +342,16 @@ class ReportStage:
             pos, quat = transform.numpy()
             offsets[body] = {"pos": pos.tolist(), "quat": quat.tolist()}
         rec = run.recording
+        joints = joint_geometry(run.model, tracked, world_from_model)
+        covariance = getattr(run.refinement, "covariance", None)
+        if covariance is not None:
+            from kinid.uncertainty import joint_std
+
+            stds = joint_std(run.model, run.geometry, covariance, tracked, world_from_model)
+            for name, std in stds.items():
+                joints[name]["std"] = std
         run.report = {
-            "joints": joint_geometry(run.model, tracked, world_from_model),
+            "joints": joints,
             "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,

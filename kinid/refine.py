@@ -55,6 +55,7 @@ class RefineOutcome:
         converged: Whether the convergence test was met.
         downweighted: Share of (frame, body) pairs with a robust weight below 1.
         history: Cost after each iteration.
+        covariance: See the attribute docstring.
     """
 
     iterations: int = 0
@@ -63,6 +64,9 @@ class RefineOutcome:
     converged: bool = False
     downweighted: float = 0.0
     history: list[float] = field(default_factory=list)
+    covariance: Tensor | None = None
+    """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
+    arbitrary; only gauge-free functions of it are meaningful)."""
 
 
 def _residuals(chain, names, values, q, batch, settings) -> Tensor:
@@ -183,6 +187,7 @@ def refine(
             if gain < settings.tolerance:
                 outcome.converged = True
                 break
+        outcome.covariance = _sandwich(residual, theta, q, weights, m, n_dof, n_theta)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
@@ -191,3 +196,56 @@ def refine(
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
     return q, outcome
+
+
+def _sandwich(residual, theta, q, weights, m, n_dof, n_theta) -> Tensor:
+    """Robust covariance ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` of θ with the frame angles profiled out.
+
+    ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
+    per-frame score; frames are treated as independent, residuals within a frame are not, which is
+    what the lever arm of the anchor's noise makes them.
+    """
+    r = residual(theta, q)
+    sqrt_w = weights.sqrt().unsqueeze(-1)
+    rw = (r * sqrt_w).reshape(m, -1)
+    jq = torch.stack(
+        [
+            (
+                torch.func.jvp(lambda qq: residual(theta, qq), (q,), (_unit_rows(q, d),))[1]
+                * sqrt_w
+            ).reshape(m, -1)
+            for d in range(n_dof)
+        ],
+        dim=-1,
+    )
+    jt = torch.stack(
+        [
+            (
+                torch.func.jvp(lambda tt: residual(tt, q), (theta,), (_unit(theta, i),))[1] * sqrt_w
+            ).reshape(m, -1)
+            for i in range(n_theta)
+        ],
+        dim=-1,
+    )
+    u = jq.transpose(1, 2) @ jq + 1e-12 * torch.eye(n_dof, dtype=jq.dtype)
+    w = jt.transpose(1, 2) @ jq
+    u_inv_wt = torch.linalg.solve(u, w.transpose(1, 2))  # (m, d, p)
+    hessian = torch.einsum("mkp,mkr->pr", jt, jt) - (w @ u_inv_wt).sum(0)
+    score_t = torch.einsum("mkp,mk->mp", jt, rw)
+    score_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
+    scores = score_t - (u_inv_wt.transpose(1, 2) @ score_q.unsqueeze(-1)).squeeze(-1)
+    meat = scores.T @ scores
+    bread = torch.linalg.pinv(hessian, hermitian=True, rtol=1e-10)
+    return bread @ meat @ bread
+
+
+def _unit(vector: Tensor, index: int) -> Tensor:
+    out = torch.zeros_like(vector)
+    out[index] = 1.0
+    return out
+
+
+def _unit_rows(matrix: Tensor, column: int) -> Tensor:
+    out = torch.zeros_like(matrix)
+    out[:, column] = 1.0
+    return out

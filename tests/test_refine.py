@@ -55,3 +55,28 @@ def test_refine_stage_runs_in_identify_and_is_reported():
         IdentifyConfig(warmup_epochs=5, train=TrainSettings(epochs=3)),
     )
     assert plain.report["refinement"] is None
+
+
+def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
+    """Six independent recordings: the errors divided by the reported std have an RMS near 1."""
+    true = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
+    z_axis, z_line = [], []
+    for seed in range(6):
+        recording, truth, _ = kinid.simulate(
+            true, 800, noise_mm=0.5, noise_deg=0.2, seed=100 + seed, tracker_offsets=True
+        )
+        config = IdentifyConfig(
+            refine=True, warmup_epochs=3, val_fraction=0.05, train=TrainSettings(epochs=0)
+        )
+        run = identify(perturb(true, 3.0, 3.0, seed=seed), recording, config)
+        entry = run.report["joints"]["knee_flexion"]
+        errors = compare_joints(run.report, truth)["knee_flexion"]
+        for side in ("parent", "child"):
+            z_axis.append(errors[side]["axis_deg"] / entry["std"][f"axis_in_{side}_deg"])
+            z_line.append(errors[side]["line_mm"] / entry["std"][f"point_in_{side}_mm"])
+    # the axis error is the norm of a 2-D error, so its RMS z is about 1 when calibrated
+    rms_axis = float(np.sqrt(np.mean(np.square(z_axis))))
+    rms_line = float(np.sqrt(np.mean(np.square(z_line))))
+    assert 0.4 < rms_axis < 2.5, z_axis
+    assert 0.4 < rms_line < 2.5, z_line
+    assert max(z_axis + z_line) < 4.0  # never far outside the reported error bars
