@@ -445,6 +445,9 @@ def _print_summary(run, out: Path) -> None:
                 )
             parts.append(f"in {frame}: {axis_text}point ({point_text}) mm{error}")
         click.echo("  " + "  |  ".join(parts))
+        verdict = joint.get("identifiability", "")
+        if verdict.startswith("poorly"):
+            click.echo(f"    warning: {name} is {verdict}")
     click.echo(f"wrote {out}/: " + ", ".join(sorted(p.name for p in Path(out).iterdir())))
 
 

@@ -350,6 +350,7 @@ class ReportStage:
             stds = joint_std(run.model, run.geometry, covariance, tracked, world_from_model)
             for name, std in stds.items():
                 joints[name]["std"] = std
+                joints[name]["identifiability"] = _identifiability(std)
         run.report = {
             "joints": joints,
             "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
@@ -518,6 +519,30 @@ def functional_start(run: IdentifyRun) -> dict:
         "axis_planarity": planarity,
         "pivot_rms_mm": pivot_rms,
     }
+
+
+POORLY_DETERMINED_DEG = 2.0
+"""Axis standard error above which a joint is reported as poorly determined by the data."""
+POORLY_DETERMINED_MM = 5.0
+"""Line standard error above which a joint is reported as poorly determined by the data."""
+
+
+def _identifiability(std: dict) -> str:
+    """``well determined`` or a short reason why the data does not pin the joint down."""
+    reasons = []
+    axis = [v for k, v in std.items() if k.startswith("axis") and v is not None]
+    line = [v for k, v in std.items() if k.startswith("point") and v is not None]
+    if axis and min(axis) > POORLY_DETERMINED_DEG:
+        reasons.append(f"axis std {min(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
+    if line and min(line) > POORLY_DETERMINED_MM:
+        reasons.append(f"line std {min(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
+    if not reasons:
+        return "well determined"
+    return (
+        "poorly determined: "
+        + ", ".join(reasons)
+        + (" (too little motion, or redundant with another joint)")
+    )
 
 
 def _encoder_options(encoder) -> dict:

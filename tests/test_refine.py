@@ -80,3 +80,20 @@ def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
     assert 0.4 < rms_axis < 2.5, z_axis
     assert 0.4 < rms_line < 2.5, z_line
     assert max(z_axis + z_line) < 4.0  # never far outside the reported error bars
+
+
+def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
+    """The 2-DOF knee with its rotation held (nearly) still: that axis is not identifiable."""
+    from kinid.identify import _identifiability
+
+    true = kinid.load_robot(REPO / "models" / "knee_2dof.xml")
+    true.joint("knee_rotation").range = (-0.0005, 0.0005)  # simulate keeps inside the range
+    recording, _, _ = kinid.simulate(true, 800, seed=2, track=["femur", "tibia"])
+    config = IdentifyConfig(refine=True, warmup_epochs=3, train=TrainSettings(epochs=2))
+    run = identify(kinid.load_robot(REPO / "models" / "knee_2dof.xml"), recording, config)
+    joints = run.report["joints"]
+    assert joints["knee_flexion"]["identifiability"] == "well determined"
+    assert joints["knee_rotation"]["identifiability"].startswith("poorly determined")
+    assert _identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
+        "well determined"
+    )
