@@ -393,7 +393,12 @@ def test_map_renames_a_data_body(arrays, tmp_path):
 
 
 def test_simulate_writes_data_and_truth_like_a_report(sim, run_dir):
-    assert sorted(p.name for p in sim.iterdir()) == ["data.npz", "truth.json"]
+    assert sorted(p.name for p in sim.iterdir()) == [
+        "data.npz",
+        "start.urdf",
+        "start.xml",
+        "truth.json",
+    ]
     truth = json.loads((sim / "truth.json").read_text())
     report = json.loads((run_dir / "report.json").read_text())
     assert set(truth["joints"]) == set(report["joints"]) == {"knee_flexion"}

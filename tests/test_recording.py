@@ -551,8 +551,8 @@ def test_format_override(tmp_path: Path) -> None:
     npz = tmp_path / "take.dat"
     write_recording(recording, npz, format="npz")
     assert read_recording(npz, format="npz").meta["format"] == "npz"
-    with pytest.raises(DataError, match=r"unknown recording format 'c3d'; valid formats: npz"):
-        read_recording(path, format="c3d")
+    with pytest.raises(DataError, match=r"unknown recording format 'trc'; valid formats: npz"):
+        read_recording(path, format="trc")
 
 
 def test_write_errors(tmp_path: Path) -> None:
