@@ -58,6 +58,11 @@ Formats
     :func:`write_recording` writes ``# units: m``, the ``time`` column when the recording has
     time stamps, and the shortest decimal that reads back exactly (``repr``) for every number,
     with ``qw >= 0`` and empty cells where a body is missing.
+
+Readers registered by other modules (read-only): ``motive`` (OptiTrack Motive CSV exports,
+:mod:`kinid.io.motive`), ``testbench`` (the knee testbench CSVs, :mod:`kinid.io.testbench_csv`)
+and ``c3d`` (marker clusters fitted as rigid bodies, :mod:`kinid.io.c3d`). The CSV readers share
+the ``.csv`` suffix and are told apart by their header.
 """
 
 from __future__ import annotations
