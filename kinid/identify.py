@@ -214,6 +214,7 @@ class PrepareStage:
         device = torch.device(config.device)
         run.chain = TrackedChain(run.model, run.recording.bodies)
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
+        _check_units(run)
         run.chain.to(device)
         learn = config.learn
         if learn is None:
@@ -420,6 +421,54 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     RefineStage(),
     ReportStage(),
 )
+
+
+UNIT_MISMATCH_RATIO = 100.0
+"""Data-to-model size ratio beyond which the recording's length unit is taken to be wrong."""
+
+
+def _check_units(run: IdentifyRun) -> None:
+    """Refuse a recording whose bodies are ~1000× (or 1/1000×) farther apart than the model's.
+
+    Compares the median distance of every tracked body from the first tracked body in the data
+    with the same distances in the model at its file pose (tracker offsets of a few centimetres
+    cannot explain a factor of 100).
+
+    Raises:
+        DataError: The sizes disagree by more than :data:`UNIT_MISMATCH_RATIO`, with the likely
+            unit.
+    """
+    from kinid.errors import DataError
+
+    bodies = run.chain.bodies
+    if len(bodies) < 2:
+        return
+    with torch.no_grad():
+        model_poses = run.model(run.model.qpos0(), frames=bodies)
+    data, model = [], []
+    reference = run.recording.poses[bodies[0]][:, :3, 3]
+    for name in bodies[1:]:
+        distance = np.linalg.norm(run.recording.poses[name][:, :3, 3] - reference, axis=1)
+        distance = distance[np.isfinite(distance)]
+        gap = model_poses[name][:3, 3] - model_poses[bodies[0]][:3, 3]
+        if distance.size and float(gap.norm()) > 0.01:
+            data.append(float(np.median(distance)))
+            model.append(float(gap.norm()))
+    if not data:
+        return
+    ratio = float(np.median(np.asarray(data) / np.asarray(model)))
+    if ratio > UNIT_MISMATCH_RATIO or ratio < 1.0 / UNIT_MISMATCH_RATIO:
+        guess = (
+            "millimetres: pass --units mm"
+            if ratio > 1.0
+            else "kilometres, or the model is not in metres"
+        )
+        raise DataError(
+            f"the tracked bodies are {ratio:.3g}× farther apart than in the model "
+            f"({np.median(data):.4g} vs {np.median(model):.4g} in metres); the data look like "
+            f"{guess}",
+            path=run.recording.source,
+        )
 
 
 def _set_transform(transform, matrix: np.ndarray) -> None:

@@ -202,3 +202,17 @@ def test_functional_start_finds_a_knee_whose_trackers_are_far_from_the_model(kne
     assert np.degrees(np.arccos(min(1.0, abs(float(true_axis @ found))))) < 1.0
     with pytest.raises(kinid.ConfigError, match="--init must be one of"):
         IdentifyConfig(init="magic").validate()
+
+
+def test_a_recording_in_millimetres_fed_as_metres_is_refused(knee_recording):
+    recording, _ = knee_recording
+    from kinid.recording import Recording
+
+    scaled = {}
+    for name, pose in recording.poses.items():
+        pose = pose.copy()
+        pose[:, :3, 3] *= 1000.0  # millimetre numbers read as metres
+        scaled[name] = pose
+    wrong = Recording(scaled, recording.time, source="take.npz").select(np.arange(500))
+    with pytest.raises(kinid.DataError, match="look like millimetres: pass --units mm"):
+        identify(_tilted_knee(0.0), wrong, IdentifyConfig(train=TrainSettings(epochs=0)))
