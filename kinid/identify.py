@@ -538,6 +538,8 @@ def functional_start(run: IdentifyRun) -> dict:
     in_anchor = np.linalg.inv(at_zero) @ joint_pose
     axis_m = in_anchor[:3, :3] @ axis_j
     point_m = in_anchor[:3, :3] @ point_j + in_anchor[:3, 3]
+    if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense: keep the model's
+        axis_a = -axis_a
     rotation = rotation_between(axis_m, axis_a)
     measured_from_body = np.eye(4)
     measured_from_body[:3, :3] = rotation
