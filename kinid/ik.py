@@ -13,7 +13,26 @@ from torch import Tensor
 from kinid.dataset import Batch
 from kinid.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 
-__all__ = ["solve_ik"]
+__all__ = ["solve_ik", "forward_jacobian"]
+
+
+def forward_jacobian(fn, x: Tensor) -> Tensor:
+    """Jacobian of ``fn`` by forward-mode AD, one Jacobian-vector product per column.
+
+    Args:
+        fn: Maps ``x`` to an ``(m, k)`` residual.
+        x: ``(m, d)`` per-frame coordinates (row ``i`` of the output depends only on row ``i``)
+            or a ``(p,)`` parameter vector shared by all rows.
+
+    Returns:
+        ``(m, k, d)`` or ``(m, k, p)``: the derivative of each residual row by each column.
+    """
+    columns = []
+    for j in range(x.shape[-1]):
+        tangent = torch.zeros_like(x)
+        tangent[..., j] = 1.0
+        columns.append(torch.func.jvp(fn, (x,), (tangent,))[1])
+    return torch.stack(columns, dim=-1)
 
 
 def solve_ik(
@@ -53,13 +72,7 @@ def solve_ik(
         cost = r.square().sum(1)
         eye = torch.eye(n_dof, dtype=q.dtype, device=q.device)
         for _ in range(iterations):
-            columns = []
-            for d in range(n_dof):
-                tangent = torch.zeros_like(q)
-                tangent[:, d] = 1.0
-                _, column = torch.func.jvp(residual, (q,), (tangent,))
-                columns.append(column)
-            jac = torch.stack(columns, dim=-1)  # (b, k, n_dof)
+            jac = forward_jacobian(residual, q)  # (b, k, n_dof)
             normal = jac.transpose(1, 2) @ jac
             grad = (jac.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1)
             scale = normal.diagonal(dim1=1, dim2=2).clamp(min=1e-12)

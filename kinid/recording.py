@@ -17,13 +17,55 @@ import numpy as np
 
 from kinid.errors import DataError
 
-__all__ = ["Recording", "UNIT_SCALES", "ORTHONORMAL_TOLERANCE"]
+__all__ = ["Recording", "UNIT_SCALES", "ORTHONORMAL_TOLERANCE", "resolve_unit"]
 
 UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 """Length units a recording may be given in, as their size in metres."""
 
 ORTHONORMAL_TOLERANCE = 1e-3
 """Largest ``|RᵀR - I|`` entry accepted for a measured rotation (float32 exports reach ~1e-6)."""
+
+
+def resolve_unit(
+    explicit: str | None,
+    found: str | None,
+    names: Mapping[str, str],
+    field: str,
+    path: str | Path | None,
+) -> str:
+    """The length unit of a file: the caller's ``explicit`` one, else the file's ``found`` name.
+
+    Args:
+        explicit: ``m``, ``cm`` or ``mm`` given by the user (``units=``, ``--units``), or None.
+        found: The unit as the file writes it (``Millimeters``, ``mm``), or None when it has none.
+        names: The file format's unit names (matched case-insensitively) → ``m``, ``cm``, ``mm``.
+        field: Where the file keeps its unit (``'Length Units'``, ``POINT:UNITS``), for messages.
+        path: The file, for messages.
+
+    Raises:
+        DataError: An unknown ``explicit`` unit, no unit in the file, or one the format's names
+            do not know; each says how to pass the unit explicitly.
+    """
+    if explicit is not None:
+        if explicit not in UNIT_SCALES:
+            raise DataError(
+                f"unknown length unit {explicit!r}; valid: {', '.join(UNIT_SCALES)}", path=path
+            )
+        return explicit
+    if found is None:
+        raise DataError(
+            f"the file has no {field}; pass the unit of its positions explicitly "
+            f"(units=, --units: {', '.join(UNIT_SCALES)})",
+            path=path,
+        )
+    unit = {name.lower(): value for name, value in names.items()}.get(found.strip().lower())
+    if unit is None:
+        valid = ", ".join(f"{name} ({value})" for name, value in names.items())
+        raise DataError(
+            f"unsupported {field} {found!r}; valid: {valid}; or pass units= explicitly",
+            path=path,
+        )
+    return unit
 
 
 @dataclass

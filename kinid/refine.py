@@ -19,6 +19,7 @@ import torch
 from torch import Tensor
 
 from kinid.dataset import Batch
+from kinid.ik import forward_jacobian
 from kinid.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -121,46 +122,39 @@ def refine(
     def residual(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
         return _residuals(chain, names, unpack(theta_vec), q_mat, batch, settings)
 
+    def jacobians(theta_vec: Tensor, q_mat: Tensor, r_now: Tensor, w_now: Tensor):
+        """Weighted residual ``(m, k)`` and Jacobians by q ``(m, k, d)`` and θ ``(m, k, p)``."""
+        sqrt_w = w_now.sqrt().unsqueeze(-1)
+
+        def weighted(tt: Tensor, qq: Tensor) -> Tensor:
+            return (residual(tt, qq) * sqrt_w).reshape(m, -1)
+
+        rw = (r_now * sqrt_w).reshape(m, -1)
+        jq = forward_jacobian(lambda qq: weighted(theta_vec, qq), q_mat)
+        jt = forward_jacobian(lambda tt: weighted(tt, q_mat), theta_vec)
+        return rw, jq, jt
+
     with torch.no_grad():
         r = residual(theta, q)
         weights = _weights(r, batch.mask, settings.huber)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         outcome.cost_start = cost
         damping = 1e-3
+        current = None  # Jacobians at the current point, when computed
         for _ in range(settings.max_iterations):
-            sqrt_w = weights.sqrt().unsqueeze(-1)  # (m, n, 1)
-            rw = (r * sqrt_w).reshape(m, -1)  # (m, k)
-            jq = []
-            for d in range(n_dof):
-                tangent = torch.zeros_like(q)
-                tangent[:, d] = 1.0
-                _, column = torch.func.jvp(lambda qq, tt=theta: residual(tt, qq), (q,), (tangent,))
-                jq.append((column * sqrt_w).reshape(m, -1))
-            jq = torch.stack(jq, dim=-1)  # (m, k, d)
-            jt = []
-            for i in range(n_theta):
-                tangent = torch.zeros_like(theta)
-                tangent[i] = 1.0
-                _, column = torch.func.jvp(lambda tt, qq=q: residual(tt, qq), (theta,), (tangent,))
-                jt.append((column * sqrt_w).reshape(m, -1))
-            jt = torch.stack(jt, dim=-1)  # (m, k, p)
+            current = jacobians(theta, q, r, weights)
+            rw, jq, jt = current
             u = jq.transpose(1, 2) @ jq  # (m, d, d)
             w = jt.transpose(1, 2) @ jq  # (m, p, d)
             v = torch.einsum("mkp,mkr->pr", jt, jt)  # (p, p)
             g_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
             g_t = torch.einsum("mkp,mk->p", jt, rw)  # (p,)
+            eye_q = 1e-12 * torch.eye(n_dof, dtype=u.dtype)
+            eye_t = 1e-9 * torch.eye(n_theta, dtype=v.dtype)
             accepted = False
             for _attempt in range(12):
-                u_d = (
-                    u
-                    + damping * torch.diag_embed(u.diagonal(dim1=1, dim2=2))
-                    + 1e-12 * torch.eye(n_dof, dtype=u.dtype)
-                )
-                v_d = (
-                    v
-                    + damping * torch.diag(v.diagonal())
-                    + 1e-9 * torch.eye(n_theta, dtype=v.dtype)
-                )
+                u_d = u + damping * torch.diag_embed(u.diagonal(dim1=1, dim2=2)) + eye_q
+                v_d = v + damping * torch.diag(v.diagonal()) + eye_t
                 u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
                 u_inv_g = torch.linalg.solve(u_d, g_q.unsqueeze(-1))  # (m, d, 1)
                 schur = v_d - (w @ u_inv_wt).sum(0)
@@ -179,54 +173,36 @@ def refine(
                 outcome.converged = True  # no descent left at any damping: a minimum
                 break
             gain = (cost - cost_new) / max(cost, 1e-300)
-            theta, q, r, cost = theta_new, q_new, r_new, cost_new
+            theta, q, r = theta_new, q_new, r_new
+            current = None
             damping = max(damping / 10.0, 1e-12)
-            outcome.history.append(cost)
             weights = _weights(r, batch.mask, settings.huber)
             cost = float((weights.unsqueeze(-1) * r.square()).sum())
+            outcome.history.append(cost)
             if gain < settings.tolerance:
                 outcome.converged = True
                 break
-        outcome.covariance = _sandwich(residual, theta, q, weights, m, n_dof, n_theta)
+        if current is None:
+            current = jacobians(theta, q, r, weights)
+        outcome.covariance = _sandwich(*current)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
-        mask = batch.mask
-        informative = mask & (r.norm(dim=-1) > 1e-6)
+        informative = batch.mask & (r.norm(dim=-1) > 1e-6)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
     return q, outcome
 
 
-def _sandwich(residual, theta, q, weights, m, n_dof, n_theta) -> Tensor:
+def _sandwich(rw: Tensor, jq: Tensor, jt: Tensor) -> Tensor:
     """Robust covariance ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` of θ with the frame angles profiled out.
 
     ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
-    per-frame score; frames are treated as independent, residuals within a frame are not, which is
-    what the lever arm of the anchor's noise makes them.
+    per-frame score, both from the weighted residual ``rw`` and its Jacobians at the optimum;
+    frames are treated as independent, residuals within a frame are not, which is what the lever
+    arm of the anchor's noise makes them.
     """
-    r = residual(theta, q)
-    sqrt_w = weights.sqrt().unsqueeze(-1)
-    rw = (r * sqrt_w).reshape(m, -1)
-    jq = torch.stack(
-        [
-            (
-                torch.func.jvp(lambda qq: residual(theta, qq), (q,), (_unit_rows(q, d),))[1]
-                * sqrt_w
-            ).reshape(m, -1)
-            for d in range(n_dof)
-        ],
-        dim=-1,
-    )
-    jt = torch.stack(
-        [
-            (
-                torch.func.jvp(lambda tt: residual(tt, q), (theta,), (_unit(theta, i),))[1] * sqrt_w
-            ).reshape(m, -1)
-            for i in range(n_theta)
-        ],
-        dim=-1,
-    )
+    n_dof = jq.shape[-1]
     u = jq.transpose(1, 2) @ jq + 1e-12 * torch.eye(n_dof, dtype=jq.dtype)
     w = jt.transpose(1, 2) @ jq
     u_inv_wt = torch.linalg.solve(u, w.transpose(1, 2))  # (m, d, p)
@@ -234,18 +210,5 @@ def _sandwich(residual, theta, q, weights, m, n_dof, n_theta) -> Tensor:
     score_t = torch.einsum("mkp,mk->mp", jt, rw)
     score_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
     scores = score_t - (u_inv_wt.transpose(1, 2) @ score_q.unsqueeze(-1)).squeeze(-1)
-    meat = scores.T @ scores
     bread = torch.linalg.pinv(hessian, hermitian=True, rtol=1e-10)
-    return bread @ meat @ bread
-
-
-def _unit(vector: Tensor, index: int) -> Tensor:
-    out = torch.zeros_like(vector)
-    out[index] = 1.0
-    return out
-
-
-def _unit_rows(matrix: Tensor, column: int) -> Tensor:
-    out = torch.zeros_like(matrix)
-    out[:, column] = 1.0
-    return out
+    return bread @ (scores.T @ scores) @ bread

@@ -72,13 +72,14 @@ def _coordinates(model: KinematicModel, rng: np.random.Generator, time: np.ndarr
 
 
 def _rotations(rotvecs: np.ndarray) -> np.ndarray:
-    """Rotation matrices of ``(m, 3)`` rotation vectors."""
-    out = np.empty((len(rotvecs), 3, 3))
-    for i, vec in enumerate(rotvecs):
-        angle = float(np.linalg.norm(vec))
-        axis = vec / angle if angle > 0 else np.array([1.0, 0.0, 0.0])
-        out[i] = np_quat_to_matrix(np_axis_angle_quat(axis, angle))
-    return out
+    """Rotation matrices ``(m, 3, 3)`` of ``(m, 3)`` rotation vectors (vectorised Rodrigues)."""
+    angle = np.linalg.norm(rotvecs, axis=1)
+    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
+    k = np.zeros((len(rotvecs), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k -= k.transpose(0, 2, 1)
+    sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
 
 
 def _random_offset(rng: np.random.Generator, max_deg: float, max_mm: float) -> np.ndarray:

@@ -83,7 +83,7 @@ import numpy as np
 
 from kinid.errors import DataError
 from kinid.io.recording_io import RecordingFormat, register_recording_format
-from kinid.recording import UNIT_SCALES, Recording
+from kinid.recording import UNIT_SCALES, Recording, resolve_unit
 
 __all__ = [
     "C3D_LENGTH_UNITS",
@@ -452,26 +452,7 @@ def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | No
 
 
 def _file_units(found: str | None, units: str | None, path: Path) -> str:
-    if units is not None:
-        if units not in UNIT_SCALES:
-            raise DataError(
-                f"unknown length unit {units!r}; valid: {', '.join(UNIT_SCALES)}", path=path
-            )
-        return units
-    if not found:
-        raise DataError(
-            "the file has no POINT:UNITS parameter; pass the unit of its coordinates "
-            f"explicitly (units=, --units: {', '.join(UNIT_SCALES)})",
-            path=path,
-        )
-    unit = C3D_LENGTH_UNITS.get(found.lower())
-    if unit is None:
-        raise DataError(
-            f"unsupported POINT:UNITS {found!r}; valid: {', '.join(C3D_LENGTH_UNITS)}; or pass "
-            "units= explicitly",
-            path=path,
-        )
-    return unit
+    return resolve_unit(units, found or None, C3D_LENGTH_UNITS, "POINT:UNITS", path)
 
 
 def read_c3d(

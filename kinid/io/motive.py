@@ -53,9 +53,15 @@ from kinid.io.recording_io import (
     RecordingFormat,
     register_recording_format,
 )
-from kinid.recording import UNIT_SCALES, Recording
+from kinid.recording import Recording, resolve_unit
 
-__all__ = ["MOTIVE_LENGTH_UNITS", "quaternion_poses", "read_motive", "sniff_motive"]
+__all__ = [
+    "MOTIVE_LENGTH_UNITS",
+    "quaternion_poses",
+    "table_poses",
+    "read_motive",
+    "sniff_motive",
+]
 
 MOTIVE_LENGTH_UNITS: dict[str, str] = {"millimeters": "mm", "centimeters": "cm", "meters": "m"}
 """Motive's ``Length Units`` values (lower case) → kinid unit names."""
@@ -71,6 +77,31 @@ _COMPONENTS = (  # (kind, axis) of a rigid body's seven columns, in the order th
     ("rotation", "Z"),
 )
 _SNIFF_BYTES = 4096
+
+
+def table_poses(
+    table: np.ndarray, bodies: list[str], *, path: Path, lines: np.ndarray, order: str
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Poses of every body from an ``(m, n_bodies, 7)`` table of position and ``(w, x, y, z)``.
+
+    Returns:
+        ``(poses, untracked)``: body → ``(m, 4, 4)`` poses for the bodies tracked in some frame,
+        and the names of those never tracked (a recording cannot hold them).
+
+    Raises:
+        DataError: As :func:`quaternion_poses`.
+    """
+    poses: dict[str, np.ndarray] = {}
+    untracked: list[str] = []
+    for b, name in enumerate(bodies):
+        pose = quaternion_poses(
+            table[:, b, :3], table[:, b, 3:], path=path, body=name, lines=lines, order=order
+        )
+        if np.isnan(pose[:, 0, 0]).all():
+            untracked.append(name)
+        else:
+            poses[name] = pose
+    return poses, untracked
 
 
 def quaternion_poses(
@@ -162,23 +193,9 @@ def _metadata(cells: list[str]) -> dict[str, str]:
 
 
 def _units(info: dict[str, str], units: str | None, path: Path) -> str:
-    if units is not None:
-        return units
-    valid = ", ".join(f"{k.capitalize()} ({v})" for k, v in MOTIVE_LENGTH_UNITS.items())
     found = info.get("Length Units")
-    if found is None:
-        raise DataError(
-            "the export's header has no 'Length Units'; pass the unit of its positions "
-            f"explicitly (units=, --units: {', '.join(UNIT_SCALES)})",
-            path=path,
-        )
-    unit = MOTIVE_LENGTH_UNITS.get(found.lower())
-    if unit is None:
-        raise DataError(
-            f"unsupported Length Units {found!r}; valid: {valid}; or pass units= explicitly",
-            path=path,
-        )
-    return unit
+    names = {name.capitalize(): unit for name, unit in MOTIVE_LENGTH_UNITS.items()}
+    return resolve_unit(units, found, names, "'Length Units'", path)
 
 
 def _meta(info: dict[str, str]) -> dict:
@@ -401,22 +418,9 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
             path=path,
         )
     table = np.array(values, dtype=np.float64).reshape(len(values), len(bodies), 7)
-    line_numbers = np.array(lines)
-    poses: dict[str, np.ndarray] = {}
-    untracked: list[str] = []
-    for b, name in enumerate(bodies):
-        pose = quaternion_poses(
-            table[:, b, :3],
-            table[:, b, 3:],
-            path=path,
-            body=name,
-            lines=line_numbers,
-            order="Rotation (X, Y, Z, W)",
-        )
-        if np.isnan(pose[:, 0, 0]).all():
-            untracked.append(name)
-        else:
-            poses[name] = pose
+    poses, untracked = table_poses(
+        table, bodies, path=path, lines=np.array(lines), order="Rotation (X, Y, Z, W)"
+    )
     if not poses:
         raise DataError(
             f"no rigid body is tracked in any frame (rigid bodies: {', '.join(bodies)})",

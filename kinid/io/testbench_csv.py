@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.io.motive import quaternion_poses
+from kinid.io.motive import table_poses
 from kinid.io.recording_io import RecordingFormat, register_recording_format
 from kinid.recording import Recording
 
@@ -194,22 +194,9 @@ def read_testbench(
     if not values:
         raise DataError("no data rows after the header", path=path)
     table = np.array(values, dtype=np.float64).reshape(len(values), len(bodies), 7)
-    line_numbers = np.array(lines)
-    poses: dict[str, np.ndarray] = {}
-    untracked: list[str] = []
-    for b, body in enumerate(bodies):
-        pose = quaternion_poses(
-            table[:, b, :3],
-            table[:, b, 3:],
-            path=path,
-            body=body,
-            lines=line_numbers,
-            order="(qw, qx, qy, qz)",
-        )
-        if np.isnan(pose[:, 0, 0]).all():
-            untracked.append(body)
-        else:
-            poses[body] = pose
+    poses, untracked = table_poses(
+        table, bodies, path=path, lines=np.array(lines), order="(qw, qx, qy, qz)"
+    )
     if not poses:
         raise DataError(f"no body is tracked in any frame (bodies: {', '.join(bodies)})", path=path)
     meta: dict = {"format": "testbench", "quaternion_order": "wxyz"}
