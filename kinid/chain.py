@@ -31,12 +31,6 @@ REGISTRATION = "registration"
 """Parameter group of the world registration of a chain without an anchor."""
 
 
-def _invert(pose: Tensor) -> Tensor:
-    """Inverse of affine ``(..., 3, 4)`` rigid poses."""
-    rot_t = pose[..., :3].transpose(-1, -2)
-    return torch.cat([rot_t, -(rot_t @ pose[..., 3:])], dim=-1)
-
-
 class TrackedChain(torch.nn.Module):
     """A model with trackers on the recorded bodies; predicts their measured poses from q.
 
@@ -171,7 +165,7 @@ class TrackedChain(torch.nn.Module):
         if self.anchor is not None:
             if anchor_pose is None:
                 raise ValueError("an anchored chain needs the anchor's measured pose")
-            relative = _invert(poses[:, self.anchor])  # (b, 3, 4)
+            relative = kernel.invert(poses[:, self.anchor])  # (b, 3, 4)
             base = kernel.compose(anchor_pose, relative)  # data world ← model world
             return kernel.compose(base.unsqueeze(1), poses)
         rot, trans = self.registration()

@@ -13,7 +13,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from kinid.chain import TrackedChain, _invert
+from kinid import kernel
+from kinid.chain import TrackedChain
 from kinid.errors import DataError
 from kinid.recording import Recording
 
@@ -108,14 +109,8 @@ class PoseDataset:
         self.world = torch.tensor(poses, dtype=dtype)
         self.mask = torch.tensor(measured)
         if self.anchor is not None:
-            anchor = self.world[:, self.anchor]
-            inverse = _invert(anchor).unsqueeze(1)
-            rel = torch.cat(
-                [inverse[..., :3] @ self.world[..., :3], inverse[..., :3] @ self.world[..., 3:]],
-                dim=-1,
-            )
-            rel[..., 3] += inverse[..., 3]
-            self.relative = rel * self.mask[..., None, None]
+            inverse = kernel.invert(self.world[:, self.anchor]).unsqueeze(1)  # (m, 1, 3, 4)
+            self.relative = kernel.compose(inverse, self.world) * self.mask[..., None, None]
         else:
             self.relative = self.world
         self._train_index = np.full(recording.n_frames, -1, dtype=np.int64)

@@ -32,7 +32,7 @@ from kinid.chain import REGISTRATION, TrackedChain
 from kinid.dataset import PoseDataset
 from kinid.encoder import Encoder, EncoderContext
 from kinid.errors import ConfigError
-from kinid.metrics import pose_errors
+from kinid.metrics import pose_errors, reported_errors
 from kinid.model import BODY_TRANSFORMS, KinematicModel
 from kinid.recording import Recording
 from kinid.regularizer import Regularizer
@@ -247,26 +247,8 @@ class InitialGuessStage:
         run.initial_guess = functional_start(run)
         device = run.model.frame_transforms[0].pos.device
         train = run.dataset.batch(run.dataset.train_frames, device)
-        warm_started = run.encoder.warm_start(run.chain, train)
-        if not warm_started and config.warmup_epochs:
-            settings = replace(
-                config.train,
-                epochs=config.warmup_epochs,
-                eval_every=config.warmup_epochs,
-                time_budget=None,
-                final_lr_fraction=1.0,
-                restore_best=False,
-            )
-            trainer = Trainer(
-                run.chain,
-                run.encoder,
-                run.regularizer,
-                run.dataset,
-                [],
-                settings,
-                run.generator,
-            )
-            run.warmup = trainer.run(_forward(run, "warm-up"))
+        if not run.encoder.warm_start(run.chain, train) and config.warmup_epochs:
+            run.warmup = _fit_encoder(run, "warm-up", final_lr_fraction=1.0)
         run.start_metrics = _metrics(run)
 
 
@@ -304,18 +286,8 @@ class RefineStage:
         start, _ = encode_frames(run.encoder, chain, dataset, dataset.train_frames)
         settings = RefineSettings(pos_scale=train.pos_scale, rot_scale=train.rot_scale)
         _, run.refinement = refine(chain, run.geometry, batch, start, settings)
-        if run.encoder.warm_start(chain, batch) or not run.config.warmup_epochs:
-            return
-        refit = replace(
-            train,
-            epochs=run.config.warmup_epochs,
-            eval_every=run.config.warmup_epochs,
-            time_budget=None,
-            final_lr_fraction=0.1,
-            restore_best=False,
-        )
-        trainer = Trainer(chain, run.encoder, run.regularizer, dataset, [], refit, run.generator)
-        trainer.run(_forward(run, "encoder refit"))
+        if not run.encoder.warm_start(chain, batch) and run.config.warmup_epochs:
+            _fit_encoder(run, "encoder refit", final_lr_fraction=0.1)
 
 
 class ReportStage:
@@ -601,6 +573,23 @@ def _encoder_options(encoder) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}
 
 
+def _fit_encoder(run: IdentifyRun, label: str, final_lr_fraction: float) -> TrainOutcome:
+    """Train only the encoder (geometry frozen) for the run's warm-up epochs."""
+    epochs = run.config.warmup_epochs
+    settings = replace(
+        run.config.train,
+        epochs=epochs,
+        eval_every=epochs,
+        time_budget=None,
+        final_lr_fraction=final_lr_fraction,
+        restore_best=False,
+    )
+    trainer = Trainer(
+        run.chain, run.encoder, run.regularizer, run.dataset, [], settings, run.generator
+    )
+    return trainer.run(_forward(run, label))
+
+
 def _forward(run: IdentifyRun, label: str):
     if run.progress is None:
         return None
@@ -617,14 +606,9 @@ def _metrics(run: IdentifyRun) -> dict:
             continue
         _, pred = encode_frames(run.encoder, chain, dataset, frames)
         batch = dataset.batch(frames, pred.device)
-        overall = pose_errors(pred, batch.world, batch.mask)
-        predicted = batch.mask.clone()
-        if dataset.anchor is not None:
-            predicted[:, dataset.anchor] = False
-        physical = pose_errors(pred, batch.world, predicted)
-        summary[f"{label}_mse"] = overall["mse"]
-        summary[f"{label}_pos_rmse_mm"] = physical["pos_rmse_mm"]
-        summary[f"{label}_rot_rmse_deg"] = physical["rot_rmse_deg"]
+        errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor)
+        for key in ("mse", "pos_rmse_mm", "rot_rmse_deg"):
+            summary[f"{label}_{key}"] = errors[key]
         for index, name in enumerate(dataset.bodies):
             only = torch.zeros_like(batch.mask)
             only[:, index] = batch.mask[:, index]

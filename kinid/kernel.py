@@ -15,7 +15,7 @@ from torch import Tensor
 
 from kinid.geometry import quat_to_matrix
 
-__all__ = ["compose", "affine", "homogeneous", "run"]
+__all__ = ["compose", "affine", "homogeneous", "invert", "run"]
 
 
 def affine(rot: Tensor, trans: Tensor) -> Tensor:
@@ -36,6 +36,12 @@ def compose(a: Tensor, b: Tensor) -> Tensor:
         return torch.baddbmm(F.pad(a[..., 3:], (3, 0)), a[..., :3], b)
     out = torch.matmul(a[..., :3], b)
     return torch.cat([out[..., :3], out[..., 3:] + a[..., 3:]], dim=-1)
+
+
+def invert(pose: Tensor) -> Tensor:
+    """Inverse of affine ``(..., 3, 4)`` rigid poses."""
+    rot_t = pose[..., :3].transpose(-1, -2)
+    return torch.cat([rot_t, -(rot_t @ pose[..., 3:])], dim=-1)
 
 
 def _apply_joint(pose: Tensor, module, qj: Tensor) -> Tensor:

@@ -20,6 +20,7 @@ __all__ = [
     "matrix_residual",
     "PoseErrors",
     "pose_errors",
+    "reported_errors",
 ]
 
 DEFAULT_POS_SCALE = 1e-3
@@ -106,3 +107,18 @@ def pose_errors(pred: Tensor, target: Tensor, mask: Tensor) -> PoseErrors:
         frames=int(mask.any(dim=1).sum()),
         pairs=pairs,
     )
+
+
+def reported_errors(pred: Tensor, target: Tensor, mask: Tensor, anchor: int | None) -> PoseErrors:
+    """The errors a run reports.
+
+    ``mse`` is over every measured pair (the paper's metric); position and rotation RMSE are over
+    the predicted bodies only: the ``anchor`` column, which the chain reproduces exactly, is left
+    out of those.
+    """
+    predicted = mask.clone()
+    if anchor is not None:
+        predicted[:, anchor] = False
+    out = pose_errors(pred, target, predicted)
+    out["mse"] = pose_errors(pred, target, mask)["mse"]
+    return out

@@ -23,8 +23,8 @@ from kinid.encoder import Encoder
 from kinid.metrics import (
     DEFAULT_POS_SCALE,
     DEFAULT_ROT_SCALE,
-    pose_errors,
     pose_residual,
+    reported_errors,
 )
 from kinid.regularizer import Regularizer, mean_squared_residual
 
@@ -187,12 +187,8 @@ class Trainer:
                 _, pred = encode_frames(self.encoder, self.chain, self.dataset, frames)
                 batch = self.dataset.batch(frames, self.device)
                 loss = float(mean_squared_residual(self._scaled(pred, batch), batch.mask))
-                mse = pose_errors(pred, batch.world, batch.mask)["mse"]
-                predicted = batch.mask.clone()
-                if self.dataset.anchor is not None:  # reproduced exactly: not an error sample
-                    predicted[:, self.dataset.anchor] = False
-                errors = pose_errors(pred, batch.world, predicted)
-                out[label] = {**errors, "loss": loss, "mse": mse}
+                errors = reported_errors(pred, batch.world, batch.mask, self.dataset.anchor)
+                out[label] = {**errors, "loss": loss}
         self.modules.train()
         return out
 
