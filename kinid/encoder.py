@@ -86,9 +86,6 @@ class Encoder(torch.nn.Module, abc.ABC):
     """One line shown by ``kinid plugins``."""
     supports_variational: ClassVar[bool] = True
     """False when the encoder cannot output a log-variance."""
-    needs_refit: ClassVar[bool] = False
-    """True when frames outside the training set are encoded by :meth:`infer` with the model
-    (an optimisation), not by a forward pass."""
 
     lr: ClassVar[float | None] = None
     """Preferred Adam learning rate of this encoder's parameters (None: the run's ``lr``)."""
@@ -113,6 +110,6 @@ class Encoder(torch.nn.Module, abc.ABC):
         """Joint coordinates for evaluation and export (no sampling, any frames).
 
         The default is :meth:`forward`; encoders that only know their training frames override
-        it (see :attr:`needs_refit`).
+        it (the ``direct`` encoder solves inverse kinematics with ``chain`` for the others).
         """
         return self.forward(batch)

@@ -31,7 +31,6 @@ class DirectEncoder(Encoder):
 
     name = "direct"
     description = "per-frame joint coordinates optimised directly; IK for other frames"
-    needs_refit = True
     lr = 1e-2
 
     def __init__(self, context: EncoderContext, **options: str) -> None:
