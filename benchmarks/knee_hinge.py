@@ -59,7 +59,7 @@ def main() -> None:
         axis = np.array(joint["axis_in_parent"])
         axis *= np.sign(axis[np.argmax(np.abs(axis))])
         axes.append(axis)
-        m, guess = report["metrics"], report["initial_guess"]
+        m, guess = report["metrics"], report["initial_guess"]["pairs"]["tibia"]
         rows.append(
             f"| {data.stem} | {report['data']['frames']} | {' '.join(f'{v:+.3f}' for v in axis)} | "
             f"{guess['axis_planarity']:.4f} | {guess['pivot_rms_mm']:.2f} | "

@@ -200,16 +200,14 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
 @click.option(
     "--robot",
     "robot",
-    required=True,
     type=click.Path(path_type=Path),
-    help="Starting model: URDF (.urdf) or MJCF (.xml, .mjcf).",
+    help="Starting model: URDF (.urdf) or MJCF (.xml, .mjcf).  [required]",
 )
 @click.option(
     "--data",
     "data",
-    required=True,
     type=click.Path(path_type=Path),
-    help="Recording: .npz, .csv (kinid wide format) or .npy (with --allow-pickle).",
+    help="Recording: .npz, .csv (kinid wide format) or .npy (with --allow-pickle).  [required]",
 )
 @click.option(
     "--reg",
@@ -231,7 +229,12 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     help="Output directory [default: kinid-runs/<data name>-NNN].",
 )
 @click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
-@click.option("--epochs", type=click.IntRange(min=0), default=300, show_default=True)
+@click.option(
+    "--epochs",
+    type=click.IntRange(min=0),
+    default=None,
+    help="Autoencoder epochs [default: 60 before the refinement, 300 with --no-refine].",
+)
 @click.option(
     "--time-budget",
     type=click.FloatRange(min=0, min_open=True),
@@ -306,13 +309,15 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     default="auto",
     show_default=True,
     help="Starting geometry: the file's, or the first joint below the tracked root placed on "
-    "the data's functional axis and pivot (auto: functional for two tracked bodies).",
+    "the data's functional axes and pivots, trackers from a reference frame (auto: functional "
+    "when the root segment is tracked).",
 )
 @click.option(
     "--refine/--no-refine",
-    default=False,
+    default=True,
     show_default=True,
-    help="Levenberg-Marquardt refinement of geometry and angles after the autoencoder.",
+    help="Levenberg-Marquardt refinement of geometry and angles after the autoencoder, with "
+    "standard errors and identifiability per joint.",
 )
 @click.option(
     "--learn",
@@ -338,20 +343,175 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     "--allow-pickle", is_flag=True, help="Allow a pickled .npy (runs code: trusted files only)."
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
+@click.option(
+    "--resume",
+    "resume",
+    type=click.Path(path_type=Path),
+    default=None,
+    metavar="DIR",
+    help="Continue the interrupted run in DIR from its checkpoint (its options are stored "
+    "there; others given must agree).",
+)
+@click.option(
+    "--checkpoint-every",
+    type=click.FloatRange(min=0),
+    default=30.0,
+    hidden=True,
+    help="Seconds between checkpoints inside training (0: every epoch).",
+)
 def identify(**opts) -> None:
-    """Identify joint axes, positions and tracker offsets of --robot from --data."""
+    """Identify joint axes, positions and tracker offsets of --robot from --data.
+
+    The run checkpoints into its output directory after every stage and every 30 s of training;
+    a killed or interrupted run continues with --resume DIR and ends as it would have.
+    """
+    from kinid.checkpoint import Checkpointer, file_digest, read_inputs, resume_command
+    from kinid.identify import identify as run_identify
+    from kinid.outputs import check_output_dir, next_run_dir, write_run
+
+    ctx = click.get_current_context()
+    if opts["resume"] is not None:
+        checkpoint = Checkpointer.open(opts["resume"], every=_given(ctx, "checkpoint_every"))
+        _check_resume_options(ctx, opts, checkpoint)
+        for warning in checkpoint.warnings:
+            click.echo(f"kinid: warning: {warning}", err=True)
+        config = checkpoint.config()
+        out = checkpoint.directory
+        model, recording = read_inputs(checkpoint.inputs)
+        if not opts["quiet"]:
+            click.echo(f"resuming {out} from its checkpoint ({checkpoint.saved})", err=True)
+    else:
+        for name in ("robot", "data"):
+            if opts[name] is None:
+                raise click.UsageError(f"Missing option '--{name}' (or --resume DIR).")
+        out = opts["out"] or next_run_dir(opts["data"])
+        check_output_dir(out, opts["force"])
+        config = _identify_config(opts).resolved()
+        config.validate()
+        _check_plugins(config)
+        inputs = {
+            "robot": str(opts["robot"]),
+            "robot_abs": str(Path(opts["robot"]).resolve()),
+            "data": str(opts["data"]),
+            "data_abs": str(Path(opts["data"]).resolve()),
+            "format": opts["data_format"],
+            "allow_pickle": opts["allow_pickle"],
+            "units": opts["units"],
+            "mapping": _parse_map(opts["mapping"]),
+            "options": _stored_options(opts),
+        }
+        model, recording = read_inputs(inputs, check=False)
+        inputs["digests"] = {key: file_digest(inputs[f"{key}_abs"]) for key in ("robot", "data")}
+        checkpoint = Checkpointer(
+            out, inputs=inputs, every=opts["checkpoint_every"], force=opts["force"]
+        )
+    quiet = opts["quiet"]
+    if not quiet:
+        click.echo(f"data: {recording.source}: {recording.summary()}", err=True)
+        click.echo(
+            f"model: {model.source}: {model.n_dof} DOF ({', '.join(model.joint_names)})", err=True
+        )
+    progress = _Progress(config.train.epochs, quiet)
+    try:
+        try:
+            run = run_identify(model, recording, config, progress=progress, checkpoint=checkpoint)
+        finally:
+            progress.close()
+        warnings = write_run(run, out)
+    except KeyboardInterrupt:
+        if checkpoint.saved is None:
+            click.echo(
+                "kinid: interrupted before the first checkpoint; nothing was written", err=True
+            )
+        else:
+            click.echo(
+                f"kinid: interrupted; {out} keeps its checkpoint ({checkpoint.saved}); "
+                f"continue with: {resume_command(out)}",
+                err=True,
+            )
+        ctx.exit(130)
+    for warning in warnings:
+        click.echo(f"kinid: warning: {warning}", err=True)
+    if quiet:
+        return
+    _print_summary(run, out)
+
+
+_RESUME_FREE = ("resume", "quiet", "checkpoint_every")
+"""Options ``--resume`` accepts with any value (they do not change the result)."""
+
+
+def _given(ctx: click.Context, name: str):
+    """The value of option ``name`` when given on the command line (or environment), else None."""
+    from click.core import ParameterSource
+
+    source = ctx.get_parameter_source(name)
+    if source in (ParameterSource.DEFAULT, None):
+        return None
+    return ctx.params[name]
+
+
+def _option_json(value):
+    """An option's value as stored in ``run.json`` (paths absolute, tuples as lists)."""
+    if isinstance(value, Path):
+        return str(value.resolve())
+    if isinstance(value, tuple):
+        return [_option_json(v) for v in value]
+    return value
+
+
+def _stored_options(opts: dict) -> dict:
+    """The options ``--resume`` compares with (all but those free to change, and --force)."""
+    return {
+        name: _option_json(value)
+        for name, value in opts.items()
+        if name not in _RESUME_FREE and name != "force"
+    }
+
+
+def _check_resume_options(ctx: click.Context, opts: dict, checkpoint) -> None:
+    """Refuse options given with ``--resume`` that contradict the run's own."""
+    from kinid.errors import ConfigError
+
+    flags = {p.name: p.opts[-1] for p in ctx.command.params if p.name}
+    if _given(ctx, "force") is not None:
+        raise ConfigError(
+            f"--resume {checkpoint.directory} continues the run; --force (start over) cannot be "
+            "combined with it"
+        )
+    if opts["out"] is not None and Path(opts["out"]).resolve() != checkpoint.directory.resolve():
+        raise ConfigError(
+            f"--out {opts['out']} contradicts --resume {checkpoint.directory}: the run writes "
+            "into its own directory"
+        )
+    stored = checkpoint.inputs.get("options", {})
+    for name, value in opts.items():
+        if name in (*_RESUME_FREE, "force", "out") or _given(ctx, name) is None:
+            continue
+        mine = json.loads(json.dumps(_option_json(value)))
+        if name in stored and mine != stored[name]:
+            shown = stored[name] if stored[name] not in (None, [], False) else "not given"
+            raise ConfigError(
+                f"{flags.get(name, name)} {_shown(value)} contradicts the interrupted run in "
+                f"{checkpoint.directory} (started with {shown}); --resume takes the run's "
+                "options, drop it"
+            )
+
+
+def _shown(value) -> str:
+    if isinstance(value, tuple):
+        return " ".join(str(v) for v in value) or "(none)"
+    return str(value)
+
+
+def _identify_config(opts: dict):
+    """The :class:`kinid.identify.IdentifyConfig` of the ``identify`` command's options."""
     import math
 
     from kinid.identify import IdentifyConfig
-    from kinid.identify import identify as run_identify
-    from kinid.io.recording_io import read_recording
-    from kinid.loader import load_robot
     from kinid.options import parse_key_values
-    from kinid.outputs import check_output_dir, next_run_dir, write_run
     from kinid.training import TrainSettings
 
-    out = opts["out"] or next_run_dir(opts["data"])
-    check_output_dir(out, opts["force"])
     learn = None
     if opts["learn"]:
         learn = tuple(g.strip() for g in opts["learn"].split(",") if g.strip())
@@ -377,34 +537,7 @@ def identify(**opts) -> None:
             rot_scale=math.radians(opts["rot_scale_deg"]),
         ),
     )
-    config.validate()
-    _check_plugins(config)
-    mapping = _parse_map(opts["mapping"])
-    model = load_robot(opts["robot"])
-    recording = read_recording(
-        opts["data"],
-        format=opts["data_format"],
-        allow_pickle=opts["allow_pickle"],
-        units=opts["units"],
-        mapping=mapping or None,
-    )
-    quiet = opts["quiet"]
-    if not quiet:
-        click.echo(f"data: {opts['data']}: {recording.summary()}", err=True)
-        click.echo(
-            f"model: {opts['robot']}: {model.n_dof} DOF ({', '.join(model.joint_names)})", err=True
-        )
-    progress = _Progress(config.train.epochs, quiet)
-    try:
-        run = run_identify(model, recording, config, progress=progress)
-    finally:
-        progress.close()
-    warnings = write_run(run, out, force=opts["force"])
-    for warning in warnings:
-        click.echo(f"kinid: warning: {warning}", err=True)
-    if quiet:
-        return
-    _print_summary(run, out)
+    return config
 
 
 def _check_plugins(config) -> None:

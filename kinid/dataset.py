@@ -48,6 +48,17 @@ class Batch:
     def __len__(self) -> int:
         return self.world.shape[0]
 
+    def __getitem__(self, rows: slice | Tensor) -> Batch:
+        """The frames ``rows`` of this batch (a slice or an index tensor)."""
+        return Batch(
+            world=self.world[rows],
+            relative=self.relative[rows],
+            mask=self.mask[rows],
+            anchor=None if self.anchor is None else self.anchor[rows],
+            index=self.index[rows],
+            frames=self.frames[rows],
+        )
+
 
 class PoseDataset:
     """The recording as tensors, split into training and validation frames.

@@ -106,6 +106,18 @@ class Encoder(torch.nn.Module, abc.ABC):
     def forward(self, batch: Batch) -> Latent:
         """Joint coordinates of the frames of ``batch``."""
 
+    def reparametrize(self, scale: Tensor, offset: Tensor) -> bool:
+        """Output ``scale · q + offset`` from now on instead of ``q`` (a change of gauge).
+
+        Args:
+            scale: ``(n_dof,)`` factors (±1).
+            offset: ``(n_dof,)`` offsets added after scaling.
+
+        Returns:
+            True when done exactly; False (the default) makes the run refit the encoder.
+        """
+        return False
+
     def infer(self, batch: Batch, chain) -> Latent:
         """Joint coordinates for evaluation and export (no sampling, any frames).
 

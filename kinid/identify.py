@@ -8,11 +8,14 @@
 2. ``initial guess``: the starting geometry (the model file's) and its errors, with the
    encoder fitted to it while the geometry is frozen.
 3. ``autoencoder``: encoder and geometry trained together (:class:`kinid.training.Trainer`).
-4. ``refine`` (with ``refine=True``): Levenberg-Marquardt on geometry and angles
-   (:mod:`kinid.refine`), then the encoder fitted to the refined geometry.
-5. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames.
+4. ``refine`` (``refine=True``, the default): Levenberg-Marquardt on geometry and angles
+   (:mod:`kinid.refine`) with robust weights, and the standard errors of the joints.
+5. ``gauge``: the canonical gauge (:mod:`kinid.gauge`: point, axis sense, angle offset); the
+   encoder follows it, and is refitted to the refined geometry.
+6. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames,
+   per-joint identifiability.
 
-Further stages (canonical gauges, uncertainty) slot in by passing ``stages=``.
+Further stages slot in by passing ``stages=``.
 Exporting the result is :func:`kinid.outputs.write_run`.
 """
 
@@ -23,7 +26,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import torch
@@ -39,6 +42,9 @@ from kinid.regularizer import Regularizer
 from kinid.report import joint_geometry, versions
 from kinid.training import HistoryRow, Trainer, TrainOutcome, TrainSettings, encode_frames
 
+if TYPE_CHECKING:
+    from kinid.checkpoint import Checkpointer
+
 __all__ = [
     "IdentifyConfig",
     "IdentifyRun",
@@ -49,6 +55,8 @@ __all__ = [
 ]
 
 INIT_METHODS = ("auto", "file", "functional")
+REFINED_EPOCHS = 60
+"""Default autoencoder epochs when the refinement follows."""
 """Values of :attr:`IdentifyConfig.init`."""
 
 TRAINING_LOSS = (
@@ -73,12 +81,14 @@ class IdentifyConfig:
         learn: Parameter groups to learn; None means every group except ``body_transforms``
             (which the joint lines and tracker offsets make redundant).
         init: Starting geometry: ``file`` (the model file's, trackers at the body frames),
-            ``functional`` (the first joint below the tracked root placed on the functional
-            axis and pivot of the data, trackers aligned at a reference frame; needs a tracked
-            root with one tracked child), or ``auto`` (``functional`` for a recording of a root
-            and one tracked child, such as a knee; else ``file``).
+            ``functional`` (:func:`functional_start`: hinges between tracked bodies on the
+            data's functional axes and pivots, tracker offsets from a reference frame; needs a
+            tracked root segment), or ``auto`` (``functional`` when the root segment is
+            tracked, else ``file``).
         refine: Refine geometry and the training frames' angles by Levenberg-Marquardt after
             the autoencoder (:mod:`kinid.refine`), then fit the encoder to the result.
+        refine_frames: Most training frames (evenly spaced) the refinement uses.
+        refine_iterations: Most Levenberg-Marquardt iterations (it stops on convergence).
         warmup_epochs: Epochs fitting only the encoder to the starting geometry (and to the
             refined one).
         train: Settings of the autoencoder stage.
@@ -94,7 +104,9 @@ class IdentifyConfig:
     device: str = "cpu"
     learn: tuple[str, ...] | None = None
     init: str = "auto"
-    refine: bool = False
+    refine: bool = True
+    refine_frames: int = 20000
+    refine_iterations: int = 100
     warmup_epochs: int = 20
     train: TrainSettings = field(default_factory=TrainSettings)
 
@@ -107,8 +119,10 @@ class IdentifyConfig:
         t = self.train
         checks = [
             (0.0 <= self.val_fraction < 1.0, "--val-fraction must be in [0, 1)"),
-            (t.epochs >= 0, "--epochs must be >= 0"),
+            (t.epochs is None or t.epochs >= 0, "--epochs must be >= 0"),
             (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
+            (self.refine_frames >= 1, "--refine-frames must be >= 1"),
+            (self.refine_iterations >= 1, "--refine-iterations must be >= 1"),
             (self.init in INIT_METHODS, f"--init must be one of {', '.join(INIT_METHODS)}"),
             (t.batch_size > 0, "--batch-size must be > 0"),
             (t.lr > 0 and math.isfinite(t.lr), "--lr must be a positive number"),
@@ -129,6 +143,20 @@ class IdentifyConfig:
                 raise ConfigError(f"--device {self.device}: no CUDA device is available here")
         elif self.device != "cpu":
             raise ConfigError(f"--device {self.device!r}: use cpu or cuda (cuda:N)")
+
+    def resolved(self) -> IdentifyConfig:
+        """A copy with the defaults that depend on other settings filled in.
+
+        The autoencoder's epochs default to :data:`REFINED_EPOCHS` when the refinement follows
+        (it only has to bring the geometry into the refinement's reach and give the encoder a
+        start) and to :data:`kinid.training.DEFAULT_EPOCHS` otherwise.
+        """
+        from kinid.training import DEFAULT_EPOCHS
+
+        if self.train.epochs is not None:
+            return self
+        epochs = REFINED_EPOCHS if self.refine else DEFAULT_EPOCHS
+        return replace(self, train=replace(self.train, epochs=epochs))
 
     def as_dict(self) -> dict:
         """JSON-ready copy."""
@@ -161,6 +189,13 @@ class IdentifyRun:
         initial: A copy of the model as it was before the run.
         initial_guess: How the starting geometry was chosen (``method`` and its diagnostics).
         refinement: The :class:`kinid.refine.RefineOutcome`, when the refine stage ran.
+        joint_std: Standard errors of the reported joints, from the refinement.
+        gauge: The :class:`kinid.gauge.GaugeFix` of the gauge stage.
+        refine_progress: Called with ``(iteration, cost)`` during the refinement.
+        checkpoint: Where the run saves its state to be resumed (:mod:`kinid.checkpoint`), or
+            None. Every field above from ``outcome`` on (except callbacks, ``generator`` and
+            ``initial``) is saved in a checkpoint, so a field added here must hold tensors,
+            arrays, numbers, strings, containers or dataclasses of those.
     """
 
     model: KinematicModel
@@ -182,6 +217,10 @@ class IdentifyRun:
     initial: KinematicModel | None = None
     initial_guess: dict = field(default_factory=dict)
     refinement: object | None = None
+    joint_std: dict | None = None
+    gauge: object | None = None
+    refine_progress: Callable[[int, float], None] | None = None
+    checkpoint: Checkpointer | None = None
 
 
 class Stage(Protocol):
@@ -253,7 +292,7 @@ class InitialGuessStage:
 
 
 class AutoencoderStage:
-    """Train encoder and geometry together."""
+    """Train encoder and geometry together (resumable at an epoch from a checkpoint)."""
 
     name = "autoencoder"
 
@@ -267,27 +306,117 @@ class AutoencoderStage:
             run.config.train,
             run.generator,
         )
-        run.outcome = trainer.run(_forward(run, "autoencoder"))
+        hook = resume = None
+        if run.checkpoint is not None:
+            hook = run.checkpoint.training_hook(run, self.name)
+            resume = run.checkpoint.stage_state(self.name)
+        run.outcome = trainer.run(
+            _forward(run, "autoencoder"),
+            checkpoint=hook,
+            resume=resume,
+            stop_on_interrupt=run.checkpoint is None,
+        )
 
 
 class RefineStage:
-    """Levenberg-Marquardt on geometry and angles, then the encoder fitted to the result."""
+    """Levenberg-Marquardt on geometry and the training frames' angles (:mod:`kinid.refine`).
+
+    At most :attr:`IdentifyConfig.refine_frames` training frames (evenly spaced in time) take
+    part; the standard errors of the reported joints are computed at the optimum.
+    """
 
     name = "refine"
 
     def run(self, run: IdentifyRun) -> None:
         from kinid.refine import RefineSettings, refine
+        from kinid.uncertainty import joint_std
 
         if not run.config.refine or not run.geometry:
             return
         dataset, chain, train = run.dataset, run.chain, run.config.train
         device = run.model.frame_transforms[0].pos.device
-        batch = dataset.batch(dataset.train_frames, device)
-        start, _ = encode_frames(run.encoder, chain, dataset, dataset.train_frames)
-        settings = RefineSettings(pos_scale=train.pos_scale, rot_scale=train.rot_scale)
+        frames = dataset.train_frames
+        if len(frames) > run.config.refine_frames:
+            pick = np.linspace(0, len(frames) - 1, run.config.refine_frames).round().astype(int)
+            frames = frames[np.unique(pick)]
+        batch = dataset.batch(frames, device)
+        start, _ = encode_frames(run.encoder, chain, dataset, frames)
+        settings = RefineSettings(
+            pos_scale=train.pos_scale,
+            rot_scale=train.rot_scale,
+            max_iterations=run.config.refine_iterations,
+            progress=run.refine_progress,
+        )
         _, run.refinement = refine(chain, run.geometry, batch, start, settings)
-        if not run.encoder.warm_start(chain, batch) and run.config.warmup_epochs:
+        run.refinement.frames = frames
+        tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
+        world_from_model = _world_from_model(chain)
+        run.joint_std = joint_std(
+            run.model, run.geometry, run.refinement.covariance, tracked, world_from_model
+        )
+
+
+class GaugeStage:
+    """Canonical gauges (:mod:`kinid.gauge`); the encoder follows, refitted after a refinement."""
+
+    name = "gauge"
+
+    def run(self, run: IdentifyRun) -> None:
+        from kinid.gauge import canonicalize
+
+        fix = canonicalize(run.model, run.initial, run.chain)
+        run.gauge = fix
+        exact = True
+        if fix.changes_angles:
+            dtype = run.model.frame_transforms[0].pos.dtype
+            device = run.model.frame_transforms[0].pos.device
+            scale = torch.as_tensor(fix.scale, dtype=dtype, device=device)
+            offset = torch.as_tensor(fix.offset, dtype=dtype, device=device)
+            exact = run.encoder.reparametrize(scale, offset)
+        if run.refinement is None and exact:
+            return
+        device = run.model.frame_transforms[0].pos.device
+        batch = run.dataset.batch(run.dataset.train_frames, device)
+        if not run.encoder.warm_start(run.chain, batch) and run.config.warmup_epochs:
             _fit_encoder(run, "encoder refit", final_lr_fraction=0.1)
+
+
+def _refinement_report(run: IdentifyRun) -> dict | None:
+    """``report.json``'s ``refinement``: what the Levenberg-Marquardt stage did."""
+    outcome = run.refinement
+    if outcome is None:
+        return None
+    out = {
+        "iterations": outcome.iterations,
+        "converged": outcome.converged,
+        "cost_start": outcome.cost_start,
+        "cost_end": outcome.cost_end,
+        "frames": int(len(outcome.frames)),
+        "downweighted_pairs": outcome.downweighted,
+    }
+    if outcome.weights is not None:
+        weights = outcome.weights.detach().cpu().numpy()
+        measured = run.dataset.mask[torch.as_tensor(outcome.frames)].cpu().numpy()
+        if run.dataset.anchor is not None:
+            measured[:, run.dataset.anchor] = False
+        low = (weights < 0.5) & measured
+        bodies = run.dataset.bodies
+        out["outlier_frames"] = {
+            "rule": "robust (Huber) weight below 0.5: residual over 6x the median",
+            "count": int(low.any(axis=1).sum()),
+            "per_body": {bodies[b]: int(low[:, b].sum()) for b in range(len(bodies))},
+            "frames": [int(f) for f in np.asarray(outcome.frames)[low.any(axis=1)][:200]],
+        }
+    return out
+
+
+def _world_from_model(chain: TrackedChain) -> np.ndarray | None:
+    registration = chain.world_from_model()
+    if registration is None:
+        return None
+    out = np.eye(4)
+    out[:3] = registration.detach().cpu().double().numpy()
+    return out
 
 
 class ReportStage:
@@ -303,11 +432,7 @@ class ReportStage:
         angles[usable] = q.cpu().double().numpy()
         run.angles = angles
         metrics = _metrics(run)
-        registration = chain.world_from_model()
-        world_from_model = None
-        if registration is not None:
-            world_from_model = np.eye(4)
-            world_from_model[:3] = registration.detach().cpu().double().numpy()
+        world_from_model = _world_from_model(chain)
         tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
         offsets = {}
         for body, tracker in tracked.items():
@@ -316,12 +441,8 @@ class ReportStage:
             offsets[body] = {"pos": pos.tolist(), "quat": quat.tolist()}
         rec = run.recording
         joints = joint_geometry(run.model, tracked, world_from_model)
-        covariance = getattr(run.refinement, "covariance", None)
-        if covariance is not None:
-            from kinid.uncertainty import joint_std
-
-            stds = joint_std(run.model, run.geometry, covariance, tracked, world_from_model)
-            for name, std in stds.items():
+        for name, std in (run.joint_std or {}).items():
+            if name in joints:
                 joints[name]["std"] = std
                 joints[name]["identifiability"] = _identifiability(std)
         run.report = {
@@ -329,15 +450,8 @@ class ReportStage:
             "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,
-            "refinement": None
-            if run.refinement is None
-            else {
-                "iterations": run.refinement.iterations,
-                "converged": run.refinement.converged,
-                "cost_start": run.refinement.cost_start,
-                "cost_end": run.refinement.cost_end,
-                "downweighted_pairs": run.refinement.downweighted,
-            },
+            "refinement": _refinement_report(run),
+            "gauge": None if run.gauge is None else run.gauge.as_dict(),
             "training_loss": TRAINING_LOSS
             if not run.regularizer.variational
             else "Gaussian NLL of the scaled residual (learnable std) + weight·KL",
@@ -391,6 +505,7 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     InitialGuessStage(),
     AutoencoderStage(),
     RefineStage(),
+    GaugeStage(),
     ReportStage(),
 )
 
@@ -452,96 +567,154 @@ def _set_transform(transform, matrix: np.ndarray) -> None:
 
 
 def functional_start(run: IdentifyRun) -> dict:
-    """Place the first joint below the anchor on the data's functional axis and pivot.
+    """An analytic start from the data: functional joint lines and tracker offsets.
 
-    The anchor's tracker offset (a gauge of the whole chain) is chosen so that the model's first
-    joint line below the anchor lands on the functional hinge axis and pivot of the relative
-    motion (:mod:`kinid.functional`), and the child's tracker offset so that the model reproduces
-    the data at the frame of median angle with the encoder's starting coordinates. The joints'
-    own parameters are not touched.
+    Tracked bodies are visited parent first. For each tracked body below a tracked parent:
+
+    - when a single hinge joins them, its line is put on the functional axis and pivot of their
+      relative motion (:mod:`kinid.functional`). Below the anchor this is done by choosing the
+      anchor's tracker offset (a gauge of the whole chain), further down by setting the hinge's
+      own axis and point;
+    - the body's tracker offset is set so that the model reproduces the data at a reference
+      frame (the frame of median angle for a hinge, else the most central relative pose) with the
+      model's reference coordinates.
+
+    Joints on paths with several DOF keep the model file's geometry. With ``init="auto"`` this
+    runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
+    trackers.
 
     Returns:
-        ``{"method": "file"}`` or the functional diagnostics (axis planarity, pivot RMS).
+        ``{"method": "file"}``, or ``{"method": "functional", "pairs": {...}}`` with the
+        diagnostics of each pair (joint placed, axis planarity, pivot RMS).
 
     Raises:
-        ConfigError: ``--init functional`` without a tracked root that has one tracked child.
+        ConfigError: ``--init functional`` on a chain without a tracked root segment.
     """
+    config, chain = run.config, run.chain
+    if config.init == "file" or (config.init == "auto" and chain.anchor is None):
+        return {"method": "file"}
+    if chain.anchor is None:
+        raise ConfigError(
+            "--init functional needs a tracked root segment to start from; tracked: "
+            + ", ".join(chain.bodies)
+        )
+    parents = chain.tracked_parents()
+    order, pending = [chain.anchor], [chain.anchor]
+    while pending:
+        top = pending.pop(0)
+        below = [i for i, p in enumerate(parents) if p == top]
+        order.extend(below)
+        pending.extend(below)
+    pairs = {}
+    for child in order[1:]:
+        pairs[chain.bodies[child]] = _start_pair(run, parents[child], child)
+    return {"method": "functional", "pairs": pairs}
+
+
+def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
+    """Functional start of one tracked pair (see :func:`functional_start`)."""
+    from kinid.errors import DataError
     from kinid.functional import hinge_axis, pivot_point, relative_poses, rotation_between
 
-    config, chain, model = run.config, run.chain, run.model
-    parents = chain.tracked_parents()
-    children = [i for i, p in enumerate(parents) if chain.anchor is not None and p == chain.anchor]
-    possible = chain.anchor is not None and len(children) == 1
-    if config.init == "file" or (config.init == "auto" and not possible):
-        return {"method": "file"}
-    if not possible:
-        raise ConfigError(
-            "--init functional needs a tracked root segment with exactly one tracked child; "
-            f"tracked: {', '.join(chain.bodies)}"
-        )
-    anchor_name, child_name = chain.bodies[chain.anchor], chain.bodies[children[0]]
+    chain, model = run.chain, run.model
+    parent_name, child_name = chain.bodies[parent], chain.bodies[child]
     frames = run.dataset.train_frames
-    parent_poses = run.recording.poses[anchor_name][frames]
-    child_poses = run.recording.poses[child_name][frames]
-    relative = relative_poses(parent_poses, child_poses)
-    axis_a, _, planarity = hinge_axis(relative)
-    pivot_a, _, pivot_rms = pivot_point(relative)
-    # the model's first moving joint between the two bodies, and its line in the anchor body
+    relative = relative_poses(
+        run.recording.poses[parent_name][frames], run.recording.poses[child_name][frames]
+    )
     path, frame = [], child_name
-    while frame is not None and frame != anchor_name:
+    while frame is not None and frame != parent_name:
         path.append(frame)
         frame = model.parent(frame)
-    joint = next(
-        (j for f in reversed(path) for j in model.frame_joint_names(f) if model.joint(j).ndof),
-        None,
-    )
-    if joint is None or getattr(model.joint(joint), "axis", None) is None:
-        return {"method": "file", "note": "no joint with an axis between the tracked bodies"}
-    with torch.no_grad():
-        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
-        joint_pose = model.joint_frame_poses(zeros)[joint].cpu().double().numpy()
-        q0 = model.qpos0()
-        body_names = [anchor_name, child_name]
-        at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
-        at_zero = model(zeros, frames=[anchor_name])[anchor_name].cpu().double().numpy()
-        module = model.joint(joint)
-        axis_j = module.axis.cpu().double().numpy()
-        point_j = getattr(module, "point", torch.zeros(3)).detach().cpu().double().numpy()
-    in_anchor = np.linalg.inv(at_zero) @ joint_pose
-    axis_m = in_anchor[:3, :3] @ axis_j
-    point_m = in_anchor[:3, :3] @ point_j + in_anchor[:3, 3]
-    if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense: keep the model's
-        axis_a = -axis_a
-    rotation = rotation_between(axis_m, axis_a)
-    measured_from_body = np.eye(4)
-    measured_from_body[:3, :3] = rotation
-    measured_from_body[:3, 3] = pivot_a - rotation @ point_m
-    anchor_offset = np.linalg.inv(measured_from_body)  # tracker pose in the anchor body
+    path.reverse()  # frames below the parent, down to the child
+    moving = [(f, j) for f in path for j in model.frame_joint_names(f) if model.joint(j).ndof]
     index = {n: i for i, n in enumerate(model.frame_names)}
-    _set_transform(model.frame_transforms[index[chain.trackers[chain.anchor]]], anchor_offset)
-    # the child's tracker: exact at the frame of median angle about the axis
+    info: dict = {"parent": parent_name}
     usable = np.isfinite(relative).all(axis=(1, 2))
     rel = relative[usable]
-    reference = rel[len(rel) // 2, :3, :3]
-    vee = np.einsum("mij,kj->mik", rel[:, :3, :3], reference)
-    angle = (
-        0.5
-        * np.stack(
-            [vee[:, 2, 1] - vee[:, 1, 2], vee[:, 0, 2] - vee[:, 2, 0], vee[:, 1, 0] - vee[:, 0, 1]],
-            1,
+    if len(rel) < 10:
+        info["note"] = "fewer than 10 frames with both bodies measured: file geometry"
+        return info
+    axis_a = None
+    single = len(moving) == 1 and getattr(model.joint(moving[0][1]), "axis", None) is not None
+    if single and model.joint(moving[0][1]).angular and model.joint(moving[0][1]).ndof == 1:
+        try:
+            axis_a, _, planarity = hinge_axis(relative)
+            pivot_a, _, pivot_rms = pivot_point(relative)
+        except DataError as exc:
+            info["note"] = f"no functional axis ({exc}): file geometry"
+        else:
+            info.update(joint=moving[0][1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
+    with torch.no_grad():
+        q0 = model.qpos0()
+        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
+        if axis_a is not None:
+            owner, joint = moving[0]
+            module = model.joint(joint)
+            at_zero = model(zeros, frames=[parent_name])[parent_name].cpu().double().numpy()
+            joint_pose = model.joint_frame_poses(zeros)[joint].cpu().double().numpy()
+            in_parent = np.linalg.inv(at_zero) @ joint_pose  # joint frame in the parent body
+            axis_j = module.axis.cpu().double().numpy()
+            point_j = module.point.detach().cpu().double().numpy()
+            axis_m = in_parent[:3, :3] @ axis_j
+            point_m = in_parent[:3, :3] @ point_j + in_parent[:3, 3]
+            if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense
+                axis_a = -axis_a
+            tracker_p = model.frame_transforms[index[chain.trackers[parent]]]
+            if parent == chain.anchor:  # move the whole chain: the anchor's offset is a gauge
+                rotation = rotation_between(axis_m, axis_a)
+                measured_from_body = np.eye(4)
+                measured_from_body[:3, :3] = rotation
+                measured_from_body[:3, 3] = pivot_a - rotation @ point_m
+                _set_transform(tracker_p, np.linalg.inv(measured_from_body))
+            else:  # put the hinge itself on the line, given the parent's tracker
+                offset = _transform_matrix(tracker_p)  # tracker in the parent body
+                axis_p = offset[:3, :3] @ axis_a
+                pivot_p = offset[:3, :3] @ pivot_a + offset[:3, 3]
+                to_joint = np.linalg.inv(in_parent)
+                axis_new = to_joint[:3, :3] @ axis_p
+                point_new = to_joint[:3, :3] @ pivot_p + to_joint[:3, 3]
+                module.axis_raw.copy_(torch.as_tensor(axis_new).to(module.axis_raw))
+                module.point.copy_(torch.as_tensor(point_new).to(module.point))
+            reference = _median_angle_frame(rel, axis_a)
+        else:
+            reference = _central_frame(rel)
+        body_names = [parent_name, child_name]
+        at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
+        parent_offset = _transform_matrix(model.frame_transforms[index[chain.trackers[parent]]])
+        child_offset = (
+            np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name] @ parent_offset @ rel[reference]
         )
-        @ axis_a
-    )
-    chosen = rel[int(np.argsort(angle)[len(angle) // 2])]
-    child_offset = np.linalg.inv(at_q0[child_name]) @ at_q0[anchor_name] @ anchor_offset @ chosen
-    _set_transform(model.frame_transforms[index[chain.trackers[children[0]]]], child_offset)
-    return {
-        "method": "functional",
-        "joint": joint,
-        "bodies": [anchor_name, child_name],
-        "axis_planarity": planarity,
-        "pivot_rms_mm": pivot_rms,
-    }
+        _set_transform(model.frame_transforms[index[chain.trackers[child]]], child_offset)
+    return info
+
+
+def _transform_matrix(transform) -> np.ndarray:
+    from kinid.geometry import np_quat_to_matrix
+
+    pos, quat = transform.numpy()
+    out = np.eye(4)
+    out[:3, :3] = np_quat_to_matrix(quat)
+    out[:3, 3] = pos
+    return out
+
+
+def _median_angle_frame(rel: np.ndarray, axis: np.ndarray) -> int:
+    """Index of the relative pose whose angle about ``axis`` is the median."""
+    from kinid.functional import rotation_vectors
+
+    reference = rel[len(rel) // 2, :3, :3]
+    angle = rotation_vectors(rel[:, :3, :3] @ reference.T) @ axis
+    return int(np.argsort(angle)[len(angle) // 2])
+
+
+def _central_frame(rel: np.ndarray) -> int:
+    """Index of the relative pose closest (in rotation) to the mean of all of them."""
+    from kinid.functional import rotation_vectors
+
+    reference = rel[len(rel) // 2, :3, :3]
+    vectors = rotation_vectors(rel[:, :3, :3] @ reference.T)
+    return int(np.argmin(np.linalg.norm(vectors - vectors.mean(0), axis=1)))
 
 
 POORLY_DETERMINED_DEG = 2.0
@@ -587,7 +760,8 @@ def _fit_encoder(run: IdentifyRun, label: str, final_lr_fraction: float) -> Trai
     trainer = Trainer(
         run.chain, run.encoder, run.regularizer, run.dataset, [], settings, run.generator
     )
-    return trainer.run(_forward(run, label))
+    # a checkpointed run is resumable: Ctrl-C stops it instead of ending the warm-up early
+    return trainer.run(_forward(run, label), stop_on_interrupt=run.checkpoint is None)
 
 
 def _forward(run: IdentifyRun, label: str):
@@ -624,33 +798,72 @@ def identify(
     *,
     stages: Sequence[Stage] = DEFAULT_STAGES,
     progress: Callable[[str, HistoryRow], None] | None = None,
+    checkpoint: Checkpointer | None = None,
 ) -> IdentifyRun:
     """Identify ``model``'s geometry from ``recording``.
 
+    With ``checkpoint``, the run's state is saved after every stage and inside the autoencoder
+    stage (:mod:`kinid.checkpoint`); a ``KeyboardInterrupt`` then propagates, leaving the last
+    checkpoint to resume from. A checkpointer opened on an interrupted run
+    (:meth:`~kinid.checkpoint.Checkpointer.open`) resumes it: the completed stages are skipped
+    (``prepare`` and any stage with ``rerun_on_resume = True`` run again to rebuild the run's
+    structure), the saved state is loaded, and the run continues where it stopped, ending as
+    an uninterrupted run would.
+
     Args:
         model: The starting model; its parameters are updated in place (trackers are added).
+            When resuming, the model as loaded from its file, not one a run already used.
         recording: Measured poses; body names must be model body/link names.
-        config: Run configuration (defaults when None).
+        config: Run configuration (defaults when None); when resuming, the run's own.
         stages: The pipeline (:data:`DEFAULT_STAGES`).
         progress: Called with ``(stage label, history row)`` at each evaluation.
+        checkpoint: Saves the run's state into its output directory, or resumes it.
 
     Returns:
         The finished run: learned model, angles, report.
 
     Raises:
         KinidError: Bad configuration (``ConfigError``), unknown plugin or body names
-            (``UnknownNameError``), unusable data (``DataError``).
+            (``UnknownNameError``), unusable data (``DataError``), a checkpoint of another
+            configuration (``CheckpointError``). A directory the checkpointer created for this
+            run is removed again when such an error ends it.
     """
-    config = config or IdentifyConfig()
+    from kinid.errors import KinidError
+
+    config = (config or IdentifyConfig()).resolved()
     config.validate()
-    run = IdentifyRun(model=model, recording=recording, config=config, progress=progress)
+    run = IdentifyRun(
+        model=model, recording=recording, config=config, progress=progress, checkpoint=checkpoint
+    )
     run.initial = copy.deepcopy(model)
     start = time.perf_counter()
-    for stage in stages:
-        began = time.perf_counter()
-        stage.run(run)
-        run.timing[stage.name] = time.perf_counter() - began
-    run.timing["total"] = time.perf_counter() - start
+    done: set[str] = set()
+    restored = True
+    if checkpoint is not None:
+        done = checkpoint.begin(run, [stage.name for stage in stages])
+        restored = not checkpoint.resuming
+    try:
+        for stage in stages:
+            if stage.name in done:
+                if getattr(stage, "rerun_on_resume", isinstance(stage, PrepareStage)):
+                    stage.run(run)
+                continue
+            if not restored:
+                checkpoint.restore(run)
+                restored = True
+            began = time.perf_counter()
+            stage.run(run)
+            run.timing[stage.name] = time.perf_counter() - began
+            if checkpoint is not None:
+                checkpoint.stage_done(run, stage.name)
+        if not restored:
+            checkpoint.restore(run)
+    except KinidError:
+        if checkpoint is not None:
+            checkpoint.discard()
+        raise
+    earlier = sum(v for k, v in run.timing.items() if k in done and k != "total")
+    run.timing["total"] = earlier + time.perf_counter() - start
     if run.report:
         run.report["timing"] = {k: round(v, 4) for k, v in run.timing.items()}
     return run

@@ -7,6 +7,8 @@ Jacobian-vector product per DOF over the whole batch.
 
 from __future__ import annotations
 
+import threading
+
 import torch
 from torch import Tensor
 
@@ -15,24 +17,41 @@ from kinid.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 
 __all__ = ["solve_ik", "forward_jacobian"]
 
+_FORWARD_AD = threading.Lock()
+"""Forward-mode AD keeps process-wide state: runs in threads (``kinid compare`` with a thread
+pool) take turns."""
 
-def forward_jacobian(fn, x: Tensor) -> Tensor:
-    """Jacobian of ``fn`` by forward-mode AD, one Jacobian-vector product per column.
+
+def forward_jacobian(fn, x: Tensor, chunk: int | None = None) -> Tensor:
+    """Jacobian of ``fn`` by forward-mode AD: one batched Jacobian-vector product per column.
+
+    The columns' tangents are pushed through ``fn`` together (``torch.func.vmap`` over the
+    tangents, ``chunk`` at a time), which costs one batched pass instead of one pass per column.
+    A function that cannot be vmapped (e.g. a third-party joint type with data-dependent Python
+    control flow) falls back to one pass per column, with the same result.
 
     Args:
         fn: Maps ``x`` to an ``(m, k)`` residual.
         x: ``(m, d)`` per-frame coordinates (row ``i`` of the output depends only on row ``i``)
             or a ``(p,)`` parameter vector shared by all rows.
+        chunk: Most columns per batched pass (all when None).
 
     Returns:
         ``(m, k, d)`` or ``(m, k, p)``: the derivative of each residual row by each column.
     """
-    columns = []
-    for j in range(x.shape[-1]):
-        tangent = torch.zeros_like(x)
-        tangent[..., j] = 1.0
-        columns.append(torch.func.jvp(fn, (x,), (tangent,))[1])
-    return torch.stack(columns, dim=-1)
+    n = x.shape[-1]
+    tangents = torch.zeros((n, *x.shape), dtype=x.dtype, device=x.device)
+    tangents.view(n, -1, n)[:, :, :] = torch.eye(n, dtype=x.dtype, device=x.device).unsqueeze(1)
+
+    def push(tangent: Tensor) -> Tensor:
+        return torch.func.jvp(fn, (x,), (tangent,))[1]
+
+    with _FORWARD_AD:
+        try:
+            columns = torch.func.vmap(push, chunk_size=chunk)(tangents)  # (n, m, k)
+        except RuntimeError:
+            columns = torch.stack([push(t) for t in tangents])
+    return columns.movedim(0, -1)
 
 
 def solve_ik(

@@ -1,7 +1,11 @@
 """Writing an identification run's output directory, all at once or not at all.
 
 :func:`write_run` builds every file in a hidden staging directory next to the target and renames
-it into place at the end, so a crash or Ctrl-C never leaves a half-written output directory.
+it into place at the end, so a crash or Ctrl-C never leaves a half-written output directory. A
+run that checkpoints into its output directory (:mod:`kinid.checkpoint`) is finished in place:
+the files are built in a hidden staging directory inside it, renamed in one by one with
+``report.json`` last, and the checkpoint is removed; until ``report.json`` is there, the
+directory is a resumable interrupted run.
 Files: ``report.json``, ``identified.urdf``, ``identified.xml``, ``angles.csv``, ``history.csv``,
 ``training.png`` and ``axes.png`` (the joint axes drawn on the bodies, initial vs identified).
 """
@@ -57,12 +61,20 @@ def check_output_dir(path: str | Path, force: bool) -> None:
     """Refuse an output path that is a file, or a non-empty directory unless ``force``.
 
     Raises:
-        OutputExistsError: The path is unusable.
+        OutputExistsError: The path is unusable (an interrupted run in it: the message says how
+            to resume it).
     """
+    from kinid.checkpoint import CHECKPOINT_FILE, resume_command
+
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputExistsError(f"--out {path}: exists and is not a directory")
     if path.is_dir() and any(path.iterdir()) and not force:
+        if (path / CHECKPOINT_FILE).is_file() and not (path / "report.json").exists():
+            raise OutputExistsError(
+                f"--out {path}: holds an interrupted run; continue it with "
+                f"`{resume_command(path)}`, or pass --force to start over"
+            )
         raise OutputExistsError(f"--out {path}: directory exists and is not empty; pass --force")
     parent = path.resolve().parent
     if parent.exists() and not os.access(parent, os.W_OK):
@@ -119,7 +131,8 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
 
     Args:
         run: A finished run.
-        out_dir: Target directory (created; parents too).
+        out_dir: Target directory (created; parents too). When it is the directory the run
+            checkpointed into, the files replace the checkpoint there (``force`` is not needed).
         force: Replace an existing non-empty directory.
 
     Returns:
@@ -131,7 +144,10 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
     from kinid.plotting import plot_axes_3d, plot_training
 
     out_dir = Path(out_dir)
-    check_output_dir(out_dir, force)
+    checkpoint = getattr(run, "checkpoint", None)
+    in_place = checkpoint is not None and checkpoint.owns(out_dir)
+    if not in_place:
+        check_output_dir(out_dir, force)
     warnings: list[str] = []
 
     def write(staging: Path) -> None:
@@ -154,8 +170,32 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
         (staging / "report.json").write_text(text + "\n", encoding="utf-8")
 
-    replace_dir_atomically(out_dir, write)
+    if in_place:
+        _finish_in_place(out_dir, write)
+        checkpoint.remove_files()
+    else:
+        replace_dir_atomically(out_dir, write)
     return warnings
+
+
+def _finish_in_place(out_dir: Path, fill) -> None:
+    """Fill a staging directory inside ``out_dir``, then rename its files into ``out_dir``.
+
+    Every file is fsynced before the renames; ``report.json`` is renamed last, so a directory
+    with a ``report.json`` holds every output file.
+    """
+    staging = Path(tempfile.mkdtemp(prefix=".final.", suffix=".tmp", dir=out_dir))
+    try:
+        fill(staging)
+        names = sorted(p.name for p in staging.iterdir())
+        for name in names:
+            with open(staging / name, "rb") as handle:
+                os.fsync(handle.fileno())
+        names.sort(key=lambda name: name == "report.json")
+        for name in names:
+            os.replace(staging / name, out_dir / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def replace_dir_atomically(out_dir: str | Path, fill) -> None:

@@ -13,6 +13,7 @@ iteration stops on a convergence test, not a fixed count.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -36,6 +37,9 @@ class RefineSettings:
             ``huber × median / norm``; 0 disables the robust weights.
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
+        chunk_elements: Jacobian entries held at once (frames are processed in chunks of
+            about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
+        progress: Called with ``(iteration, cost)`` after each accepted step.
     """
 
     max_iterations: int = 100
@@ -43,6 +47,8 @@ class RefineSettings:
     huber: float = 3.0
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
+    chunk_elements: int = 4_000_000
+    progress: Callable[[int, float], None] | None = None
 
 
 @dataclass
@@ -65,12 +71,15 @@ class RefineOutcome:
     converged: bool = False
     downweighted: float = 0.0
     history: list[float] = field(default_factory=list)
+    weights: Tensor | None = None
+    """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""
 
 
 def _residuals(chain, names, values, q, batch, settings) -> Tensor:
+    """Scaled ``(m, n, 12)`` pose residual with the geometry ``values`` swapped in."""
     state = dict(zip(names, values, strict=True))
     pred = torch.func.functional_call(chain, state, (q, batch.anchor))
     res = pose_residual(pred, batch.world, batch.mask, settings.pos_scale, settings.rot_scale)
@@ -85,6 +94,18 @@ def _weights(residual: Tensor, mask: Tensor, huber: float) -> Tensor:
     threshold = huber * norms[informative].median().clamp(min=1e-12)
     weights = torch.where(norms > threshold, threshold / norms.clamp(min=1e-30), 1.0)
     return weights * mask.to(residual.dtype)
+
+
+@dataclass
+class _Normal:
+    """The arrow-structured Gauss-Newton system at one point, frames in chunks."""
+
+    u: Tensor  # (m, d, d) frame blocks
+    w: Tensor  # (m, p, d) couplings
+    v: Tensor  # (p, p) geometry block
+    g_q: Tensor  # (m, d) frame gradients
+    g_t: Tensor  # (p,) geometry gradient
+    scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
 
 
 def refine(
@@ -115,42 +136,53 @@ def refine(
     q = q.detach().to(theta.dtype).clone()
     m, n_dof, n_theta = q.shape[0], q.shape[1], theta.numel()
     outcome = RefineOutcome()
+    k = 12 * batch.world.shape[1]
+    chunk = max(1, settings.chunk_elements // max(1, k * (n_theta + n_dof)))
+    pieces = [slice(i, min(i + chunk, m)) for i in range(0, m, chunk)]
 
     def unpack(vector: Tensor) -> list[Tensor]:
         return [v.reshape(s) for v, s in zip(vector.split(sizes), shapes, strict=True)]
 
-    def residual(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
-        return _residuals(chain, names, unpack(theta_vec), q_mat, batch, settings)
+    def residual(theta_vec: Tensor, q_mat: Tensor, part: Batch) -> Tensor:
+        return _residuals(chain, names, unpack(theta_vec), q_mat, part, settings)
 
-    def jacobians(theta_vec: Tensor, q_mat: Tensor, r_now: Tensor, w_now: Tensor):
-        """Weighted residual ``(m, k)`` and Jacobians by q ``(m, k, d)`` and θ ``(m, k, p)``."""
-        sqrt_w = w_now.sqrt().unsqueeze(-1)
+    def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
+        return torch.cat([residual(theta_vec, q_mat[s], batch[s]) for s in pieces])
 
-        def weighted(tt: Tensor, qq: Tensor) -> Tensor:
-            return (residual(tt, qq) * sqrt_w).reshape(m, -1)
+    def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> _Normal:
+        u, w, g_q, scores = [], [], [], []
+        v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
+        for s in pieces:
+            part, q_part = batch[s], q_mat[s]
+            sqrt_w = weights[s].sqrt().unsqueeze(-1)
+            rows = q_part.shape[0]
 
-        rw = (r_now * sqrt_w).reshape(m, -1)
-        jq = forward_jacobian(lambda qq: weighted(theta_vec, qq), q_mat)
-        jt = forward_jacobian(lambda tt: weighted(tt, q_mat), theta_vec)
-        return rw, jq, jt
+            def weighted(tt: Tensor, qq: Tensor, part=part, sqrt_w=sqrt_w, rows=rows) -> Tensor:
+                return (residual(tt, qq, part) * sqrt_w).reshape(rows, -1)
+
+            rw = weighted(theta_vec, q_part)
+            jq = forward_jacobian(lambda qq: weighted(theta_vec, qq), q_part)  # (c, k, d)
+            jt = forward_jacobian(lambda tt, qq=q_part: weighted(tt, qq), theta_vec)  # (c, k, p)
+            u.append(jq.transpose(1, 2) @ jq)
+            w.append(jt.transpose(1, 2) @ jq)
+            v += torch.einsum("mkp,mkr->pr", jt, jt)
+            g_q.append((jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1))
+            scores.append(torch.einsum("mkp,mk->mp", jt, rw))
+        scores_t = torch.cat(scores)
+        return _Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
 
     with torch.no_grad():
-        r = residual(theta, q)
+        r = all_residuals(theta, q)
         weights = _weights(r, batch.mask, settings.huber)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         outcome.cost_start = cost
         damping = 1e-3
-        current = None  # Jacobians at the current point, when computed
+        current = None  # the normal equations at the current point, when computed
+        eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
+        eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
         for _ in range(settings.max_iterations):
-            current = jacobians(theta, q, r, weights)
-            rw, jq, jt = current
-            u = jq.transpose(1, 2) @ jq  # (m, d, d)
-            w = jt.transpose(1, 2) @ jq  # (m, p, d)
-            v = torch.einsum("mkp,mkr->pr", jt, jt)  # (p, p)
-            g_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
-            g_t = torch.einsum("mkp,mk->p", jt, rw)  # (p,)
-            eye_q = 1e-12 * torch.eye(n_dof, dtype=u.dtype)
-            eye_t = 1e-9 * torch.eye(n_theta, dtype=v.dtype)
+            current = normal_equations(theta, q, weights)
+            u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
             accepted = False
             for _attempt in range(12):
                 u_d = u + damping * torch.diag_embed(u.diagonal(dim1=1, dim2=2)) + eye_q
@@ -162,7 +194,7 @@ def refine(
                 step_t = torch.linalg.solve(schur, rhs)
                 step_q = -(u_inv_g.squeeze(-1) + (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1))
                 theta_new, q_new = theta + step_t, q + step_q
-                r_new = residual(theta_new, q_new)
+                r_new = all_residuals(theta_new, q_new)
                 cost_new = float((weights.unsqueeze(-1) * r_new.square()).sum())
                 if math.isfinite(cost_new) and cost_new < cost:
                     accepted = True
@@ -179,36 +211,37 @@ def refine(
             weights = _weights(r, batch.mask, settings.huber)
             cost = float((weights.unsqueeze(-1) * r.square()).sum())
             outcome.history.append(cost)
+            if settings.progress is not None:
+                settings.progress(outcome.iterations, cost)
             if gain < settings.tolerance:
                 outcome.converged = True
                 break
         if current is None:
-            current = jacobians(theta, q, r, weights)
-        outcome.covariance = _sandwich(*current)
+            current = normal_equations(theta, q, weights)
+        outcome.covariance = _sandwich(current)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
         informative = batch.mask & (r.norm(dim=-1) > 1e-6)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
+        outcome.weights = weights
     return q, outcome
 
 
-def _sandwich(rw: Tensor, jq: Tensor, jt: Tensor) -> Tensor:
+def _sandwich(normal: _Normal) -> Tensor:
     """Robust covariance ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` of θ with the frame angles profiled out.
 
     ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
-    per-frame score, both from the weighted residual ``rw`` and its Jacobians at the optimum;
-    frames are treated as independent, residuals within a frame are not, which is what the lever
-    arm of the anchor's noise makes them.
+    per-frame score, both from the weighted residual and its Jacobians at the optimum; frames
+    are treated as independent, residuals within a frame are not, which is what the lever arm
+    of the anchor's noise makes them.
     """
-    n_dof = jq.shape[-1]
-    u = jq.transpose(1, 2) @ jq + 1e-12 * torch.eye(n_dof, dtype=jq.dtype)
-    w = jt.transpose(1, 2) @ jq
-    u_inv_wt = torch.linalg.solve(u, w.transpose(1, 2))  # (m, d, p)
-    hessian = torch.einsum("mkp,mkr->pr", jt, jt) - (w @ u_inv_wt).sum(0)
-    score_t = torch.einsum("mkp,mk->mp", jt, rw)
-    score_q = (jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1)  # (m, d)
-    scores = score_t - (u_inv_wt.transpose(1, 2) @ score_q.unsqueeze(-1)).squeeze(-1)
+    n_dof = normal.u.shape[-1]
+    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
+    hessian = normal.v - (normal.w @ u_inv_wt).sum(0)
+    reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
+    scores = normal.scores - reduced.squeeze(-1)
     bread = torch.linalg.pinv(hessian, hermitian=True, rtol=1e-10)
     return bread @ (scores.T @ scores) @ bread

@@ -5,6 +5,9 @@ The learning rate follows a cosine from ``lr`` down to ``lr · final_lr_fraction
 with the lowest validation loss is kept and restored at the end. A non-finite loss or gradient
 restores the last good state and halves the learning rate; after a few such back-offs the stage
 stops and keeps the best state, never writing NaN parameters.
+
+:meth:`Trainer.run` hands its loop state to a ``checkpoint`` callback at every epoch end and
+continues from such a state (``resume``), bit for bit (:mod:`kinid.checkpoint`).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import torch
@@ -28,8 +31,17 @@ from kinid.metrics import (
 )
 from kinid.regularizer import Regularizer, mean_squared_residual
 
-__all__ = ["TrainSettings", "HistoryRow", "TrainOutcome", "Trainer", "encode_frames"]
+__all__ = [
+    "DEFAULT_EPOCHS",
+    "TrainSettings",
+    "HistoryRow",
+    "TrainOutcome",
+    "Trainer",
+    "encode_frames",
+]
 
+DEFAULT_EPOCHS = 300
+"""Epochs of an autoencoder stage when none are given (the reference's setting)."""
 MAX_BACKOFFS = 6
 """Non-finite steps tolerated (each halves the learning rate) before the stage gives up."""
 EVAL_TRAIN_FRAMES = 1000
@@ -41,7 +53,8 @@ class TrainSettings:
     """Settings of the autoencoder stage.
 
     Attributes:
-        epochs: Passes over the training frames.
+        epochs: Passes over the training frames; None means :data:`DEFAULT_EPOCHS` (an
+            identification run with refinement uses :data:`kinid.identify.REFINED_EPOCHS`).
         time_budget: Wall-clock seconds after which training stops, or None.
         batch_size: Frames per Adam step.
         lr: Adam learning rate of the encoder (and regularizer) parameters.
@@ -55,7 +68,7 @@ class TrainSettings:
         restore_best: Restore the state with the lowest validation loss at the end.
     """
 
-    epochs: int = 300
+    epochs: int | None = None
     time_budget: float | None = None
     batch_size: int = 256
     lr: float = 1e-3
@@ -149,6 +162,8 @@ class Trainer:
         self.encoder = encoder
         self.regularizer = regularizer
         self.dataset = dataset
+        if settings.epochs is None:
+            settings = replace(settings, epochs=DEFAULT_EPOCHS)
         self.settings = settings
         self.generator = generator
         self.device = chain.model.frame_transforms[0].pos.device
@@ -207,100 +222,194 @@ class Trainer:
             group["lr"] = group["base_lr"] * factor
         return factor
 
-    def run(self, progress: Callable[[HistoryRow], None] | None = None) -> TrainOutcome:
+    def run(
+        self,
+        progress: Callable[[HistoryRow], None] | None = None,
+        *,
+        checkpoint: Callable[[Callable[[], dict]], None] | None = None,
+        resume: dict | None = None,
+        stop_on_interrupt: bool = True,
+    ) -> TrainOutcome:
         """Train; ``progress`` is called with each history row.
 
-        A ``KeyboardInterrupt`` ends training cleanly (stop reason ``interrupted``) with the best
-        state restored.
+        Args:
+            progress: Called with each history row.
+            checkpoint: Called at the end of every epoch with a function that returns the loop's
+                state (optimizer, epoch, best and last good states, history; plain tensors and
+                numbers). The caller decides whether to save it; building it copies nothing.
+                The modules' own parameters and the random generators are not in it: the caller
+                saves them alongside.
+            resume: A state given to ``checkpoint`` by an earlier run of this trainer; training
+                continues from it. The modules and generators must already hold the values they
+                had when it was taken.
+            stop_on_interrupt: A ``KeyboardInterrupt`` ends training cleanly (stop reason
+                ``interrupted``) with the best state restored. When False it propagates, leaving
+                the modules as they are (the caller resumes from its last checkpoint).
         """
         s = self.settings
-        outcome = TrainOutcome()
         start = time.perf_counter()
+        if resume is None:
+            loop = _Loop(best_state=copy.deepcopy(self.modules.state_dict()))
+            loop.good_state = (loop.best_state, None)
+            outcome = TrainOutcome()
+        else:
+            loop, outcome = self._restore(resume)
         eval_every = s.eval_every or max(1, s.epochs // 50)
-        best_loss = math.inf
-        best_state = copy.deepcopy(self.modules.state_dict())
-        good_state = (best_state, None)
-        backoff = 1.0
-        step = 0
-        factor = 1.0
-        epoch = 0
-        last_eval = 0.0
         if self.optimizer is None or s.epochs == 0:
             outcome.stop_reason = "nothing to learn" if self.optimizer is None else "epochs"
+
+        def elapsed() -> float:
+            return loop.elapsed + time.perf_counter() - start
+
         try:
-            while self.optimizer is not None and epoch < s.epochs:
-                elapsed = time.perf_counter() - start
-                if s.time_budget is not None and elapsed >= s.time_budget:
+            while self.optimizer is not None and loop.epoch < s.epochs:
+                began = elapsed()
+                if s.time_budget is not None and began >= s.time_budget:
                     outcome.stop_reason = "time budget"
                     break
                 for frames in self.dataset.train_batches(s.batch_size, self.generator):
-                    factor = self._set_lr(self._progress(epoch, elapsed), backoff)
-                    batch = self.dataset.batch(frames, self.device)
-                    latent = self.encoder(batch)
-                    q = self.regularizer.sample(latent)
-                    residual = self._scaled(self.chain(q, batch.anchor), batch)
-                    loss, _ = self.regularizer.loss(residual, latent, batch.mask)
-                    self.optimizer.zero_grad(set_to_none=True)
-                    finite = bool(torch.isfinite(loss))
-                    if finite:
-                        loss.backward()
-                        norm = torch.nn.utils.clip_grad_norm_(self.params, s.grad_clip)
-                        finite = bool(torch.isfinite(norm))
-                    if not finite:
+                    loop.factor = self._set_lr(self._progress(loop.epoch, began), loop.backoff)
+                    if not self._step(frames):
                         outcome.backoffs += 1
                         if outcome.backoffs > MAX_BACKOFFS:
                             outcome.stop_reason = "diverged"
                             raise _Stop
-                        backoff *= 0.5
-                        self.modules.load_state_dict(good_state[0])
-                        if good_state[1] is not None:
-                            self.optimizer.load_state_dict(good_state[1])
+                        loop.backoff *= 0.5
+                        self.modules.load_state_dict(loop.good_state[0])
+                        if loop.good_state[1] is not None:
+                            # a copy: the optimizer keeps (and updates) the tensors it is given
+                            self.optimizer.load_state_dict(copy.deepcopy(loop.good_state[1]))
                         continue
-                    self.optimizer.step()
-                    step += 1
-                epoch += 1
-                now = time.perf_counter() - start
+                    loop.step += 1
+                loop.epoch += 1
+                now = elapsed()
                 budget_left = s.time_budget is not None and now >= s.time_budget
-                due = epoch % eval_every == 0 or epoch == s.epochs or budget_left
-                if s.time_budget is not None and now - last_eval >= s.time_budget / 50:
+                due = loop.epoch % eval_every == 0 or loop.epoch == s.epochs or budget_left
+                if s.time_budget is not None and now - loop.last_eval >= s.time_budget / 50:
                     due = True
                 if due:
-                    last_eval = now
-                    metrics = self.evaluate()
-                    val_loss = metrics["val"]["loss"]
-                    if not math.isfinite(metrics["train"]["loss"]):
-                        continue
-                    good_state = (
-                        copy.deepcopy(self.modules.state_dict()),
-                        copy.deepcopy(self.optimizer.state_dict()),
-                    )
-                    if val_loss < best_loss or not math.isfinite(best_loss):
-                        best_loss = val_loss
-                        best_state = good_state[0]
-                        outcome.best_epoch = epoch
-                    row = HistoryRow(
-                        epoch=epoch,
-                        step=step,
-                        time_s=time.perf_counter() - start,
-                        lr=s.lr * factor,
-                        train_loss=metrics["train"]["loss"],
-                        val_loss=val_loss,
-                        train_mse=metrics["train"]["mse"],
-                        val_mse=metrics["val"]["mse"],
-                        val_pos_rmse_mm=metrics["val"]["pos_rmse_mm"],
-                        val_rot_rmse_deg=metrics["val"]["rot_rmse_deg"],
-                    )
-                    outcome.history.append(row)
-                    if progress is not None:
-                        progress(row)
+                    loop.last_eval = now
+                    self._evaluate_into(loop, outcome, progress, elapsed)
+                if checkpoint is not None:
+                    checkpoint(lambda: self._state(loop, outcome, elapsed()))
         except _Stop:
             pass
         except KeyboardInterrupt:
+            if not stop_on_interrupt:
+                raise
             outcome.stop_reason = "interrupted"
         if s.restore_best or outcome.stop_reason == "diverged":
-            self.modules.load_state_dict(best_state)
-        outcome.seconds = time.perf_counter() - start
+            self.modules.load_state_dict(loop.best_state)
+        outcome.seconds = elapsed()
         return outcome
+
+    def _step(self, frames: np.ndarray) -> bool:
+        """One Adam step on ``frames``; False (no step) on a non-finite loss or gradient."""
+        assert self.optimizer is not None
+        batch = self.dataset.batch(frames, self.device)
+        latent = self.encoder(batch)
+        q = self.regularizer.sample(latent)
+        residual = self._scaled(self.chain(q, batch.anchor), batch)
+        loss, _ = self.regularizer.loss(residual, latent, batch.mask)
+        self.optimizer.zero_grad(set_to_none=True)
+        finite = bool(torch.isfinite(loss))
+        if finite:
+            loss.backward()
+            norm = torch.nn.utils.clip_grad_norm_(self.params, self.settings.grad_clip)
+            finite = bool(torch.isfinite(norm))
+        if finite:
+            self.optimizer.step()
+        return finite
+
+    def _evaluate_into(self, loop: _Loop, outcome: TrainOutcome, progress, elapsed) -> None:
+        """Evaluate; keep the state as the last good one (and the best one) and add a row."""
+        assert self.optimizer is not None
+        metrics = self.evaluate()
+        val_loss = metrics["val"]["loss"]
+        if not math.isfinite(metrics["train"]["loss"]):
+            return
+        loop.good_state = (
+            copy.deepcopy(self.modules.state_dict()),
+            copy.deepcopy(self.optimizer.state_dict()),
+        )
+        if val_loss < loop.best_loss or not math.isfinite(loop.best_loss):
+            loop.best_loss = val_loss
+            loop.best_state = loop.good_state[0]
+            outcome.best_epoch = loop.epoch
+        row = HistoryRow(
+            epoch=loop.epoch,
+            step=loop.step,
+            time_s=elapsed(),
+            lr=self.settings.lr * loop.factor,
+            train_loss=metrics["train"]["loss"],
+            val_loss=val_loss,
+            train_mse=metrics["train"]["mse"],
+            val_mse=metrics["val"]["mse"],
+            val_pos_rmse_mm=metrics["val"]["pos_rmse_mm"],
+            val_rot_rmse_deg=metrics["val"]["rot_rmse_deg"],
+        )
+        outcome.history.append(row)
+        if progress is not None:
+            progress(row)
+
+    def _state(self, loop: _Loop, outcome: TrainOutcome, elapsed: float) -> dict:
+        """The loop's state at an epoch boundary (references, not copies)."""
+        assert self.optimizer is not None
+        return {
+            "epoch": loop.epoch,
+            "step": loop.step,
+            "factor": loop.factor,
+            "backoff": loop.backoff,
+            "best_loss": loop.best_loss,
+            "best_state": loop.best_state,
+            "good_modules": loop.good_state[0],
+            "good_optimizer": loop.good_state[1],
+            "optimizer": self.optimizer.state_dict(),
+            "last_eval": loop.last_eval,
+            "elapsed": elapsed,
+            "history": [row.as_dict() for row in outcome.history],
+            "best_epoch": outcome.best_epoch,
+            "stop_reason": outcome.stop_reason,
+            "backoffs": outcome.backoffs,
+        }
+
+    def _restore(self, state: dict) -> tuple[_Loop, TrainOutcome]:
+        """The loop and outcome of :meth:`_state`; the optimizer is loaded from it."""
+        if self.optimizer is not None:
+            self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+        loop = _Loop(
+            epoch=int(state["epoch"]),
+            step=int(state["step"]),
+            factor=float(state["factor"]),
+            backoff=float(state["backoff"]),
+            best_loss=float(state["best_loss"]),
+            best_state=state["best_state"],
+            good_state=(state["good_modules"], state["good_optimizer"]),
+            last_eval=float(state["last_eval"]),
+            elapsed=float(state["elapsed"]),
+        )
+        outcome = TrainOutcome(
+            history=[HistoryRow(**row) for row in state["history"]],
+            best_epoch=int(state["best_epoch"]),
+            stop_reason=str(state["stop_reason"]),
+            backoffs=int(state["backoffs"]),
+        )
+        return loop, outcome
+
+
+@dataclass
+class _Loop:
+    """The training loop's state between epochs."""
+
+    epoch: int = 0
+    step: int = 0
+    factor: float = 1.0
+    backoff: float = 1.0
+    best_loss: float = math.inf
+    best_state: dict | None = None
+    good_state: tuple = (None, None)
+    last_eval: float = 0.0
+    elapsed: float = 0.0
 
 
 class _Stop(Exception):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from torch import Tensor
 
 import kinid
 from kinid.dataset import Batch
@@ -48,6 +49,11 @@ class DirectEncoder(Encoder):
         q = solve_ik(chain, batch, self.q.detach()[batch.index], self.options["ik_iterations"])
         with torch.no_grad():
             self.q[batch.index] = q
+        return True
+
+    def reparametrize(self, scale: Tensor, offset: Tensor) -> bool:
+        with torch.no_grad():
+            self.q.mul_(scale.to(self.q)).add_(offset.to(self.q))
         return True
 
     def forward(self, batch: Batch) -> Latent:

@@ -162,6 +162,7 @@ class MLPEncoder(Encoder):
             self.full.scale_output(0.01, bias)
         self.to(net_dtype)
         self.register_buffer("q_center", context.q_center.to(context.dtype))
+        self.register_buffer("q_scale", torch.ones_like(self.q_center))
 
     def _visible(self, bodies: list[int], n_bodies: int, scope: str) -> Tensor:
         """Which tracked bodies each local network reads: its own, or its tracked subtree."""
@@ -206,7 +207,7 @@ class MLPEncoder(Encoder):
         x = (self._features(batch).to(self.input_mean.dtype) - self.input_mean) / self.input_std
         b, n_dof = x.shape[0], self.context.n_dof
         variational = self.context.variational
-        mean = self.q_center.expand(b, n_dof).clone()
+        mean = torch.zeros(b, n_dof, dtype=self.q_center.dtype, device=self.q_center.device)
         logvar = torch.zeros_like(mean) if variational else None
         if self.local_bodies:
             out = self.local(x.unsqueeze(0) * self.group_inputs).to(mean.dtype)  # (G, b, w·k)
@@ -221,7 +222,13 @@ class MLPEncoder(Encoder):
             mean[:, self.global_columns] = mean[:, self.global_columns] + out[:, :k]
             if variational:
                 logvar[:, self.global_columns] = out[:, k:]
-        return Latent(mean=mean, logvar=logvar)
+        return Latent(mean=self.q_center + self.q_scale * mean, logvar=logvar)
+
+    def reparametrize(self, scale: Tensor, offset: Tensor) -> bool:
+        with torch.no_grad():
+            self.q_center.mul_(scale.to(self.q_center)).add_(offset.to(self.q_center))
+            self.q_scale.mul_(scale.to(self.q_scale))
+        return True
 
 
 @kinid.hookimpl

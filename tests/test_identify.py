@@ -193,7 +193,9 @@ def test_functional_start_finds_a_knee_whose_trackers_are_far_from_the_model(kne
     config = IdentifyConfig(seed=0, warmup_epochs=10, train=TrainSettings(epochs=20))
     run = identify(_tilted_knee(8.0), moved, config)
     guess = run.report["initial_guess"]
-    assert guess["method"] == "functional" and guess["axis_planarity"] > 0.99
+    pair = guess["pairs"]["tibia"]
+    assert guess["method"] == "functional" and pair["joint"] == "knee_flexion"
+    assert pair["axis_planarity"] > 0.99
     assert run.report["start_metrics"]["val_pos_rmse_mm"] < 5.0
     assert run.report["metrics"]["val_pos_rmse_mm"] < 3.0
     # the axis in the tibia cluster's frame: the true axis seen through the cluster offset

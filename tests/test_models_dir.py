@@ -39,6 +39,10 @@ ARM7_LINKS = ["base_link", "link1", "link2", "link3", "link4", "link5", "link6",
 
 MODELS: dict[str, tuple[list[str], list[str]]] = {
     # file: (q column names, frames that must exist)
+    "finger_4dof.urdf": (
+        ["mcp_abduction", "mcp_flexion", "pip", "dip"],
+        ["metacarpal", "mcp_abduction_link", "proximal", "middle", "distal"],
+    ),
     "hand.urdf": (HAND_JOINTS, HAND_BODIES),
     "hand.xml": (HAND_JOINTS, HAND_BODIES),
     "knee_1dof.urdf": (["knee_flexion"], ["femur", "tibia"]),

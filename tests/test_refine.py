@@ -52,9 +52,9 @@ def test_refine_stage_runs_in_identify_and_is_reported():
     plain = identify(
         perturb(kinid.load_robot(REPO / "models" / "knee_1dof.urdf"), 3.0, 3.0, seed=1),
         recording,
-        IdentifyConfig(warmup_epochs=5, train=TrainSettings(epochs=3)),
+        IdentifyConfig(refine=False, warmup_epochs=5, train=TrainSettings(epochs=3)),
     )
-    assert plain.report["refinement"] is None
+    assert plain.report["refinement"] is None and "std" not in plain.report["joints"]["knee_flexion"]
 
 
 def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
