@@ -367,7 +367,7 @@ def test_corrupt_and_truncated_files(ezc3d, tmp_path):
     data = TINY.read_bytes()
     damaged = tmp_path / "damaged.c3d"
     damaged.write_bytes(data[:512] + b"\xff" * 64 + data[576:])  # the parameter section
-    with pytest.raises(DataError, match="cannot read as a C3D file"):
+    with pytest.raises(DataError, match="damaged"):
         kinid.read_recording(damaged)
     truncated = tmp_path / "truncated.c3d"
     truncated.write_bytes(data[: len(data) // 2])
@@ -457,3 +457,111 @@ def test_bad_json_files(ezc3d, tmp_path):
         read_c3d(TINY, clusters=path)
     with pytest.raises(DataError, match="no such cluster-definition file"):
         read_c3d(TINY, clusters=tmp_path / "absent.json")
+
+
+# --- damaged headers and parameter sections (each of these crashed ezc3d itself) -------------
+
+
+def _parameter_record(data: bytes, group: str, name: str) -> int:
+    """Byte offset of the record of parameter ``GROUP:NAME`` in an Intel-order C3D file."""
+    position = (data[0] - 1) * 512 + 4
+    groups: dict[int, str] = {}
+    records: list[tuple[int, str, int]] = []
+    while True:
+        length = abs(int.from_bytes(data[position : position + 1], "little", signed=True))
+        if length == 0:
+            break
+        number = int.from_bytes(data[position + 1 : position + 2], "little", signed=True)
+        label = data[position + 2 : position + 2 + length].decode()
+        if number < 0:
+            groups[-number] = label
+        else:
+            records.append((number, label, position))
+        at = position + 2 + length
+        step = int.from_bytes(data[at : at + 2], "little", signed=True)
+        if step == 0:
+            break
+        position = at + step
+    return next(p for g, label, p in records if groups[g] == group and label == name)
+
+
+def _patched(*changes: tuple[str, str, str, int]) -> bytes:
+    """tiny.c3d with bytes of parameter records set: per ``(group, name, field, value)`` the
+    record's ``group`` number, data ``type``, dimension count ``dims`` or (for a parameter with
+    one empty dimension) ``description`` length."""
+    data = bytearray(TINY.read_bytes())
+    for group, name, field, value in changes:
+        record = _parameter_record(bytes(data), group, name)
+        after_name = record + 2 + len(name)  # the 2-byte offset to the next record
+        offset = {
+            "group": record + 1,
+            "type": after_name + 2,
+            "dims": after_name + 3,
+            "description": after_name + 5,
+        }[field]
+        data[offset] = value
+    return bytes(data)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        # Each of these made ezc3d itself crash (segmentation fault) before the checks.
+        ([("ANALOG", "LABELS", "dims", 148)], "148 dimensions (at most 7"),
+        ([("POINT", "FRAMES", "dims", 173)], "173 dimensions (at most 7"),
+        ([("ANALOG", "FORMAT", "dims", 0)], "0 dimensions (at most 7, at least 1 for text)"),
+        ([("ANALOG", "USED", "type", 0xFF)], "0 dimensions (at most 7, at least 1 for text)"),
+        ([("ROTATION", "RATIO", "dims", 2)], "ROTATION:RATIO must hold a number; got no value"),
+        ([("ROTATION", "LABELS", "group", 0xFB)], "the next record starts at byte 1060, inside"),
+        ([("FORCE_PLATFORM", "CHANNEL", "description", 255)], "the next record starts at"),
+        # These ezc3d refused with an OSError; the checks name what is wrong.
+        (
+            [("ANALOG", "USED", "type", 0xFF), ("ANALOG", "USED", "dims", 1)],
+            "ANALOG:USED must hold a number; got text",
+        ),
+        ([("ROTATION", "USED", "group", 0xFB)], "a second group numbered 5 or named 'EZC3D'"),
+        ([("POINT", "USED", "type", 3)], "unknown data type 3"),
+    ],
+    ids=[
+        "dims",
+        "dims-frames",
+        "text-0-dims",
+        "count-as-text",
+        "empty-count",
+        "param-as-group",
+        "description",
+        "text-count",
+        "group-twice",
+        "type",
+    ],
+)
+def test_damaged_parameter_records_are_refused(ezc3d, tmp_path, changes, message):
+    path = tmp_path / "take.c3d"
+    path.write_bytes(_patched(*changes))
+    shutil.copy(TINY_CLUSTERS, tmp_path / "take_clusters.json")
+    with pytest.raises(DataError) as info:
+        kinid.read_recording(path)
+    assert message in str(info.value) and "a damaged file" in str(info.value)
+    assert str(info.value).startswith(f"{path}: parameter record ")
+    assert info.value.path == path
+
+
+def test_damaged_header_words_are_refused(ezc3d, tmp_path):
+    data = TINY.read_bytes()
+    path = tmp_path / "take.c3d"
+    shutil.copy(TINY_CLUSTERS, tmp_path / "take_clusters.json")
+    cases = [
+        (16, 2, r"puts the data section at block 2 \(byte 512\), inside the header or the"),
+        (8, 300, "the header says 300 frames but the file holds only 241"),  # last frame
+    ]
+    for offset, value, message in cases:
+        damaged = bytearray(data)
+        damaged[offset : offset + 2] = value.to_bytes(2, "little")
+        path.write_bytes(bytes(damaged))
+        with pytest.raises(DataError, match=message):
+            kinid.read_recording(path)
+    damaged = bytearray(data)
+    damaged[512 + 3] = 80  # the processor type
+    path.write_bytes(bytes(damaged))
+    with pytest.raises(DataError, match="unknown processor type 80"):
+        kinid.read_recording(path)

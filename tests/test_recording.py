@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import os
+import pickle
 import zipfile
 from pathlib import Path
 
@@ -345,6 +347,85 @@ def test_npy_pickled_non_dict(tmp_path: Path) -> None:
         read_recording(path, allow_pickle=True)
 
 
+def _npy_bytes(content: dict, protocol: int = 3) -> bytes:
+    """An .npy file of a pickled dict as ``np.save`` writes it, with the pickle ``protocol``."""
+    holder = np.empty((), dtype=object)
+    holder[()] = content
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, np.lib.format.header_data_from_array_1_0(holder))
+    return buffer.getvalue() + pickle.dumps(holder, protocol=protocol)
+
+
+class _Hostile:
+    """Pickles as a call of os.system, as a malicious .npy would."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_npy_pickle_runs_no_code(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    path = tmp_path / "evil.npy"
+    np.save(path, {"hand": rigid_poses(2), "x": _Hostile(marker)}, allow_pickle=True)
+    with pytest.raises(DataError, match=r"refers to (posix|nt)\.system; only NumPy arrays"):
+        read_recording(path, allow_pickle=True)
+    assert not marker.exists()
+
+
+def test_npy_arrays_are_rebuilt_exactly(tmp_path: Path) -> None:
+    # float32, big-endian and Fortran-ordered arrays, bytes units, numpy 1.x module names.
+    poses = rigid_poses(5, seed=3)
+    content = {
+        "a": poses.astype(np.float32),
+        "b": poses.astype(">f8"),
+        "c": np.asfortranarray(poses),
+        "time": np.arange(5, dtype=">i4"),
+        "units": np.array(b"mm"),
+    }
+    path = tmp_path / "take.npy"
+    protocol3 = _npy_bytes(content)
+    old_names = protocol3.replace(b"numpy._core.", b"numpy.core.")  # GLOBAL opcodes are text
+    assert b"numpy.core.multiarray" in old_names
+    expected = poses.copy()
+    expected[:, :3, 3] *= 1e-3
+    for data in (protocol3, old_names, _npy_bytes(content, protocol=4)):
+        path.write_bytes(data)
+        recording = read_recording(path, allow_pickle=True)
+        np.testing.assert_array_equal(recording.poses["b"], expected)
+        np.testing.assert_array_equal(recording.poses["c"], expected)
+        np.testing.assert_allclose(recording.poses["a"], expected, atol=1e-6)
+        np.testing.assert_array_equal(recording.time, np.arange(5.0))
+
+
+def test_npy_array_data_that_does_not_fit_its_shape(tmp_path: Path) -> None:
+    poses = rigid_poses(3)
+    data = _npy_bytes({"hand": poses})
+    raw = poses.tobytes()
+    opcode = b"B" + len(raw).to_bytes(4, "little") + raw  # BINBYTES: the array's data
+    assert opcode in data
+    short = data.replace(opcode, b"B" + (len(raw) - 8).to_bytes(4, "little") + raw[:-8])
+    path = tmp_path / "short.npy"
+    path.write_bytes(short)
+    with pytest.raises(DataError, match=r"needs 384 bytes; the file holds 376"):
+        read_recording(path, allow_pickle=True)
+
+
+def test_npy_damaged_dtype_flags_do_not_reach_numpy(tmp_path: Path) -> None:
+    # A flipped flags byte in the pickled float64 dtype makes np.load raise RuntimeError
+    # ("get_clear_loop not set") and can corrupt the interpreter; kinid never builds that dtype.
+    poses = rigid_poses(3)
+    data = bytearray(_npy_bytes({"hand": poses}))
+    state = b"J\xff\xff\xff\xffJ\xff\xff\xff\xffK\x00t"  # (..., elsize -1, align -1, flags 0)
+    at = data.index(state, data.index(b"f8")) + len(state) - 2
+    data[at] = 63  # flags: "holds object references"
+    path = tmp_path / "flags.npy"
+    path.write_bytes(bytes(data))
+    np.testing.assert_array_equal(read_recording(path, allow_pickle=True).poses["hand"], poses)
+
+
 @pytest.mark.parametrize("name", ["junk.npz", "junk.npy"])
 @pytest.mark.parametrize("prefix", [b"", b"PK\x03\x04", b"\x93NUMPY\x01\x00"])
 def test_corrupt_binary_files(tmp_path: Path, name: str, prefix: bytes) -> None:
@@ -467,9 +548,9 @@ HAND = [f"hand.{c}" for c in CSV_COMPONENTS]
         (csv_text(["0,1,2,3,0,0,0,0"]), r"body 'hand': line 2: the quaternion .* has norm 0;"),
         (csv_text(["0,1,2,3,1,0,0"]), r"line 2: the row has 7 cells; the header has 8"),
         (csv_text([",1,2,3,1,0,0,0"]), r"line 2: time '' is not a finite number"),
-        (csv_text(["0,1,2,3,inf,0,0,0"]), r"the quaternion"),
+        (csv_text(["0,1,2,3,inf,0,0,0"]), r"line 2: column 'hand.qw': 'inf' is not a finite"),
         (csv_text(["0,1,2,3,1e200,1e200,0,0"]), r"the quaternion .* has norm inf"),
-        (csv_text(["0,1,inf,3,1,0,0,0"]), r"body 'hand': poses contain infinite values"),
+        (csv_text(["0,1,1e999,3,1,0,0,0"]), r"line 2: column 'hand.y': '1e999' is not a finite"),
         (csv_text(["0,,2,3,1,0,0,0"]), r"body 'hand': the body is never tracked"),
         (csv_text([]), r"no data rows after the header"),
         ("# only a comment\n\n", r"no header row"),

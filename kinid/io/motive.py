@@ -31,9 +31,10 @@ A Motive CSV export (format version 1.2x, e.g. 1.23) looks like this::
   recording and listed in ``meta["untracked_bodies"]`` (a recording body must be tracked at
   least once).
 - Errors name the line: a row with a different cell count (a truncated file), fewer or more data
-  rows than ``Total Exported Frames``, a cell that is not a number, a quaternion whose norm is off
-  1 by more than :data:`kinid.io.recording_io.QUATERNION_NORM_TOLERANCE`, a rigid body lacking
-  one of its seven columns.
+  rows than ``Total Exported Frames``, a cell that is not a finite number (``inf`` is refused, an
+  empty cell means "not tracked"), a quaternion whose norm is off 1 by more than
+  :data:`kinid.io.recording_io.QUATERNION_NORM_TOLERANCE`, a rigid body lacking one of its seven
+  columns. Time stamps must increase (see :meth:`kinid.recording.Recording.from_arrays`).
 """
 
 from __future__ import annotations
@@ -325,13 +326,20 @@ def _cell(text: str, path: Path, line: int, body: str | None, column: str) -> fl
     if not text:
         return math.nan
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise DataError(
             f"line {line}: column {column!r}: cannot read {text[:40]!r} as a number",
             path=path,
             body=body,
         ) from None
+    if math.isinf(value):  # inf, 1e999
+        raise DataError(
+            f"line {line}: column {column!r}: {text[:40]!r} is not a finite number",
+            path=path,
+            body=body,
+        )
+    return value
 
 
 def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = None) -> Recording:

@@ -18,9 +18,11 @@ Formats
 ``npy`` (``.npy``)
     A pickled dict of such arrays, as written by ``np.save(path, {"body": poses, ...})`` (the
     reference implementation's format); ``time`` and ``units`` keys are read as for ``npz``.
-    Unpickling can run arbitrary code, so it is read only with ``allow_pickle=True`` (the CLI's
-    ``--allow-pickle``); pass it only for files you trust. (A damaged pickle of NumPy arrays can
-    even crash the interpreter; no reader can guard against that.)
+    Unpickling can in general run arbitrary code, so it is read only with ``allow_pickle=True``
+    (the CLI's ``--allow-pickle``); pass it only for files you trust. kinid unpickles it with
+    :func:`kinid.io.npy_pickle.read_npy_dict`, which knows only NumPy's array helpers and rebuilds
+    each array after checking its shape, type and size, so a damaged or hostile file is refused
+    (DataError) instead of running code or crashing the interpreter.
 
 ``csv`` (``.csv``) — the kinid wide CSV format
     UTF-8 text, comma-separated, one row per frame::
@@ -52,8 +54,10 @@ Formats
       mix-up); smaller deviations (rounding) are normalised away.
     - Errors name the line (1-based, counting comment lines) and the column or body at fault:
       a body lacking some of its seven columns, a column that is neither ``time`` nor
-      ``<body>.<x|y|z|qw|qx|qy|qz>``, a repeated column, a cell that is not a number, a row with a
-      different cell count, no data rows.
+      ``<body>.<x|y|z|qw|qx|qy|qz>``, a repeated column, a cell that is not a finite number
+      (``inf``, ``1e999``), a row with a different cell count, no data rows.
+    - Time stamps must increase; see :meth:`kinid.recording.Recording.from_arrays` for repeated
+      rows (an exact repeat is dropped) and rows out of order (an error naming the frame).
 
     :func:`write_recording` writes ``# units: m``, the ``time`` column when the recording has
     time stamps, and the shortest decimal that reads back exactly (``repr``) for every number,
@@ -72,6 +76,7 @@ import io
 import math
 import os
 import struct
+import sys
 import tempfile
 import zipfile
 import zlib
@@ -86,6 +91,7 @@ from kinid.errors import DataError, DuplicateNameError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
 from kinid.io.atomic import atomic_write_text
 from kinid.io.fmt import fmt_float
+from kinid.io.npy_pickle import read_npy_dict
 from kinid.recording import UNIT_SCALES, Recording
 
 __all__ = [
@@ -301,7 +307,14 @@ def _from_mapping(
     file_units = "m"
     for key, value in arrays.items():
         key = str(key)
-        array = np.asarray(value)
+        try:
+            array = np.asarray(value)
+        except (TypeError, ValueError, OverflowError) as exc:  # ragged lists, odd objects
+            raise DataError(
+                f"entry {key!r} is not an array ({type(exc).__name__}: {exc})",
+                path=path,
+                body=None if key in _RESERVED_KEYS else key,
+            ) from exc
         if key == "units":
             if array.shape != () or array.dtype.kind not in "US":
                 raise DataError(
@@ -309,6 +322,10 @@ def _from_mapping(
                     f"{array.dtype} of shape {array.shape}",
                     path=path,
                 )
+            if array.dtype.kind == "U":
+                codes = array.astype(array.dtype.newbyteorder("=")).reshape(-1).view(np.uint32)
+                if (codes > sys.maxunicode).any():  # a damaged file; Python cannot hold it
+                    raise DataError("key 'units' holds invalid text (not Unicode)", path=path)
             item = array.item()
             file_units = item.decode(errors="replace") if isinstance(item, bytes) else str(item)
             continue
@@ -363,31 +380,10 @@ def _read_npy(path: Path, *, allow_pickle: bool, units: str | None) -> Recording
             "trust the file pass --allow-pickle (allow_pickle=True), or convert it to .npz",
             path=path,
         )
-    with path.open("rb") as handle:
-        try:
-            data = np.load(handle, allow_pickle=True)
-            if isinstance(data, np.lib.npyio.NpzFile):
-                data.close()
-                raise DataError("is an npz archive, not .npy; pass format='npz'", path=path)
-            content = data.item() if data.dtype == object and data.shape == () else data
-        except DataError:
-            raise
-        except Exception as exc:  # unpickling arbitrary bytes can raise anything
-            raise DataError(
-                f"cannot read as a pickled .npy dict ({type(exc).__name__}: {exc})", path=path
-            ) from exc
-    if not isinstance(content, dict):
-        what = (
-            f"{content.dtype} array of shape {content.shape}"
-            if isinstance(content, np.ndarray)
-            else f"pickled {type(content).__name__}"
-        )
-        raise DataError(
-            f"holds a {what}, not a dict of body name → (frames, 4, 4) poses (as "
-            "np.save(path, {'body': poses}) writes)",
-            path=path,
-        )
-    return _from_mapping(content, path, units, {})
+    data = path.read_bytes()
+    if data[:4] in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise DataError("is an npz archive, not .npy; pass format='npz'", path=path)
+    return _from_mapping(read_npy_dict(data, path), path, units, {})
 
 
 def _write_npz(recording: Recording, path: Path) -> None:
@@ -470,15 +466,23 @@ def _parse_header(
 
 
 def _parse_cell(cell: str, path: Path, line: int, column: str) -> float:
+    """A cell's number; NaN for an empty or ``NaN`` cell (not tracked).
+
+    Raises:
+        DataError: Not a number, or infinite (``inf``, ``1e999``), naming line and column.
+    """
     text = cell.strip()
     if not text or text.lower() == "nan":
         return math.nan
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise _csv_error(
             path, line, f"column {column!r}: cannot read {text[:40]!r} as a number"
         ) from None
+    if math.isinf(value):
+        raise _csv_error(path, line, f"column {column!r}: {text[:40]!r} is not a finite number")
+    return value
 
 
 def _read_csv(path: Path, *, allow_pickle: bool, units: str | None) -> Recording:

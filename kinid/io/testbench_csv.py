@@ -112,13 +112,20 @@ def _cell(text: str, path: Path, line: int, body: str | None, column: str) -> fl
     if not text or text.lower() == "nan":
         return math.nan
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise DataError(
             f"line {line}: column {column!r}: cannot read {text[:40]!r} as a number",
             path=path,
             body=body,
         ) from None
+    if math.isinf(value):  # inf, 1e999
+        raise DataError(
+            f"line {line}: column {column!r}: {text[:40]!r} is not a finite number",
+            path=path,
+            body=body,
+        )
+    return value
 
 
 def read_testbench(
@@ -137,8 +144,9 @@ def read_testbench(
 
     Raises:
         DataError: A header not in the testbench layout, a row with too few cells (a truncated
-            file), a cell that is not a number, a missing or non-finite time, a quaternion that
-            is not of unit norm, no data rows, or no body tracked in any frame.
+            file), a cell that is not a finite number, a missing or non-finite time, a
+            quaternion that is not of unit norm, no data rows, no body tracked in any frame, or
+            time stamps out of order.
     """
     try:
         text = path.read_bytes().decode("utf-8-sig")
