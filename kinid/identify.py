@@ -571,15 +571,16 @@ def functional_start(run: IdentifyRun) -> dict:
 
     Tracked bodies are visited parent first. For each tracked body below a tracked parent:
 
-    - when a single hinge joins them, its line is put on the functional axis and pivot of their
-      relative motion (:mod:`kinid.functional`). Below the anchor this is done by choosing the
+    - when a single hinge joins them, or one of several hinges carries most of their relative
+      rotation (planarity ≥ :data:`DOMINANT_PLANARITY`, a knee's flexion), that hinge's line is
+      put on the functional axis and pivot of their relative motion (:mod:`kinid.functional`). Below the anchor this is done by choosing the
       anchor's tracker offset (a gauge of the whole chain), further down by setting the hinge's
       own axis and point;
     - the body's tracker offset is set so that the model reproduces the data at a reference
       frame (the frame of median angle for a hinge, else the most central relative pose) with the
       model's reference coordinates.
 
-    Joints on paths with several DOF keep the model file's geometry. With ``init="auto"`` this
+    Other joints keep the model file's geometry. With ``init="auto"`` this
     runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
     trackers.
 
@@ -636,20 +637,28 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         info["note"] = "fewer than 10 frames with both bodies measured: file geometry"
         return info
     axis_a = None
-    single = len(moving) == 1 and getattr(model.joint(moving[0][1]), "axis", None) is not None
-    if single and model.joint(moving[0][1]).angular and model.joint(moving[0][1]).ndof == 1:
+    hinges = [(f, j) for f, j in moving if _is_start_hinge(model.joint(j))]
+    if hinges and len(hinges) == len(moving):
         try:
             axis_a, _, planarity = hinge_axis(relative)
             pivot_a, _, pivot_rms = pivot_point(relative)
         except DataError as exc:
             info["note"] = f"no functional axis ({exc}): file geometry"
         else:
-            info.update(joint=moving[0][1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
+            if len(hinges) > 1 and planarity < DOMINANT_PLANARITY:
+                info["note"] = (
+                    f"{len(hinges)} hinges and no dominant one (planarity {planarity:.2f}): "
+                    "file geometry"
+                )
+                axis_a = None
+            else:  # one hinge, or one that carries most of the motion (a knee's flexion)
+                chosen = _closest_hinge(model, parent_name, hinges, axis_a)
+                info.update(joint=chosen[1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
     with torch.no_grad():
         q0 = model.qpos0()
         zeros = torch.zeros(model.n_dof, dtype=torch.float64)
         if axis_a is not None:
-            owner, joint = moving[0]
+            owner, joint = chosen
             module = model.joint(joint)
             at_zero = model(zeros, frames=[parent_name])[parent_name].cpu().double().numpy()
             joint_pose = model.joint_frame_poses(zeros)[joint].cpu().double().numpy()
@@ -687,6 +696,31 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         )
         _set_transform(model.frame_transforms[index[chain.trackers[child]]], child_offset)
     return info
+
+
+DOMINANT_PLANARITY = 0.8
+"""Share of the relative rotation one hinge of several must carry to start on the data's axis."""
+
+
+def _is_start_hinge(module) -> bool:
+    return bool(
+        module.ndof == 1 and module.angular and getattr(module, "axis", None) is not None
+    ) and isinstance(getattr(module, "point", None), torch.nn.Parameter)
+
+
+def _closest_hinge(model, parent: str, hinges: list[tuple[str, str]], axis: np.ndarray):
+    """The hinge whose axis (in the parent body, at zero angles) is closest to ``axis``."""
+    with torch.no_grad():
+        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
+        at_zero = model(zeros, frames=[parent])[parent].cpu().double().numpy()
+        poses = model.joint_frame_poses(zeros)
+    best, best_cos = hinges[0], -1.0
+    for owner, joint in hinges:
+        rot = np.linalg.inv(at_zero)[:3, :3] @ poses[joint].cpu().double().numpy()[:3, :3]
+        cos = abs(float(axis @ (rot @ model.joint(joint).axis.detach().cpu().double().numpy())))
+        if cos > best_cos:
+            best, best_cos = (owner, joint), cos
+    return best
 
 
 def _transform_matrix(transform) -> np.ndarray:

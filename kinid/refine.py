@@ -20,7 +20,7 @@ import torch
 from torch import Tensor
 
 from kinid.dataset import Batch
-from kinid.ik import forward_jacobian
+from kinid.ik import _FORWARD_AD, forward_jacobian
 from kinid.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -39,6 +39,8 @@ class RefineSettings:
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
             about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
+        geodesic: Add the geodesic acceleration to each step, which follows curved, narrow
+            valleys of the cost (weakly determined joints) in far fewer iterations.
         progress: Called with ``(iteration, cost)`` after each accepted step.
     """
 
@@ -48,6 +50,7 @@ class RefineSettings:
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
     chunk_elements: int = 4_000_000
+    geodesic: bool = True
     progress: Callable[[int, float], None] | None = None
 
 
@@ -78,12 +81,36 @@ class RefineOutcome:
     arbitrary; only gauge-free functions of it are meaningful)."""
 
 
-def _residuals(chain, names, values, q, batch, settings) -> Tensor:
-    """Scaled ``(m, n, 12)`` pose residual with the geometry ``values`` swapped in."""
-    state = dict(zip(names, values, strict=True))
-    pred = torch.func.functional_call(chain, state, (q, batch.anchor))
-    res = pose_residual(pred, batch.world, batch.mask, settings.pos_scale, settings.rot_scale)
-    return res  # (m, n, 12)
+MAX_ATTEMPTS = 30
+"""Damping increases tried per iteration before the point counts as a minimum."""
+DAMPING_UP = 2.0
+DAMPING_DOWN = 3.0
+"""Damping factors on a rejected and an accepted step (slow decrease: "delayed gratification")."""
+
+
+def _solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
+    """Solve the damped arrow system for the gradients ``(g_θ, g_q)`` by its Schur complement.
+
+    Args:
+        system: ``(U_d, W, U_d⁻¹Wᵀ, S)``: damped frame blocks, couplings, their product and the
+            damped Schur complement of the geometry.
+        grad_t: ``(p,)`` geometry gradient.
+        grad_q: ``(m, d)`` frame gradients.
+
+    Returns:
+        The steps ``(δθ, δq)`` solving ``H δ = -g``.
+    """
+    u_d, w, u_inv_wt, schur = system
+    u_inv_g = torch.linalg.solve(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
+    rhs = -grad_t + (w @ u_inv_g).squeeze(-1).sum(0)
+    step_t = torch.linalg.solve(schur, rhs)
+    correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
+    return step_t, -(u_inv_g.squeeze(-1) + correction)
+
+
+def _scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tensor) -> float:
+    """Norm of a step in the metric of the normal matrix's diagonal."""
+    return float(((step_t.square() * scale_t).sum() + (step_q.square() * scale_q).sum()).sqrt())
 
 
 def _weights(residual: Tensor, mask: Tensor, huber: float) -> Tensor:
@@ -144,25 +171,53 @@ def refine(
         return [v.reshape(s) for v, s in zip(vector.split(sizes), shapes, strict=True)]
 
     def residual(theta_vec: Tensor, q_mat: Tensor, part: Batch) -> Tensor:
-        return _residuals(chain, names, unpack(theta_vec), q_mat, part, settings)
+        state = dict(zip(names, unpack(theta_vec), strict=True))
+        pred = torch.func.functional_call(chain, state, (q_mat, part.anchor))
+        return pose_residual(pred, part.world, part.mask, settings.pos_scale, settings.rot_scale)
 
     def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
         return torch.cat([residual(theta_vec, q_mat[s], batch[s]) for s in pieces])
+
+    def weighted_on(s: slice, weights: Tensor):
+        """The weighted, flattened ``(c, k)`` residual of the frames ``s`` as a function."""
+        part, sqrt_w = batch[s], weights[s].sqrt().unsqueeze(-1)
+
+        def weighted(tt: Tensor, qq: Tensor) -> Tensor:
+            return (residual(tt, qq, part) * sqrt_w).reshape(qq.shape[0], -1)
+
+        return weighted
+
+    def curvature_gradient(theta_vec, q_mat, weights, step_t, step_q) -> tuple[Tensor, Tensor]:
+        """``Jᵀ r_vv`` for the second directional derivative of the residual along the step.
+
+        ``r_vv ≈ (2/h)·((r(x + h·δ) - r(x))/h - J·δ)`` (finite difference of one forward-mode
+        product), and ``Jᵀ r_vv`` comes from one reverse-mode product.
+        """
+        h = 0.1
+        g_t = torch.zeros_like(theta_vec)
+        g_q = []
+        for s in pieces:
+            weighted = weighted_on(s, weights)
+            with _FORWARD_AD:
+                r0, jv = torch.func.jvp(weighted, (theta_vec, q_mat[s]), (step_t, step_q[s]))
+            ahead = weighted(theta_vec + h * step_t, q_mat[s] + h * step_q[s])
+            r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
+            with torch.enable_grad():
+                _, pull = torch.func.vjp(weighted, theta_vec, q_mat[s])
+                part_t, part_q = pull(r_vv)
+            g_t += part_t
+            g_q.append(part_q)
+        return g_t, torch.cat(g_q)
 
     def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> _Normal:
         u, w, g_q, scores = [], [], [], []
         v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
         for s in pieces:
-            part, q_part = batch[s], q_mat[s]
-            sqrt_w = weights[s].sqrt().unsqueeze(-1)
-            rows = q_part.shape[0]
-
-            def weighted(tt: Tensor, qq: Tensor, part=part, sqrt_w=sqrt_w, rows=rows) -> Tensor:
-                return (residual(tt, qq, part) * sqrt_w).reshape(rows, -1)
-
-            rw = weighted(theta_vec, q_part)
-            jq = forward_jacobian(lambda qq: weighted(theta_vec, qq), q_part)  # (c, k, d)
-            jt = forward_jacobian(lambda tt, qq=q_part: weighted(tt, qq), theta_vec)  # (c, k, p)
+            q_part = q_mat[s]
+            fn = weighted_on(s, weights)
+            rw = fn(theta_vec, q_part)
+            jq = forward_jacobian(lambda qq, fn=fn: fn(theta_vec, qq), q_part)  # (c, k, d)
+            jt = forward_jacobian(lambda tt, fn=fn, qq=q_part: fn(tt, qq), theta_vec)  # (c, k, p)
             u.append(jq.transpose(1, 2) @ jq)
             w.append(jt.transpose(1, 2) @ jq)
             v += torch.einsum("mkp,mkr->pr", jt, jt)
@@ -171,51 +226,69 @@ def refine(
         scores_t = torch.cat(scores)
         return _Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
 
-    with torch.no_grad():
+    def minimize(theta: Tensor, q: Tensor):
+        """Levenberg-Marquardt with geodesic acceleration at the current scales."""
         r = all_residuals(theta, q)
         weights = _weights(r, batch.mask, settings.huber)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
-        outcome.cost_start = cost
+        cost_first = cost
         damping = 1e-3
         current = None  # the normal equations at the current point, when computed
         eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
         eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
-        for _ in range(settings.max_iterations):
+        converged = False
+        for _ in range(settings.max_iterations - outcome.iterations):
             current = normal_equations(theta, q, weights)
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
             accepted = False
-            for _attempt in range(12):
-                u_d = u + damping * torch.diag_embed(u.diagonal(dim1=1, dim2=2)) + eye_q
-                v_d = v + damping * torch.diag(v.diagonal()) + eye_t
+            scale_t, scale_q = v.diagonal(), u.diagonal(dim1=1, dim2=2)
+            for _attempt in range(MAX_ATTEMPTS):
+                u_d = u + damping * torch.diag_embed(scale_q) + eye_q
+                v_d = v + damping * torch.diag(scale_t) + eye_t
                 u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
-                u_inv_g = torch.linalg.solve(u_d, g_q.unsqueeze(-1))  # (m, d, 1)
                 schur = v_d - (w @ u_inv_wt).sum(0)
-                rhs = -g_t + (w @ u_inv_g).squeeze(-1).sum(0)
-                step_t = torch.linalg.solve(schur, rhs)
-                step_q = -(u_inv_g.squeeze(-1) + (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1))
+                system = (u_d, w, u_inv_wt, schur)
+                step_t, step_q = _solve_arrow(system, g_t, g_q)
+                if settings.geodesic:
+                    # geodesic acceleration (Transtrum & Sethna): follow the curved valley
+                    curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q)
+                    accel_t, accel_q = _solve_arrow(system, curv_t, curv_q)
+                    speed = _scaled_norm(step_t, step_q, scale_t, scale_q)
+                    if 2.0 * _scaled_norm(accel_t, accel_q, scale_t, scale_q) > 0.75 * speed:
+                        damping = min(damping * DAMPING_UP, 1e12)
+                        continue
+                    step_t, step_q = step_t + 0.5 * accel_t, step_q + 0.5 * accel_q
                 theta_new, q_new = theta + step_t, q + step_q
                 r_new = all_residuals(theta_new, q_new)
                 cost_new = float((weights.unsqueeze(-1) * r_new.square()).sum())
                 if math.isfinite(cost_new) and cost_new < cost:
                     accepted = True
                     break
-                damping = min(damping * 10.0, 1e12)
+                damping = min(damping * DAMPING_UP, 1e12)
             outcome.iterations += 1
             if not accepted:
-                outcome.converged = True  # no descent left at any damping: a minimum
+                converged = True  # no descent left at any damping: a minimum
                 break
             gain = (cost - cost_new) / max(cost, 1e-300)
             theta, q, r = theta_new, q_new, r_new
             current = None
-            damping = max(damping / 10.0, 1e-12)
+            damping = max(damping / DAMPING_DOWN, 1e-12)
             weights = _weights(r, batch.mask, settings.huber)
             cost = float((weights.unsqueeze(-1) * r.square()).sum())
             outcome.history.append(cost)
             if settings.progress is not None:
                 settings.progress(outcome.iterations, cost)
-            if gain < settings.tolerance:
-                outcome.converged = True
+            tiny = float(step_t.abs().max()) <= 1e-12 * (1.0 + float(theta.abs().max()))
+            if gain < settings.tolerance or tiny or cost <= 1e-24 * max(cost_first, 1.0):
+                converged = True  # no relative progress, no step left, or an exact fit
                 break
+        return theta, q, r, weights, cost, current, converged
+
+    with torch.no_grad():
+        start = all_residuals(theta, q)
+        start_weights = _weights(start, batch.mask, settings.huber)
+        outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
+        theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
             current = normal_equations(theta, q, weights)
         outcome.covariance = _sandwich(current)

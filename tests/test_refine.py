@@ -54,7 +54,8 @@ def test_refine_stage_runs_in_identify_and_is_reported():
         recording,
         IdentifyConfig(refine=False, warmup_epochs=5, train=TrainSettings(epochs=3)),
     )
-    assert plain.report["refinement"] is None and "std" not in plain.report["joints"]["knee_flexion"]
+    assert plain.report["refinement"] is None
+    assert "std" not in plain.report["joints"]["knee_flexion"]
 
 
 def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
