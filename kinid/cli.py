@@ -151,6 +151,7 @@ class _Progress:
         self.bar = None
         self.done = 0
         self.stage = None
+        self.refining = False
 
     def __call__(self, stage: str, row) -> None:
         if self.quiet:
@@ -177,7 +178,22 @@ class _Progress:
         self.done = row.epoch
         self.bar.update(step, current_item=text)
 
+    def refine(self, iteration: int, cost: float) -> None:
+        """One accepted Levenberg-Marquardt step (a line rewritten in place on stderr)."""
+        if self.quiet:
+            return
+        if self.stage != "refine":
+            self.close()
+            self.stage = "refine"
+        stream = click.get_text_stream("stderr")
+        stream.write(f"\rrefine       iteration {iteration:3d}  cost {cost:.8g}")
+        stream.flush()
+        self.refining = True
+
     def close(self) -> None:
+        if self.refining:
+            click.get_text_stream("stderr").write("\n")
+            self.refining = False
         if self.bar is not None:
             self.bar.__exit__(None, None, None)
             self.bar = None
@@ -320,6 +336,26 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     "standard errors and identifiability per joint.",
 )
 @click.option(
+    "--refine-iterations",
+    type=click.IntRange(min=1),
+    default=100,
+    show_default=True,
+    help="Most Levenberg-Marquardt iterations (it stops earlier on convergence).",
+)
+@click.option(
+    "--refine-frames",
+    type=click.IntRange(min=1),
+    default=20000,
+    show_default=True,
+    help="Most training frames (evenly spaced) the refinement uses.",
+)
+@click.option(
+    "--robust/--no-robust",
+    default=True,
+    show_default=True,
+    help="Refinement with Huber weights and outlier frames left out (else plain least squares).",
+)
+@click.option(
     "--learn",
     default=None,
     metavar="GROUPS",
@@ -414,7 +450,14 @@ def identify(**opts) -> None:
     progress = _Progress(config.train.epochs, quiet)
     try:
         try:
-            run = run_identify(model, recording, config, progress=progress, checkpoint=checkpoint)
+            run = run_identify(
+                model,
+                recording,
+                config,
+                progress=progress,
+                checkpoint=checkpoint,
+                refine_progress=progress.refine,
+            )
         finally:
             progress.close()
         warnings = write_run(run, out)
@@ -527,6 +570,9 @@ def _identify_config(opts: dict):
         learn=learn,
         init=opts["init"],
         refine=opts["refine"],
+        robust=opts["robust"],
+        refine_iterations=opts["refine_iterations"],
+        refine_frames=opts["refine_frames"],
         train=TrainSettings(
             epochs=opts["epochs"],
             time_budget=opts["time_budget"],
@@ -581,6 +627,16 @@ def _print_summary(run, out: Path) -> None:
         verdict = joint.get("identifiability", "")
         if verdict.startswith("poorly"):
             click.echo(f"    warning: {name} is {verdict}")
+    refinement = report.get("refinement")
+    if refinement:
+        outliers = refinement.get("outlier_frames", {}).get("count", 0)
+        state = (
+            "converged" if refinement["converged"] else "NOT converged (raise --refine-iterations)"
+        )
+        click.echo(
+            f"refinement: {refinement['iterations']} iterations, {state}, on "
+            f"{refinement['frames']} frames; {outliers} outlier frames left out"
+        )
     click.echo(f"wrote {out}/: " + ", ".join(sorted(p.name for p in Path(out).iterdir())))
 
 

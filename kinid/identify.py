@@ -55,6 +55,8 @@ __all__ = [
 ]
 
 INIT_METHODS = ("auto", "file", "functional")
+REJECT_OUTLIERS = 10.0
+"""Residual norm, in medians, above which the refinement leaves a (frame, body) pair out."""
 REFINED_EPOCHS = 60
 """Default autoencoder epochs when the refinement follows."""
 """Values of :attr:`IdentifyConfig.init`."""
@@ -88,6 +90,8 @@ class IdentifyConfig:
         refine: Refine geometry and the training frames' angles by Levenberg-Marquardt after
             the autoencoder (:mod:`kinid.refine`), then fit the encoder to the result.
         refine_frames: Most training frames (evenly spaced) the refinement uses.
+        robust: Robust refinement: Huber weights, and (frame, body) pairs whose residual is over
+            :data:`REJECT_OUTLIERS` medians left out as outliers; False is plain least squares.
         refine_iterations: Most Levenberg-Marquardt iterations (it stops on convergence).
         warmup_epochs: Epochs fitting only the encoder to the starting geometry (and to the
             refined one).
@@ -106,6 +110,7 @@ class IdentifyConfig:
     init: str = "auto"
     refine: bool = True
     refine_frames: int = 20000
+    robust: bool = True
     refine_iterations: int = 100
     warmup_epochs: int = 20
     train: TrainSettings = field(default_factory=TrainSettings)
@@ -342,6 +347,8 @@ class RefineStage:
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
         settings = RefineSettings(
+            huber=RefineSettings.huber if run.config.robust else 0.0,
+            reject=REJECT_OUTLIERS if run.config.robust else 0.0,
             pos_scale=train.pos_scale,
             rot_scale=train.rot_scale,
             max_iterations=run.config.refine_iterations,
@@ -399,10 +406,11 @@ def _refinement_report(run: IdentifyRun) -> dict | None:
         measured = run.dataset.mask[torch.as_tensor(outcome.frames)].cpu().numpy()
         if run.dataset.anchor is not None:
             measured[:, run.dataset.anchor] = False
-        low = (weights < 0.5) & measured
+        low = (weights <= 0.0) & measured
         bodies = run.dataset.bodies
         out["outlier_frames"] = {
-            "rule": "robust (Huber) weight below 0.5: residual over 6x the median",
+            "rule": f"left out: residual norm over {REJECT_OUTLIERS:g}x the median of all "
+            "(frame, body) pairs",
             "count": int(low.any(axis=1).sum()),
             "per_body": {bodies[b]: int(low[:, b].sum()) for b in range(len(bodies))},
             "frames": [int(f) for f in np.asarray(outcome.frames)[low.any(axis=1)][:200]],
@@ -573,9 +581,9 @@ def functional_start(run: IdentifyRun) -> dict:
 
     - when a single hinge joins them, or one of several hinges carries most of their relative
       rotation (planarity ≥ :data:`DOMINANT_PLANARITY`, a knee's flexion), that hinge's line is
-      put on the functional axis and pivot of their relative motion (:mod:`kinid.functional`). Below the anchor this is done by choosing the
-      anchor's tracker offset (a gauge of the whole chain), further down by setting the hinge's
-      own axis and point;
+      put on the functional axis and pivot of their relative motion (:mod:`kinid.functional`).
+      Below the anchor this is done by choosing the anchor's tracker offset (a gauge of the
+      whole chain), further down by setting the hinge's own axis and point;
     - the body's tracker offset is set so that the model reproduces the data at a reference
       frame (the frame of median angle for a hinge, else the most central relative pose) with the
       model's reference coordinates.
@@ -833,6 +841,7 @@ def identify(
     stages: Sequence[Stage] = DEFAULT_STAGES,
     progress: Callable[[str, HistoryRow], None] | None = None,
     checkpoint: Checkpointer | None = None,
+    refine_progress: Callable[[int, float], None] | None = None,
 ) -> IdentifyRun:
     """Identify ``model``'s geometry from ``recording``.
 
@@ -852,6 +861,7 @@ def identify(
         stages: The pipeline (:data:`DEFAULT_STAGES`).
         progress: Called with ``(stage label, history row)`` at each evaluation.
         checkpoint: Saves the run's state into its output directory, or resumes it.
+        refine_progress: Called with ``(iteration, cost)`` after each refinement step.
 
     Returns:
         The finished run: learned model, angles, report.
@@ -867,7 +877,12 @@ def identify(
     config = (config or IdentifyConfig()).resolved()
     config.validate()
     run = IdentifyRun(
-        model=model, recording=recording, config=config, progress=progress, checkpoint=checkpoint
+        model=model,
+        recording=recording,
+        config=config,
+        progress=progress,
+        checkpoint=checkpoint,
+        refine_progress=refine_progress,
     )
     run.initial = copy.deepcopy(model)
     start = time.perf_counter()

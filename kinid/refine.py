@@ -35,6 +35,8 @@ class RefineSettings:
         tolerance: Stop when an accepted step lowers the cost by less than this fraction.
         huber: Residual norm (in loss units, per pair) above ``huber × median`` gets weight
             ``huber × median / norm``; 0 disables the robust weights.
+        reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
+            as outliers; 0 keeps every pair.
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
@@ -47,6 +49,7 @@ class RefineSettings:
     max_iterations: int = 100
     tolerance: float = 1e-10
     huber: float = 3.0
+    reject: float = 10.0
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
     chunk_elements: int = 4_000_000
@@ -113,13 +116,22 @@ def _scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tenso
     return float(((step_t.square() * scale_t).sum() + (step_q.square() * scale_q).sum()).sqrt())
 
 
-def _weights(residual: Tensor, mask: Tensor, huber: float) -> Tensor:
+def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) -> Tensor:
+    """Robust weight of each (frame, body) pair from its residual norm.
+
+    Pairs above ``huber × median`` get the Huber weight ``huber × median / norm``; pairs above
+    ``reject × median`` (when ``reject > 0``) get 0: they are outliers (a swapped marker, a
+    flipped cluster), and a pose that wrong carries no information on the geometry.
+    """
     norms = residual.norm(dim=-1)  # (m, n)
     informative = mask & (norms > 1e-6)  # the anchor's pairs are reproduced (to rounding)
     if huber <= 0 or not bool(informative.any()):
         return mask.to(residual.dtype)
-    threshold = huber * norms[informative].median().clamp(min=1e-12)
+    median = norms[informative].median().clamp(min=1e-12)
+    threshold = huber * median
     weights = torch.where(norms > threshold, threshold / norms.clamp(min=1e-30), 1.0)
+    if reject > 0:
+        weights = torch.where(norms > reject * median, 0.0, weights)
     return weights * mask.to(residual.dtype)
 
 
@@ -229,7 +241,7 @@ def refine(
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
         r = all_residuals(theta, q)
-        weights = _weights(r, batch.mask, settings.huber)
+        weights = _weights(r, batch.mask, settings.huber, settings.reject)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
         damping = 1e-3
@@ -273,7 +285,7 @@ def refine(
             theta, q, r = theta_new, q_new, r_new
             current = None
             damping = max(damping / DAMPING_DOWN, 1e-12)
-            weights = _weights(r, batch.mask, settings.huber)
+            weights = _weights(r, batch.mask, settings.huber, settings.reject)
             cost = float((weights.unsqueeze(-1) * r.square()).sum())
             outcome.history.append(cost)
             if settings.progress is not None:
@@ -286,7 +298,7 @@ def refine(
 
     with torch.no_grad():
         start = all_residuals(theta, q)
-        start_weights = _weights(start, batch.mask, settings.huber)
+        start_weights = _weights(start, batch.mask, settings.huber, settings.reject)
         outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
