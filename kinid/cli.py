@@ -336,6 +336,13 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     "standard errors and identifiability per joint.",
 )
 @click.option(
+    "--warmup-epochs",
+    type=click.IntRange(min=0),
+    default=20,
+    show_default=True,
+    help="Epochs fitting only the encoder to the start geometry (and to the refined one).",
+)
+@click.option(
     "--refine-iterations",
     type=click.IntRange(min=1),
     default=100,
@@ -345,7 +352,7 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
 @click.option(
     "--refine-frames",
     type=click.IntRange(min=1),
-    default=20000,
+    default=5000,
     show_default=True,
     help="Most training frames (evenly spaced) the refinement uses.",
 )
@@ -572,6 +579,7 @@ def _identify_config(opts: dict):
         refine=opts["refine"],
         robust=opts["robust"],
         refine_iterations=opts["refine_iterations"],
+        warmup_epochs=opts["warmup_epochs"],
         refine_frames=opts["refine_frames"],
         train=TrainSettings(
             epochs=opts["epochs"],

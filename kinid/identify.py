@@ -109,7 +109,7 @@ class IdentifyConfig:
     learn: tuple[str, ...] | None = None
     init: str = "auto"
     refine: bool = True
-    refine_frames: int = 20000
+    refine_frames: int = 5000
     robust: bool = True
     refine_iterations: int = 100
     warmup_epochs: int = 20

@@ -62,8 +62,11 @@ def solve_ik(
     pos_scale: float = DEFAULT_POS_SCALE,
     rot_scale: float = DEFAULT_ROT_SCALE,
     tolerance: float = 1e-12,
+    chunk: int = 20000,
 ) -> Tensor:
     """Joint coordinates minimising the scaled pose residual of every frame of ``batch``.
+
+    Frames are solved ``chunk`` at a time, so memory stays bounded on long recordings.
 
     Args:
         chain: The :class:`kinid.chain.TrackedChain` (its geometry is not changed).
@@ -73,13 +76,24 @@ def solve_ik(
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
         tolerance: Stop when no frame's cost improves by more than this fraction.
+        chunk: Most frames solved at once.
 
     Returns:
         ``(b, n_dof)`` coordinates (detached).
     """
     b = len(batch)
+    start = q0.detach().to(batch.world.dtype).expand(b, -1)
+    if b > chunk:
+        parts = []
+        for first in range(0, b, chunk):
+            rows = slice(first, min(first + chunk, b))
+            part = solve_ik(
+                chain, batch[rows], start[rows], iterations, pos_scale, rot_scale, tolerance, chunk
+            )
+            parts.append(part)
+        return torch.cat(parts)
     with torch.no_grad():
-        q = q0.detach().to(batch.world.dtype).expand(b, -1).clone()
+        q = start.clone()
         n_dof = q.shape[1]
 
         def residual(qq: Tensor) -> Tensor:

@@ -258,7 +258,7 @@ def refine(
                 u_d = u + damping * torch.diag_embed(scale_q) + eye_q
                 v_d = v + damping * torch.diag(scale_t) + eye_t
                 u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
-                schur = v_d - (w @ u_inv_wt).sum(0)
+                schur = v_d - torch.einsum("mpd,mdr->pr", w, u_inv_wt)
                 system = (u_d, w, u_inv_wt, schur)
                 step_t, step_q = _solve_arrow(system, g_t, g_q)
                 if settings.geodesic:
@@ -325,7 +325,7 @@ def _sandwich(normal: _Normal) -> Tensor:
     n_dof = normal.u.shape[-1]
     u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
     u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
-    hessian = normal.v - (normal.w @ u_inv_wt).sum(0)
+    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
     scores = normal.scores - reduced.squeeze(-1)
     bread = torch.linalg.pinv(hessian, hermitian=True, rtol=1e-10)

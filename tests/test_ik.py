@@ -43,3 +43,15 @@ def test_ik_solves_the_three_hinge_knee_from_its_file_pose():
     q = solve_ik(chain, batch, model.qpos0())
     pred = chain(q, batch.anchor)
     assert torch.allclose(pred, batch.world, atol=1e-8)
+
+
+def test_ik_in_chunks_equals_ik_in_one_go():
+    """Long recordings are solved a chunk at a time; the result must not depend on it."""
+    model = kinid.load_robot(REPO / "models" / "hand.xml")
+    recording, _, q_true = simulate(model, 50, seed=3, track=HAND_BODIES)
+    chain = TrackedChain(kinid.load_robot(REPO / "models" / "hand.xml"), HAND_BODIES)
+    batch = PoseDataset(recording, chain, val_fraction=0.0).batch(np.arange(50))
+    start = torch.tensor(q_true) + 0.1
+    whole = solve_ik(chain, batch, start)
+    chunked = solve_ik(chain, batch, start, chunk=7)
+    assert torch.allclose(whole, chunked, atol=1e-9)

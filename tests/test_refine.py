@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
@@ -98,3 +100,23 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     assert _identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
         "well determined"
     )
+
+
+def test_the_refinement_in_small_frame_chunks_equals_one_chunk():
+    """Memory is bounded by chunking the frames; the steps must not change with the chunk."""
+    from kinid.refine import RefineSettings
+
+    start, recording, _, _ = _start_and_data()
+    config = IdentifyConfig(refine=False, warmup_epochs=3, train=TrainSettings(epochs=0))
+    results = []
+    for chunk_elements in (10**9, 20_000):
+        run = identify(copy.deepcopy(start), recording, config)
+        batch = run.dataset.batch(run.dataset.train_frames)
+        q0, _ = encode_frames(run.encoder, run.chain, run.dataset, run.dataset.train_frames)
+        settings = RefineSettings(max_iterations=3, chunk_elements=chunk_elements)
+        q, outcome = refine(run.chain, run.geometry, batch, q0, settings)
+        results.append((torch.cat([p.detach().reshape(-1) for p in run.geometry]), q, outcome))
+    (theta_a, q_a, out_a), (theta_b, q_b, out_b) = results
+    assert out_a.iterations == out_b.iterations == 3
+    assert torch.allclose(theta_a, theta_b, atol=1e-9) and torch.allclose(q_a, q_b, atol=1e-9)
+    assert torch.allclose(out_a.covariance, out_b.covariance, rtol=1e-6, atol=1e-12)
