@@ -47,6 +47,9 @@ def _hand_run(reg: str, seed: int, epochs: int, out: Path) -> dict:
         str(seed),
         "--epochs",
         str(epochs),
+        "--init",
+        "file",  # the paper's protocol: the autoencoder alone, from the file's geometry
+        "--no-refine",
         "--out",
         str(target),
         "-q",
@@ -129,6 +132,9 @@ def main() -> None:
                     reg,
                     "--init",
                     "file",  # measure the autoencoder, not the functional start
+                    "--no-refine",
+                    "--epochs",
+                    "300",
                     "--out",
                     str(target),
                     "-q",

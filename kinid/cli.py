@@ -613,6 +613,11 @@ def _print_summary(run, out: Path) -> None:
         f"  rotation RMSE {m.get('val_rot_rmse_deg', float('nan')):.3f}°"
         f"  [{report['training']['stop_reason']}, {run.timing['total']:.1f} s]"
     )
+    if "val_ik_pos_rmse_mm" in m:
+        click.echo(
+            f"model fit on the validation frames, angles by IK: {m['val_ik_pos_rmse_mm']:.3f} mm"
+            f"  {m['val_ik_rot_rmse_deg']:.3f}°  (val_mse {m['val_ik_mse']:.3g})"
+        )
     for name, joint in report["joints"].items():
         parts = [f"{name} ({joint['type']})"]
         for side in ("parent", "child"):
@@ -806,13 +811,40 @@ def simulate(
 @click.option("--out", "out", required=True, type=click.Path(path_type=Path))
 @click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
 @click.option("--epochs", type=click.IntRange(min=0), default=300, show_default=True)
+@click.option(
+    "--init",
+    type=click.Choice(["auto", "file", "functional"]),
+    default="auto",
+    show_default=True,
+    help="Starting geometry of every run (as for identify).",
+)
+@click.option(
+    "--refine/--no-refine",
+    default=False,
+    show_default=True,
+    help="Add the refinement to every run (the paper's experiments are the autoencoder alone).",
+)
 @click.option("--encoder", default="mlp", show_default=True)
 @click.option("--map", "mapping", multiple=True, metavar="DATA=MODEL")
 @click.option("--units", type=click.Choice(["m", "cm", "mm"]), default=None)
 @click.option("--format", "data_format", default=None)
 @click.option("-q", "--quiet", is_flag=True)
 def compare(
-    robots, data, regs, seeds, jobs, out, force, epochs, encoder, mapping, units, data_format, quiet
+    robots,
+    data,
+    regs,
+    seeds,
+    jobs,
+    out,
+    force,
+    epochs,
+    init,
+    refine,
+    encoder,
+    mapping,
+    units,
+    data_format,
+    quiet,
 ) -> None:
     """Run a grid of models × regularizers × seeds on one recording; tables and figures."""
     import shutil
@@ -840,7 +872,7 @@ def compare(
         seeds,
         out,
         labels=labels,
-        config={"epochs": epochs, "encoder": encoder},
+        config={"epochs": epochs, "encoder": encoder, "init": init, "refine": refine},
         read=read,
     )
     if out.exists():

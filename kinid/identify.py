@@ -455,7 +455,11 @@ class ReportStage:
                 joints[name]["identifiability"] = _identifiability(std)
         run.report = {
             "joints": joints,
-            "metrics": {**metrics["summary"], "per_body": metrics["per_body"]},
+            "metrics": {
+                **metrics["summary"],
+                **_ik_metrics(run),
+                "per_body": metrics["per_body"],
+            },
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,
             "refinement": _refinement_report(run),
@@ -471,6 +475,8 @@ class ReportStage:
                 "mse": "mean squared error over all 16 entries of the 4x4 pose matrices of every "
                 "measured (frame, tracked body) pair, metres (the reference paper's Table I)",
                 "pos_rmse_mm": "RMS position error of the tracked bodies (anchor excluded), mm",
+                "val_ik_*": "the same on the validation frames with each frame's angles solved by "
+                "inverse kinematics instead of encoded: the identified model's own fit",
                 "rot_rmse_deg": "RMS rotation angle error of the tracked bodies (anchor "
                 "excluded), degrees",
             },
@@ -831,6 +837,35 @@ def _metrics(run: IdentifyRun) -> dict:
             body = pose_errors(pred, batch.world, only)
             per_body[name][label] = {k: body[k] for k in ("mse", "pos_rmse_mm", "rot_rmse_deg")}
     return {"summary": summary, "per_body": per_body}
+
+
+IK_METRIC_FRAMES = 5000
+"""Most validation frames (evenly spaced) whose angles are solved by IK for the model's own fit."""
+
+
+def _ik_metrics(run: IdentifyRun) -> dict:
+    """Validation errors of the identified model itself: each frame's angles solved by IK.
+
+    The ``val_*`` metrics go through the encoder (the reference's measure); these say how well
+    the geometry explains the held-out frames when the angles are the best ones
+    (``val_ik_mse``, ``val_ik_pos_rmse_mm``, ``val_ik_rot_rmse_deg``).
+    """
+    from kinid.ik import solve_ik
+
+    dataset, chain, train = run.dataset, run.chain, run.config.train
+    frames = dataset.val_frames
+    if len(frames) == 0:
+        return {}
+    if len(frames) > IK_METRIC_FRAMES:
+        pick = np.linspace(0, len(frames) - 1, IK_METRIC_FRAMES).round().astype(int)
+        frames = frames[np.unique(pick)]
+    start, _ = encode_frames(run.encoder, chain, dataset, frames)
+    batch = dataset.batch(frames, start.device)
+    q = solve_ik(chain, batch, start, pos_scale=train.pos_scale, rot_scale=train.rot_scale)
+    with torch.no_grad():
+        pred = chain(q, batch.anchor)
+    errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor)
+    return {f"val_ik_{key}": errors[key] for key in ("mse", "pos_rmse_mm", "rot_rmse_deg")}
 
 
 def identify(

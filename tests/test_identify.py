@@ -218,3 +218,18 @@ def test_a_recording_in_millimetres_fed_as_metres_is_refused(knee_recording):
     wrong = Recording(scaled, recording.time, source="take.npz").select(np.arange(500))
     with pytest.raises(kinid.DataError, match="look like millimetres: pass --units mm"):
         identify(_tilted_knee(0.0), wrong, IdentifyConfig(train=TrainSettings(epochs=0)))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_identify_on_cuda_matches_the_cpu(knee_recording):
+    recording, _ = knee_recording
+    recording = recording.select(np.arange(1500))
+    results = []
+    for device in ("cpu", "cuda"):
+        config = IdentifyConfig(device=device, warmup_epochs=3, train=TrainSettings(epochs=5))
+        run = identify(_tilted_knee(5.0), recording, config)
+        results.append(run.report["joints"]["knee_flexion"])
+    cpu, gpu = results
+    axis_cpu, axis_gpu = np.array(cpu["axis_in_parent"]), np.array(gpu["axis_in_parent"])
+    assert np.degrees(np.arccos(min(1.0, float(axis_cpu @ axis_gpu)))) < 0.05
+    assert np.allclose(cpu["point_in_parent"], gpu["point_in_parent"], atol=1e-4)
