@@ -449,10 +449,11 @@ class ReportStage:
             offsets[body] = {"pos": pos.tolist(), "quat": quat.tolist()}
         rec = run.recording
         joints = joint_geometry(run.model, tracked, world_from_model)
+        _diagnose(run, joints)
         for name, std in (run.joint_std or {}).items():
             if name in joints:
                 joints[name]["std"] = std
-                joints[name]["identifiability"] = _identifiability(std)
+                joints[name]["identifiability"] = _identifiability(std, joints[name])
         run.report = {
             "joints": joints,
             "metrics": {
@@ -771,8 +772,49 @@ POORLY_DETERMINED_MM = 5.0
 """Line standard error above which a joint is reported as poorly determined by the data."""
 
 
-def _identifiability(std: dict) -> str:
-    """``well determined`` or a short reason why the data does not pin the joint down."""
+SMALL_MOTION_DEG = 10.0
+"""Range of motion below which a poorly determined hinge is said to move too little."""
+NEAR_PARALLEL_DEG = 10.0
+"""Angle below which two axes between the same tracked bodies count as near-parallel."""
+
+
+def _diagnose(run: IdentifyRun, joints: dict) -> None:
+    """Add each joint's range of motion and its nearest other axis on the same path."""
+    angles = run.angles
+    for name, entry in joints.items():
+        module = run.model.joint(name)
+        columns = run.model.joint_columns(name)
+        if angles is not None and len(columns) == 1 and module.angular:
+            values = angles[:, columns[0]]
+            values = values[np.isfinite(values)]
+            if values.size:
+                entry["range_of_motion_deg"] = float(np.degrees(values.max() - values.min()))
+        nearest = None
+        for other, candidate in joints.items():
+            same_path = (candidate["parent_frame"], candidate["child_frame"]) == (
+                entry["parent_frame"],
+                entry["child_frame"],
+            )
+            if other == name or not same_path or candidate["axis_in_parent"] is None:
+                continue
+            if entry["axis_in_parent"] is None:
+                continue
+            cos = abs(float(np.dot(entry["axis_in_parent"], candidate["axis_in_parent"])))
+            angle = float(np.degrees(np.arccos(min(1.0, cos))))
+            if nearest is None or angle < nearest["angle_deg"]:
+                nearest = {"joint": other, "angle_deg": angle}
+        if nearest is not None:
+            entry["nearest_axis"] = nearest
+
+
+def _identifiability(std: dict, entry: dict | None = None) -> str:
+    """``well determined`` or a short reason why the data does not pin the joint down.
+
+    Args:
+        std: The joint's standard errors.
+        entry: Its report entry, with ``range_of_motion_deg`` and ``nearest_axis`` when known,
+            which name the likely cause.
+    """
     reasons = []
     axis = [v for k, v in std.items() if k.startswith("axis") and v is not None]
     line = [v for k, v in std.items() if k.startswith("point") and v is not None]
@@ -782,11 +824,17 @@ def _identifiability(std: dict) -> str:
         reasons.append(f"line std {min(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
     if not reasons:
         return "well determined"
-    return (
-        "poorly determined: "
-        + ", ".join(reasons)
-        + (" (too little motion, or redundant with another joint)")
-    )
+    entry = entry or {}
+    causes = []
+    motion = entry.get("range_of_motion_deg")
+    if motion is not None and motion < SMALL_MOTION_DEG:
+        causes.append(f"it moves only {motion:.2g}° in the data")
+    nearest = entry.get("nearest_axis")
+    if nearest is not None and nearest["angle_deg"] < NEAR_PARALLEL_DEG:
+        causes.append(f"its axis is {nearest['angle_deg']:.2g}° from {nearest['joint']}'s")
+    if not causes:
+        causes.append("too little motion, or redundant with another joint")
+    return "poorly determined: " + ", ".join(reasons) + " (" + "; ".join(causes) + ")"
 
 
 def _encoder_options(encoder) -> dict:

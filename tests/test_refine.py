@@ -97,6 +97,9 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     joints = run.report["joints"]
     assert joints["knee_flexion"]["identifiability"] == "well determined"
     assert joints["knee_rotation"]["identifiability"].startswith("poorly determined")
+    assert "moves only" in joints["knee_rotation"]["identifiability"]
+    assert joints["knee_rotation"]["range_of_motion_deg"] < 1.0
+    assert joints["knee_flexion"]["nearest_axis"]["joint"] == "knee_rotation"
     assert _identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
         "well determined"
     )
@@ -120,3 +123,25 @@ def test_the_refinement_in_small_frame_chunks_equals_one_chunk():
     assert out_a.iterations == out_b.iterations == 3
     assert torch.allclose(theta_a, theta_b, atol=1e-9) and torch.allclose(q_a, q_b, atol=1e-9)
     assert torch.allclose(out_a.covariance, out_b.covariance, rtol=1e-6, atol=1e-12)
+
+
+def test_near_parallel_axes_are_reported_as_such():
+    """The paper's 2-DOF knee put its two axes nearly parallel: kinid must say so."""
+    from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+
+    def parallel_knee():
+        model = kinid.load_robot(REPO / "models" / "knee_2dof.xml")
+        flexion = model.joint("knee_flexion").axis.detach().numpy()
+        tilt = np_quat_to_matrix(np_axis_angle_quat(np.cross(flexion, [0.0, 0.0, 1.0]), 0.03))
+        with torch.no_grad():
+            second = model.joint("knee_rotation")
+            second.axis_raw.copy_(torch.as_tensor(tilt @ flexion))
+            second.point.add_(torch.tensor([0.0, 0.0, -0.03], dtype=torch.float64))
+            second.range = (-0.3, 0.3)
+        return model
+
+    recording, _, _ = kinid.simulate(parallel_knee(), 800, seed=4, track=["femur", "tibia"])
+    config = IdentifyConfig(warmup_epochs=3, train=TrainSettings(epochs=2))
+    run = identify(parallel_knee(), recording, config)
+    verdicts = [j["identifiability"] for j in run.report["joints"].values()]
+    assert any(v.startswith("poorly determined") and "° from knee_" in v for v in verdicts)
