@@ -290,10 +290,12 @@ def test_the_training_loop_resumed_at_an_epoch_ends_in_the_same_state(recording)
     """Everything the loop carries (Adam, best and last good states, back-off, history)."""
 
     def trainer():
-        config = IdentifyConfig(seed=2, warmup_epochs=0, train=TrainSettings(epochs=0))
+        config = IdentifyConfig(
+            seed=2, warmup_epochs=0, refine=False, init="file", train=TrainSettings(epochs=0)
+        )
         run = identify(kinid.load_robot(ROBOT), recording, config)
-        # a learning rate so high that the validation loss is best at epoch 4, then worse
-        settings = TrainSettings(epochs=8, batch_size=64, eval_every=1, lr=3e-2, geometry_lr=3e-2)
+        # a learning rate so high that the validation loss is best early, then worse
+        settings = TrainSettings(epochs=8, batch_size=64, eval_every=1, lr=1e-1, geometry_lr=1e-1)
         generator = torch.Generator().manual_seed(5)
         return Trainer(
             run.chain, run.encoder, run.regularizer, run.dataset, run.geometry, settings, generator
@@ -303,7 +305,7 @@ def test_the_training_loop_resumed_at_an_epoch_ends_in_the_same_state(recording)
     states = []
     outcome = first.run(checkpoint=lambda state: states.append(_snapshot(first, state())))
     assert [s["loop"]["epoch"] for s in states] == list(range(1, 9))
-    assert outcome.best_epoch == 4
+    assert outcome.best_epoch < 5  # the scenario: the best state comes before the resume point
     middle = states[4]  # after epoch 5: the best state is in the checkpoint, not the modules
     second = trainer()
     second.modules.load_state_dict(middle["modules"])

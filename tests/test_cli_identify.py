@@ -404,7 +404,8 @@ def test_simulate_writes_data_and_truth_like_a_report(sim, run_dir):
     assert set(truth["joints"]) == set(report["joints"]) == {"knee_flexion"}
     true_joint = truth["joints"]["knee_flexion"]
     # the report adds what only an estimate has: standard errors and identifiability
-    assert set(true_joint) == set(report["joints"]["knee_flexion"]) - {"std", "identifiability"}
+    estimate_only = {"std", "identifiability", "range_of_motion_deg", "nearest_axis"}
+    assert set(true_joint) == set(report["joints"]["knee_flexion"]) - estimate_only
     assert JOINT_KEYS <= set(true_joint)
     np.testing.assert_allclose(true_joint["point_in_parent"], [0.004, -0.006, -0.425])
     with np.load(sim / "data.npz") as data:
