@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
+from kinid.geometry import np_matrix_to_quat
 from kinid.model import TRACKER
 
 __all__ = ["GaugeFix", "canonicalize", "twist_angle"]
@@ -97,14 +97,6 @@ def _is_hinge(module) -> bool:
         and hasattr(module, "axis_raw")
         and isinstance(getattr(module, "point", None), torch.nn.Parameter)
     )
-
-
-def _matrix(transform) -> np.ndarray:
-    pos, quat = transform.numpy()
-    out = np.eye(4)
-    out[:3, :3] = np_quat_to_matrix(quat)
-    out[:3, 3] = pos
-    return out
 
 
 def _set(transform, matrix: np.ndarray) -> None:
@@ -202,14 +194,14 @@ def _fix_angle_offset(model, start, body: str, tracker: str, fix: GaugeFix) -> N
     point_o = module.point.detach().cpu().double().numpy()
     down = np.eye(4)  # the body's frame in the owner's
     for frame in path:
-        down = down @ _matrix(model.frame_transforms[index[frame]])
+        down = down @ model.frame_transforms[index[frame]].matrix()
     up = np.linalg.inv(down)
     axis_b = up[:3, :3] @ axis_o
     start_index = {n: i for i, n in enumerate(start.frame_names)}
     start_rot = np.eye(3)
     if tracker in start_index:
-        start_rot = _matrix(start.frame_transforms[start_index[tracker]])[:3, :3]
-    tau = twist_angle(_matrix(tracker_transform)[:3, :3] @ start_rot.T, axis_b)
+        start_rot = start.frame_transforms[start_index[tracker]].matrix()[:3, :3]
+    tau = twist_angle(tracker_transform.matrix()[:3, :3] @ start_rot.T, axis_b)
     if abs(tau) < 1e-15:
         return
     # Rot(q) = Rot(q + τ)·Rot(-τ): the content of the owner after the joint turns by -τ
@@ -240,10 +232,10 @@ def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list |
         name = model.frame_names[child]
         transform = model.frame_transforms[child]
         if model.frame_kind(name) == TRACKER:
-            new = turn @ _matrix(transform)
+            new = turn @ transform.matrix()
             edits.append(lambda t=transform, m=new: _set(t, m))
             continue
-        fixed = _matrix(transform)
+        fixed = transform.matrix()
         inner = np.linalg.inv(fixed) @ turn @ fixed
         for joint_name in model.frame_joint_names(name):
             joint = model.joint(joint_name)

@@ -692,7 +692,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
                 measured_from_body[:3, 3] = pivot_a - rotation @ point_m
                 _set_transform(tracker_p, np.linalg.inv(measured_from_body))
             else:  # put the hinge itself on the line, given the parent's tracker
-                offset = _transform_matrix(tracker_p)  # tracker in the parent body
+                offset = tracker_p.matrix()  # tracker in the parent body
                 axis_p = offset[:3, :3] @ axis_a
                 pivot_p = offset[:3, :3] @ pivot_a + offset[:3, 3]
                 to_joint = np.linalg.inv(in_parent)
@@ -705,7 +705,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
             reference = _central_frame(rel)
         body_names = [parent_name, child_name]
         at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
-        parent_offset = _transform_matrix(model.frame_transforms[index[chain.trackers[parent]]])
+        parent_offset = model.frame_transforms[index[chain.trackers[parent]]].matrix()
         child_offset = (
             np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name] @ parent_offset @ rel[reference]
         )
@@ -736,16 +736,6 @@ def _closest_hinge(model, parent: str, hinges: list[tuple[str, str]], axis: np.n
         if cos > best_cos:
             best, best_cos = (owner, joint), cos
     return best
-
-
-def _transform_matrix(transform) -> np.ndarray:
-    from kinid.geometry import np_quat_to_matrix
-
-    pos, quat = transform.numpy()
-    out = np.eye(4)
-    out[:3, :3] = np_quat_to_matrix(quat)
-    out[:3, 3] = pos
-    return out
 
 
 def _median_angle_frame(rel: np.ndarray, axis: np.ndarray) -> int:

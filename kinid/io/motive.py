@@ -321,7 +321,12 @@ def _rigid_body_columns(
     return bodies
 
 
-def _cell(text: str, path: Path, line: int, body: str | None, column: str) -> float:
+def table_cell(text: str, path: Path, line: int, body: str | None, column: str) -> float:
+    """One number of a CSV table: empty (or ``nan``) is NaN; text or infinity is refused.
+
+    Raises:
+        DataError: Naming the file, line, column and body.
+    """
     text = text.strip()
     if not text:
         return math.nan
@@ -401,7 +406,7 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
                     "truncated or damaged file?)",
                     path=path,
                 )
-            stamp = _cell(cells[1], path, line, None, "Time (Seconds)")
+            stamp = table_cell(cells[1], path, line, None, "Time (Seconds)")
             if not math.isfinite(stamp):
                 raise DataError(
                     f"line {line}: time {cells[1].strip()!r} is not a finite number", path=path
@@ -410,7 +415,7 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
             for name, columns in bodies.items():
                 for (kind, axis), index in zip(_COMPONENTS, columns, strict=True):
                     column = f"{kind.capitalize()} {axis}"
-                    row.append(_cell(cells[index], path, line, name, column))
+                    row.append(table_cell(cells[index], path, line, name, column))
             stamps.append(stamp)
             values.append(row)
             lines.append(line)

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.io.motive import table_poses
+from kinid.io.motive import table_cell, table_poses
 from kinid.io.recording_io import RecordingFormat, register_recording_format
 from kinid.recording import Recording
 
@@ -107,27 +107,6 @@ def sniff_testbench(path: Path) -> bool:
     return isinstance(_layout(cells), list)
 
 
-def _cell(text: str, path: Path, line: int, body: str | None, column: str) -> float:
-    text = text.strip()
-    if not text or text.lower() == "nan":
-        return math.nan
-    try:
-        value = float(text)
-    except ValueError:
-        raise DataError(
-            f"line {line}: column {column!r}: cannot read {text[:40]!r} as a number",
-            path=path,
-            body=body,
-        ) from None
-    if math.isinf(value):  # inf, 1e999
-        raise DataError(
-            f"line {line}: column {column!r}: {text[:40]!r} is not a finite number",
-            path=path,
-            body=body,
-        )
-    return value
-
-
 def read_testbench(
     path: Path, *, allow_pickle: bool = False, units: str | None = None
 ) -> Recording:
@@ -182,7 +161,7 @@ def read_testbench(
                     f"{extra[0] + 1}, after 'time'",
                     path=path,
                 )
-            stamp = _cell(cells[time_index], path, line, None, "time")
+            stamp = table_cell(cells[time_index], path, line, None, "time")
             if not math.isfinite(stamp):
                 raise DataError(
                     f"line {line}: time {cells[time_index].strip()!r} is not a finite number",
@@ -191,7 +170,7 @@ def read_testbench(
             row = []
             for b, body in enumerate(bodies):
                 for c, column in enumerate(TESTBENCH_COLUMNS):
-                    row.append(_cell(cells[7 * b + c], path, line, body, f"{body}.{column}"))
+                    row.append(table_cell(cells[7 * b + c], path, line, body, f"{body}.{column}"))
             stamps.append(stamp)
             values.append(row)
             lines.append(line)
