@@ -215,7 +215,7 @@ def _rms_mm(lhs: np.ndarray, solution: np.ndarray, rhs: np.ndarray, frames: int)
 
 
 def _moving_system(parent_poses, child_poses, method: str, what: str):
-    """The stacked system's SVD ``(U, σ, Vᵀ)``, right-hand side and frame count.
+    """The stacked system, its SVD ``(U, σ, Vᵀ)``, right-hand side and frame count.
 
     Raises:
         DataError: Less than :data:`MIN_SPREAD_DEG` of relative rotation (no ``what``).
@@ -227,7 +227,7 @@ def _moving_system(parent_poses, child_poses, method: str, what: str):
             f"{method}: less than about 5° of relative rotation (spread "
             f"{_spread_deg(singular[4], m):.2g}° < {MIN_SPREAD_DEG}°): no {what} of rotation"
         )
-    return u, singular, vt, rhs, m
+    return lhs, (u, singular, vt), rhs, m
 
 
 def score_centre(parent_poses: np.ndarray, child_poses: np.ndarray) -> FunctionalCentre:
@@ -249,7 +249,7 @@ def score_centre(parent_poses: np.ndarray, child_poses: np.ndarray) -> Functiona
             independent directions (for motion about one axis, such as a hinge, the centre can
             slide along the axis: use :func:`sara_axis`).
     """
-    u, singular, vt, rhs, m = _moving_system(parent_poses, child_poses, "SCoRE", "centre")
+    lhs, (u, singular, vt), rhs, m = _moving_system(parent_poses, child_poses, "SCoRE", "centre")
     if _spread_deg(singular[5], m) < MIN_SPREAD_DEG:
         raise DataError(
             "SCoRE: the relative rotation is (nearly) about a single axis (spread "
@@ -286,7 +286,7 @@ def sara_axis(parent_poses: np.ndarray, child_poses: np.ndarray) -> FunctionalAx
         DataError: Bad shapes, fewer than :data:`MIN_FRAMES` frames with both segments, or a
             relative rotation with less than :data:`MIN_SPREAD_DEG` of spread.
     """
-    u, singular, vt, rhs, m = _moving_system(parent_poses, child_poses, "SARA", "axis")
+    lhs, (u, singular, vt), rhs, m = _moving_system(parent_poses, child_poses, "SARA", "axis")
     solution = vt[:5].T @ ((u[:, :5].T @ rhs) / singular[:5])
     direction = vt[5]
     in_parent, in_child = direction[:3], direction[3:]
