@@ -1,7 +1,7 @@
 """The real knee as a single hinge: axis per recording, spread, and what a hinge cannot explain.
 
 For each knee testbench recording (``../shared/data/knee_testbench``), identify
-``models/knee_1dof.urdf`` (``base`` → femur, ``tool`` → tibia) at default settings with a 60 s
+``models/knee_1dof.urdf`` (``base`` → femur, ``tool`` → tibia) with the functional start and the autoencoder alone (``--no-refine``) with a 60 s
 training budget, and report the flexion axis in the femur (base cluster) frame, the functional
 start's planarity (the share of the relative rotation along one axis: 1 for a perfect hinge) and
 pivot RMS, and the residual errors a single hinge leaves. The spread of the axis between
@@ -47,6 +47,9 @@ def main() -> None:
                 "tool=tibia",
                 "--time-budget",
                 "60",
+                "--epochs",
+                "300",
+                "--no-refine",  # the autoencoder alone, as the README's table was measured
                 "--out",
                 str(target),
                 "-q",
