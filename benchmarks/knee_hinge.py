@@ -1,8 +1,9 @@
 """The real knee as a single hinge: axis per recording, spread, and what a hinge cannot explain.
 
 For each knee testbench recording (``../shared/data/knee_testbench``), identify
-``models/knee_1dof.urdf`` (``base`` → femur, ``tool`` → tibia) with the functional start and the autoencoder alone (``--no-refine``) with a 60 s
-training budget, and report the flexion axis in the femur (base cluster) frame, the functional
+``models/knee_1dof.urdf`` (``base`` → femur, ``tool`` → tibia) with the functional start and
+the autoencoder alone (``--no-refine``) with a 60 s training budget, and report the flexion
+axis in the femur (base cluster) frame, the functional
 start's planarity (the share of the relative rotation along one axis: 1 for a perfect hinge) and
 pivot RMS, and the residual errors a single hinge leaves. The spread of the axis between
 recordings bounds its uncertainty from above: the recordings differ in implant condition, so part
