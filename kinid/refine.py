@@ -37,6 +37,11 @@ class RefineSettings:
             ``huber × median / norm``; 0 disables the robust weights.
         reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
             as outliers; 0 keeps every pair.
+        reweight_iterations: The robust weights are recomputed after each of the first this
+            many steps, then kept fixed until convergence.
+        chi2_tolerance: Also stop when a step lowers the cost by less than this many residual
+            variances (cost / degrees of freedom): the estimate then moves by a small fraction of
+            its standard error per step.
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
@@ -50,6 +55,8 @@ class RefineSettings:
     tolerance: float = 1e-10
     huber: float = 3.0
     reject: float = 10.0
+    reweight_iterations: int = 10
+    chi2_tolerance: float = 1e-2
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
     chunk_elements: int = 4_000_000
@@ -84,6 +91,8 @@ class RefineOutcome:
     arbitrary; only gauge-free functions of it are meaningful)."""
 
 
+SETTLED_STEPS = 3
+"""Consecutive steps below ``chi2_tolerance`` that end the refinement."""
 MAX_ATTEMPTS = 30
 """Damping increases tried per iteration before the point counts as a minimum."""
 DAMPING_UP = 2.0
@@ -244,7 +253,10 @@ def refine(
         weights = _weights(r, batch.mask, settings.huber, settings.reject)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
+        informative = batch.mask & (r.norm(dim=-1) > 1e-6)
+        dof = max(6.0 * float(informative.sum()) - n_dof * m - n_theta, 1.0)
         damping = 1e-3
+        settled_steps = 0
         current = None  # the normal equations at the current point, when computed
         eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
         eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
@@ -282,17 +294,29 @@ def refine(
                 converged = True  # no descent left at any damping: a minimum
                 break
             gain = (cost - cost_new) / max(cost, 1e-300)
+            # the decrease in units of the residual variance: below ~0.01 the step moved the
+            # estimate by a small fraction of its own standard error
+            small = (cost - cost_new) < settings.chi2_tolerance * cost_new / dof
+            settled_steps = settled_steps + 1 if small else 0
+            settled = settled_steps >= SETTLED_STEPS  # a damped step can be small by itself
             theta, q, r = theta_new, q_new, r_new
             current = None
             damping = max(damping / DAMPING_DOWN, 1e-12)
-            weights = _weights(r, batch.mask, settings.huber, settings.reject)
-            cost = float((weights.unsqueeze(-1) * r.square()).sum())
+            if outcome.iterations <= settings.reweight_iterations:
+                # iteratively reweighted; then the weights stay, so the objective is fixed and
+                # the convergence test is meaningful (a hard rejection threshold can cycle)
+                weights = _weights(r, batch.mask, settings.huber, settings.reject)
+                cost = float((weights.unsqueeze(-1) * r.square()).sum())
+            else:
+                cost = cost_new
             outcome.history.append(cost)
             if settings.progress is not None:
                 settings.progress(outcome.iterations, cost)
             tiny = float(step_t.abs().max()) <= 1e-12 * (1.0 + float(theta.abs().max()))
-            if gain < settings.tolerance or tiny or cost <= 1e-24 * max(cost_first, 1.0):
-                converged = True  # no relative progress, no step left, or an exact fit
+            reweighting = outcome.iterations <= settings.reweight_iterations
+            exact = cost <= 1e-24 * max(cost_first, 1.0)
+            if gain < settings.tolerance or tiny or exact or (settled and not reweighting):
+                converged = True  # no progress that matters, no step left, or an exact fit
                 break
         return theta, q, r, weights, cost, current, converged
 
