@@ -361,7 +361,7 @@ def tables(rows: list[dict]) -> str:
         )
         note = row.get("error", "").replace("\n", " ")[:120]
         poorly = [f"{j}: {v}" for j, v in (row.get("identifiability") or {}).items()]
-        poorly = [p for p in poorly if "poorly" in p]
+        poorly = [p for p in poorly if "well determined" not in p]
         note = note or "; ".join(poorly)
         lines.append(
             f"| {row['case']} | {row['noise']} | {row['seed']} | {row['method']} "

@@ -359,7 +359,12 @@ class RefineStage:
         tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
         world_from_model = _world_from_model(chain)
         run.joint_std = joint_std(
-            run.model, run.geometry, run.refinement.covariance, tracked, world_from_model
+            run.model,
+            run.geometry,
+            run.refinement.covariance,
+            tracked,
+            world_from_model,
+            null_space=run.refinement.null_space,
         )
 
 
@@ -808,6 +813,11 @@ def _identifiability(std: dict, entry: dict | None = None) -> str:
     reasons = []
     axis = [v for k, v in std.items() if k.startswith("axis") and v is not None]
     line = [v for k, v in std.items() if k.startswith("point") and v is not None]
+    if (axis and math.isinf(min(axis))) or (line and math.isinf(min(line))):
+        return (
+            "not determined by the data: the fit is the same along a direction that moves it "
+            "(a redundant joint, or more joints than the tracked poses can separate)"
+        )
     if axis and min(axis) > POORLY_DETERMINED_DEG:
         reasons.append(f"axis std {min(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
     if line and min(line) > POORLY_DETERMINED_MM:

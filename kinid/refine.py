@@ -86,6 +86,8 @@ class RefineOutcome:
     history: list[float] = field(default_factory=list)
     weights: Tensor | None = None
     """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
+    null_space: Tensor | None = None
+    """``(p, k)`` directions of the geometry the data leave free (see :func:`_null_space`)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""
@@ -93,6 +95,8 @@ class RefineOutcome:
 
 SETTLED_STEPS = 3
 """Consecutive steps below ``chi2_tolerance`` that end the refinement."""
+NULL_RTOL = 1e-10
+"""Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
 MAX_ATTEMPTS = 30
 """Damping increases tried per iteration before the point counts as a minimum."""
 DAMPING_UP = 2.0
@@ -328,6 +332,7 @@ def refine(
         if current is None:
             current = normal_equations(theta, q, weights)
         outcome.covariance = _sandwich(current)
+        outcome.null_space = _null_space(current)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
@@ -352,5 +357,23 @@ def _sandwich(normal: _Normal) -> Tensor:
     hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
     scores = normal.scores - reduced.squeeze(-1)
-    bread = torch.linalg.pinv(hessian, hermitian=True, rtol=1e-10)
+    bread = torch.linalg.pinv(hessian, hermitian=True, rtol=NULL_RTOL)
     return bread @ (scores.T @ scores) @ bread
+
+
+def _null_space(normal: _Normal) -> Tensor:
+    """``(p, k)`` orthonormal directions of θ the data do not constrain at all.
+
+    They are the reduced Gauss-Newton matrix's eigenvectors with eigenvalues below
+    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
+    cannot determine the geometry, physical directions too. The pseudo-inverse gives both zero
+    variance, so :func:`kinid.uncertainty.joint_std` checks which reported quantities move along
+    them.
+    """
+    n_dof = normal.u.shape[-1]
+    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))
+    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
+    values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
+    small = values <= NULL_RTOL * values.abs().max().clamp(min=1e-300)
+    return vectors[:, small]

@@ -30,6 +30,16 @@ def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str]]]:
     return np.asarray(values, dtype=np.float64), keys
 
 
+UNDETERMINED = 1e-4
+"""Share of a quantity's sensitivity along the free directions above which it is undetermined
+(a gauge-free quantity has none, up to the finite-difference error)."""
+
+
+def _moves_along(rows: np.ndarray, free: np.ndarray) -> bool:
+    along = np.linalg.norm(rows @ free)
+    return bool(along > UNDETERMINED * max(np.linalg.norm(rows), 1e-12))
+
+
 def joint_std(
     model,
     params: list[torch.nn.Parameter],
@@ -37,6 +47,7 @@ def joint_std(
     tracked: dict[str, str],
     world_from_model: np.ndarray | None = None,
     step: float = 1e-7,
+    null_space: torch.Tensor | None = None,
 ) -> dict[str, dict]:
     """Standard errors of every joint's reported axis and point.
 
@@ -50,6 +61,9 @@ def joint_std(
         tracked: As for :func:`kinid.report.joint_geometry`.
         world_from_model: As for :func:`kinid.report.joint_geometry`.
         step: Central-difference step on each parameter.
+        null_space: ``(p, k)`` directions the data leave free. A reported quantity that moves
+            along one of them is not determined by the data: its std is ``inf`` (the
+            covariance's pseudo-inverse would give it zero). Gauge directions move none.
     """
     flat = torch.cat([p.detach().reshape(-1) for p in params])
     sizes = [p.numel() for p in params]
@@ -73,9 +87,18 @@ def joint_std(
     finally:
         assign(flat)
     cov = jacobian @ covariance.detach().cpu().double().numpy() @ jacobian.T
+    free = None if null_space is None else null_space.detach().cpu().double().numpy()
     out: dict[str, dict] = {}
     for index, (name, side, kind) in enumerate(keys):
         block = cov[3 * index : 3 * index + 3, 3 * index : 3 * index + 3]
+        rows = jacobian[3 * index : 3 * index + 3]
+        if kind == "point" and (name, side, "axis") in keys:
+            axis = base[3 * keys.index((name, side, "axis")) :][:3]
+            rows = (np.eye(3) - np.outer(axis, axis)) @ rows  # sliding along the axis is free
+        if free is not None and free.shape[1] and _moves_along(rows, free):
+            suffix = "deg" if kind == "axis" else "mm"
+            out.setdefault(name, {})[f"{kind}_in_{side}_{suffix}"] = math.inf
+            continue
         if kind == "axis":
             value = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
             out.setdefault(name, {})[f"axis_in_{side}_deg"] = value

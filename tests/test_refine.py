@@ -145,3 +145,18 @@ def test_near_parallel_axes_are_reported_as_such():
     run = identify(parallel_knee(), recording, config)
     verdicts = [j["identifiability"] for j in run.report["joints"].values()]
     assert any(v.startswith("poorly determined") and "° from knee_" in v for v in verdicts)
+
+
+def test_an_arm_tracked_only_at_base_and_flange_is_not_determined():
+    """Six angles per frame reach any flange pose: no geometry is singled out by the data.
+
+    The pseudo-inverse would give the free directions zero variance, that is "well determined";
+    the report must say the opposite.
+    """
+    true = kinid.load_robot(REPO / "models" / "arm_6dof.urdf")
+    recording, _, _ = kinid.simulate(true, 400, seed=1, track=["base_link", "flange"])
+    config = IdentifyConfig(warmup_epochs=2, train=TrainSettings(epochs=2), refine_iterations=15)
+    run = identify(perturb(true, 3.0, 3.0, seed=2), recording, config)
+    verdicts = {n: j["identifiability"] for n, j in run.report["joints"].items()}
+    assert all(not v.startswith("well determined") for v in verdicts.values()), verdicts
+    assert any(v.startswith("not determined by the data") for v in verdicts.values()), verdicts
