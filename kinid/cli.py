@@ -324,9 +324,9 @@ def _parse_map(items: tuple[str, ...]) -> dict[str, str]:
     type=click.Choice(["auto", "file", "functional"]),
     default="auto",
     show_default=True,
-    help="Starting geometry: the file's, or the first joint below the tracked root placed on "
-    "the data's functional axes and pivots, trackers from a reference frame (auto: functional "
-    "when the root segment is tracked).",
+    help="Starting geometry: the file's, or (functional) the hinges between tracked bodies on "
+    "the data's functional axes and pivots and the trackers from a reference frame (auto: "
+    "functional when the root segment is tracked).",
 )
 @click.option(
     "--refine/--no-refine",
