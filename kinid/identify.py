@@ -282,7 +282,7 @@ class PrepareStage:
 
 
 class InitialGuessStage:
-    """Start from the model file's geometry; fit the encoder to it with the geometry frozen."""
+    """The starting geometry (:func:`functional_start`); the encoder fitted to it, frozen."""
 
     name = "initial guess"
 
@@ -290,6 +290,19 @@ class InitialGuessStage:
         config = run.config
         run.initial_guess = functional_start(run)
         device = run.model.frame_transforms[0].pos.device
+        # the encoder starts at the angles the functional start gave its reference frames
+        offset = torch.zeros(run.model.n_dof, dtype=torch.float64)
+        for pair in run.initial_guess.get("pairs", {}).values():
+            if "reference_angle_deg" in pair:
+                column = run.model.joint_columns(pair["joint"])[0]
+                offset[column] = math.radians(pair["reference_angle_deg"]) - float(
+                    run.model.qpos0()[column]
+                )
+        if bool(offset.any()):
+            dtype = run.model.frame_transforms[0].pos.dtype
+            run.encoder.reparametrize(
+                torch.ones_like(offset).to(device, dtype), offset.to(device, dtype)
+            )
         train = run.dataset.batch(run.dataset.train_frames, device)
         if not run.encoder.warm_start(run.chain, train) and config.warmup_epochs:
             run.warmup = _fit_encoder(run, "warm-up", final_lr_fraction=1.0)
@@ -598,7 +611,8 @@ def functional_start(run: IdentifyRun) -> dict:
       whole chain), further down by setting the hinge's own axis and point;
     - the body's tracker offset is set so that the model reproduces the data at a reference
       frame (the frame of median angle for a hinge, else the most central relative pose) with the
-      model's reference coordinates.
+      model's reference coordinates; for a hinge, at the angle that puts the middle of the
+      observed motion on the middle of the joint's range (:func:`_reference_angle`).
 
     Other joints keep the model file's geometry. With ``init="auto"`` this
     runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
@@ -705,7 +719,10 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
                 point_new = to_joint[:3, :3] @ pivot_p + to_joint[:3, 3]
                 module.axis_raw.copy_(torch.as_tensor(axis_new).to(module.axis_raw))
                 module.point.copy_(torch.as_tensor(point_new).to(module.point))
-            reference = _median_angle_frame(rel, axis_a)
+            reference, q_reference = _reference_angle(rel, axis_a, model, joint)
+            q0 = q0.clone()
+            q0[model.joint_columns(joint)[0]] = q_reference
+            info["reference_angle_deg"] = math.degrees(q_reference)
         else:
             reference = _central_frame(rel)
         body_names = [parent_name, child_name]
@@ -743,13 +760,27 @@ def _closest_hinge(model, parent: str, hinges: list[tuple[str, str]], axis: np.n
     return best
 
 
-def _median_angle_frame(rel: np.ndarray, axis: np.ndarray) -> int:
-    """Index of the relative pose whose angle about ``axis`` is the median."""
+def _reference_angle(rel: np.ndarray, axis: np.ndarray, model, joint: str) -> tuple[int, float]:
+    """The frame of median angle about ``axis``, and the joint angle to give it.
+
+    The data's angles are known up to an offset. It is chosen so that the middle of the observed
+    range of motion falls on the middle of the joint's range in the model (its reference
+    position when unlimited): a knee that flexes 0-110° in the data starts as one that flexes
+    within the model's 0-120°, not shifted by half its range. With several joints between the
+    two bodies that offset is not a gauge: the other joints' axes sit at the model's angles.
+    """
     from kinid.functional import rotation_vectors
 
     reference = rel[len(rel) // 2, :3, :3]
     angle = rotation_vectors(rel[:, :3, :3] @ reference.T) @ axis
-    return int(np.argsort(angle)[len(angle) // 2])
+    median = int(np.argsort(angle)[len(angle) // 2])
+    relative = angle - angle[median]  # angles with the median frame at 0
+    module = model.joint(joint)
+    centre = float(model.qpos0()[model.joint_columns(joint)[0]])
+    if module.range is not None and all(math.isfinite(v) for v in module.range):
+        centre = 0.5 * (module.range[0] + module.range[1])
+    observed_centre = 0.5 * (float(relative.max()) + float(relative.min()))
+    return median, centre - observed_centre
 
 
 def _central_frame(rel: np.ndarray) -> int:
