@@ -33,7 +33,7 @@ import torch
 from kinid.geometry import np_matrix_to_quat
 from kinid.model import TRACKER
 
-__all__ = ["GaugeFix", "canonicalize", "twist_angle"]
+__all__ = ["GaugeFix", "canonicalize", "is_hinge", "twist_angle"]
 
 
 @dataclass
@@ -90,20 +90,14 @@ def twist_angle(rotation: np.ndarray, axis: np.ndarray) -> float:
     return float(2.0 * math.atan2(along, quat[0])) if (along or quat[0]) else 0.0
 
 
-def _is_hinge(module) -> bool:
+def is_hinge(module) -> bool:
+    """Whether ``module`` is a one-DOF rotation about a learnable line (axis and point)."""
     return (
         module.ndof == 1
         and module.angular
         and hasattr(module, "axis_raw")
         and isinstance(getattr(module, "point", None), torch.nn.Parameter)
     )
-
-
-def _set(transform, matrix: np.ndarray) -> None:
-    with torch.no_grad():
-        dtype = transform.pos.dtype
-        transform.quat_raw.copy_(torch.as_tensor(np_matrix_to_quat(matrix[:3, :3]), dtype=dtype))
-        transform.pos.copy_(torch.as_tensor(matrix[:3, 3], dtype=dtype))
 
 
 def _rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
@@ -133,7 +127,7 @@ def canonicalize(model, start, chain) -> GaugeFix:
     start_joints = start.joints()
     with torch.no_grad():
         for name, module in model.joints().items():
-            if not _is_hinge(module):
+            if not is_hinge(module):
                 continue
             column = model.joint_columns(name)[0]
             reference = start_joints.get(name)
@@ -168,7 +162,7 @@ def _last_hinge_above(model, body: str) -> tuple[str, str, list[str]] | None:
         moving = [j for j in joints if model.joint(j).ndof]
         if moving:
             joint = moving[-1]
-            if not _is_hinge(model.joint(joint)) or joints[-1] != joint:
+            if not is_hinge(model.joint(joint)) or joints[-1] != joint:
                 return None  # not a hinge, or constant joints after it in its body
             return joint, frame, list(reversed(below))
         below.append(frame)
@@ -233,7 +227,7 @@ def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list |
         transform = model.frame_transforms[child]
         if model.frame_kind(name) == TRACKER:
             new = turn @ transform.matrix()
-            edits.append(lambda t=transform, m=new: _set(t, m))
+            edits.append(lambda t=transform, m=new: t.set_matrix(m))
             continue
         fixed = transform.matrix()
         inner = np.linalg.inv(fixed) @ turn @ fixed

@@ -11,6 +11,7 @@ import torch
 from torch import Tensor
 
 __all__ = [
+    "np_rotvec_to_matrix",
     "normalize",
     "so3_log",
     "skew",
@@ -166,3 +167,14 @@ def np_axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
     axis = np.asarray(axis, dtype=np.float64)
     axis = axis / np.linalg.norm(axis)
     return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+def np_rotvec_to_matrix(rotvecs: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(m, 3, 3)`` of ``(m, 3)`` rotation vectors (vectorised Rodrigues)."""
+    angle = np.linalg.norm(rotvecs, axis=1)
+    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
+    k = np.zeros((len(rotvecs), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k -= k.transpose(0, 2, 1)
+    sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)

@@ -591,14 +591,6 @@ def _check_units(run: IdentifyRun) -> None:
         )
 
 
-def _set_transform(transform, matrix: np.ndarray) -> None:
-    from kinid.geometry import np_matrix_to_quat
-
-    with torch.no_grad():
-        transform.quat_raw.copy_(torch.as_tensor(np_matrix_to_quat(matrix[:3, :3])))
-        transform.pos.copy_(torch.as_tensor(matrix[:3, 3]))
-
-
 def functional_start(run: IdentifyRun) -> dict:
     """An analytic start from the data: functional joint lines and tracker offsets.
 
@@ -650,6 +642,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
     """Functional start of one tracked pair (see :func:`functional_start`)."""
     from kinid.errors import DataError
     from kinid.functional import hinge_axis, pivot_point, relative_poses, rotation_between
+    from kinid.gauge import is_hinge
 
     chain, model = run.chain, run.model
     parent_name, child_name = chain.bodies[parent], chain.bodies[child]
@@ -671,7 +664,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         info["note"] = "fewer than 10 frames with both bodies measured: file geometry"
         return info
     axis_a = None
-    hinges = [(f, j) for f, j in moving if _is_start_hinge(model.joint(j))]
+    hinges = [(f, j) for f, j in moving if is_hinge(model.joint(j))]
     if hinges and len(hinges) == len(moving):
         try:
             axis_a, _, planarity = hinge_axis(relative)
@@ -709,7 +702,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
                 measured_from_body = np.eye(4)
                 measured_from_body[:3, :3] = rotation
                 measured_from_body[:3, 3] = pivot_a - rotation @ point_m
-                _set_transform(tracker_p, np.linalg.inv(measured_from_body))
+                tracker_p.set_matrix(np.linalg.inv(measured_from_body))
             else:  # put the hinge itself on the line, given the parent's tracker
                 offset = tracker_p.matrix()  # tracker in the parent body
                 axis_p = offset[:3, :3] @ axis_a
@@ -731,18 +724,12 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         child_offset = (
             np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name] @ parent_offset @ rel[reference]
         )
-        _set_transform(model.frame_transforms[index[chain.trackers[child]]], child_offset)
+        model.frame_transforms[index[chain.trackers[child]]].set_matrix(child_offset)
     return info
 
 
 DOMINANT_PLANARITY = 0.8
 """Share of the relative rotation one hinge of several must carry to start on the data's axis."""
-
-
-def _is_start_hinge(module) -> bool:
-    return bool(
-        module.ndof == 1 and module.angular and getattr(module, "axis", None) is not None
-    ) and isinstance(getattr(module, "point", None), torch.nn.Parameter)
 
 
 def _closest_hinge(model, parent: str, hinges: list[tuple[str, str]], axis: np.ndarray):

@@ -87,7 +87,7 @@ class RefineOutcome:
     weights: Tensor | None = None
     """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
     null_space: Tensor | None = None
-    """``(p, k)`` directions of the geometry the data leave free (see :func:`_null_space`)."""
+    """``(p, k)`` directions of the geometry the data leave free (see :func:`_uncertainty`)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""
@@ -331,8 +331,7 @@ def refine(
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
             current = normal_equations(theta, q, weights)
-        outcome.covariance = _sandwich(current)
-        outcome.null_space = _null_space(current)
+        outcome.covariance, outcome.null_space = _uncertainty(current)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
@@ -343,13 +342,20 @@ def refine(
     return q, outcome
 
 
-def _sandwich(normal: _Normal) -> Tensor:
-    """Robust covariance ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` of θ with the frame angles profiled out.
+def _uncertainty(normal: _Normal) -> tuple[Tensor, Tensor]:
+    """Robust covariance of θ and the directions the data leave free, at the optimum.
 
+    The covariance is the sandwich ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` with the frame angles profiled out:
     ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
-    per-frame score, both from the weighted residual and its Jacobians at the optimum; frames
-    are treated as independent, residuals within a frame are not, which is what the lever arm
-    of the anchor's noise makes them.
+    per-frame score, both from the weighted residual and its Jacobians; frames are treated as
+    independent, residuals within a frame are not, which is what the lever arm of the anchor's
+    noise makes them. The free directions are ``H``'s eigenvectors with eigenvalues below
+    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
+    cannot determine the geometry, physical directions too. ``H⁺`` gives both zero variance, so
+    :func:`kinid.uncertainty.joint_std` checks which reported quantities move along them.
+
+    Returns:
+        ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
     """
     n_dof = normal.u.shape[-1]
     u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
@@ -357,23 +363,8 @@ def _sandwich(normal: _Normal) -> Tensor:
     hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
     scores = normal.scores - reduced.squeeze(-1)
-    bread = torch.linalg.pinv(hessian, hermitian=True, rtol=NULL_RTOL)
-    return bread @ (scores.T @ scores) @ bread
-
-
-def _null_space(normal: _Normal) -> Tensor:
-    """``(p, k)`` orthonormal directions of θ the data do not constrain at all.
-
-    They are the reduced Gauss-Newton matrix's eigenvectors with eigenvalues below
-    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
-    cannot determine the geometry, physical directions too. The pseudo-inverse gives both zero
-    variance, so :func:`kinid.uncertainty.joint_std` checks which reported quantities move along
-    them.
-    """
-    n_dof = normal.u.shape[-1]
-    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
-    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))
-    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
     values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
-    small = values <= NULL_RTOL * values.abs().max().clamp(min=1e-300)
-    return vectors[:, small]
+    kept = values > NULL_RTOL * values.abs().max().clamp(min=1e-300)
+    basis = vectors[:, kept]
+    bread = (basis / values[kept]) @ basis.T  # the pseudo-inverse of H
+    return bread @ (scores.T @ scores) @ bread, vectors[:, ~kept]

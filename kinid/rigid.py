@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from kinid.geometry import np_quat_to_matrix, quat_to_matrix
+from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix, quat_to_matrix
 
 __all__ = ["RigidTransform"]
 
@@ -44,3 +44,11 @@ class RigidTransform(torch.nn.Module):
         out[:3, :3] = np_quat_to_matrix(quat)
         out[:3, 3] = pos
         return out
+
+    def set_matrix(self, matrix: np.ndarray) -> None:
+        """Set the transform (in place, no gradient) from a rigid ``(4, 4)`` matrix."""
+        with torch.no_grad():
+            dtype, device = self.pos.dtype, self.pos.device
+            quat = torch.as_tensor(np_matrix_to_quat(matrix[:3, :3]), dtype=dtype, device=device)
+            self.quat_raw.copy_(quat)
+            self.pos.copy_(torch.as_tensor(matrix[:3, 3], dtype=dtype, device=device))

@@ -18,7 +18,12 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError, UnknownNameError
-from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
+from kinid.geometry import (
+    np_axis_angle_quat,
+    np_matrix_to_quat,
+    np_quat_to_matrix,
+    np_rotvec_to_matrix,
+)
 from kinid.model import TRACKER, KinematicModel
 from kinid.recording import Recording
 from kinid.report import joint_geometry
@@ -69,17 +74,6 @@ def _coordinates(model: KinematicModel, rng: np.random.Generator, time: np.ndarr
             if np.isfinite(lo) and np.isfinite(hi):
                 center[d] = float(np.clip(center[d], lo + cap[d], hi - cap[d]))
     return center + limit * smooth_signal(rng, time, model.n_dof)
-
-
-def _rotations(rotvecs: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(m, 3, 3)`` of ``(m, 3)`` rotation vectors (vectorised Rodrigues)."""
-    angle = np.linalg.norm(rotvecs, axis=1)
-    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
-    k = np.zeros((len(rotvecs), 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    k -= k.transpose(0, 2, 1)
-    sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
 
 
 def _random_offset(rng: np.random.Generator, max_deg: float, max_mm: float) -> np.ndarray:
@@ -182,7 +176,7 @@ def simulate(
     with torch.no_grad():
         poses = {n: p.double().numpy() for n, p in model(torch.tensor(q), frames=bodies).items()}
     if root_motion:
-        root_rot = _rotations(math.radians(20.0) * smooth_signal(rng, time, 3))
+        root_rot = np_rotvec_to_matrix(math.radians(20.0) * smooth_signal(rng, time, 3))
         root_pos = 0.05 * smooth_signal(rng, time, 3)
         motion = np.tile(np.eye(4), (frames, 1, 1))
         motion[:, :3, :3] = root_rot
@@ -198,7 +192,7 @@ def simulate(
     for name, pose in poses.items():
         noisy = pose.copy()
         noisy[:, :3, 3] += rng.normal(0.0, noise_mm * 1e-3, size=(frames, 3))
-        noise_rot = _rotations(rng.normal(0.0, math.radians(noise_deg), size=(frames, 3)))
+        noise_rot = np_rotvec_to_matrix(rng.normal(0.0, math.radians(noise_deg), size=(frames, 3)))
         noisy[:, :3, :3] = pose[:, :3, :3] @ noise_rot
         measured[name] = noisy
     if dropout > 0:

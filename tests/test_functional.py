@@ -18,7 +18,7 @@ from kinid.functional import (
     sara_axis,
     score_centre,
 )
-from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix, np_rotvec_to_matrix
 
 
 def _hinge_motion(axis, pivot_a, pivot_b, angles, noise=0.0, seed=0):
@@ -79,28 +79,17 @@ def test_rotation_between_maps_a_to_b(a, b):
 # --- SCoRE and SARA on world poses of two segments ---------------------------------------------
 
 
-def _rotations(rotvecs):
-    """``(m, 3, 3)`` rotation matrices of ``(m, 3)`` rotation vectors (Rodrigues)."""
-    angle = np.linalg.norm(rotvecs, axis=1)
-    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
-    k = np.zeros((len(rotvecs), 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    k -= k.transpose(0, 2, 1)
-    sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
-
-
 HINGE_AXIS = np.array([0.1, 0.9, 0.2]) / np.linalg.norm([0.1, 0.9, 0.2])
 CENTRE_A = np.array([0.01, -0.02, -0.4])  # joint centre in the parent frame
 CENTRE_B = np.array([0.02, 0.005, 0.1])  # the same point in the child frame
-REST = _rotations(np.array([[0.1, 0.2, 0.3]]))[0]  # child orientation at zero angle
+REST = np_rotvec_to_matrix(np.array([[0.1, 0.2, 0.3]]))[0]  # child orientation at zero angle
 
 
 def _two_segments(rel_rot, m, seed, noise_mm=0.0, noise_deg=0.0):
     """World poses of a moving parent and of a child turning by ``rel_rot`` about the centre."""
     rng = np.random.default_rng(seed)
     parent = np.tile(np.eye(4), (m, 1, 1))
-    parent[:, :3, :3] = _rotations(rng.normal(0.0, 0.3, (m, 3)))
+    parent[:, :3, :3] = np_rotvec_to_matrix(rng.normal(0.0, 0.3, (m, 3)))
     parent[:, :3, 3] = rng.normal(0.0, 0.1, (m, 3))
     relative = np.tile(np.eye(4), (m, 1, 1))
     relative[:, :3, :3] = rel_rot @ REST
@@ -108,7 +97,7 @@ def _two_segments(rel_rot, m, seed, noise_mm=0.0, noise_deg=0.0):
     child = parent @ relative
     for poses in (parent, child):
         poses[:, :3, 3] += rng.normal(0.0, 1e-3 * noise_mm, (m, 3))
-        poses[:, :3, :3] = poses[:, :3, :3] @ _rotations(
+        poses[:, :3, :3] = poses[:, :3, :3] @ np_rotvec_to_matrix(
             rng.normal(0.0, math.radians(noise_deg), (m, 3))
         )
     return parent, child
@@ -116,12 +105,12 @@ def _two_segments(rel_rot, m, seed, noise_mm=0.0, noise_deg=0.0):
 
 def _hinge(m=300, seed=0, span=1.6, **noise):
     angles = np.linspace(0.0, span, m)
-    return _two_segments(_rotations(angles[:, None] * HINGE_AXIS), m, seed, **noise)
+    return _two_segments(np_rotvec_to_matrix(angles[:, None] * HINGE_AXIS), m, seed, **noise)
 
 
 def _ball(m=300, seed=0, spread=0.5, **noise):
     rng = np.random.default_rng([seed, 7])
-    return _two_segments(_rotations(rng.normal(0.0, spread, (m, 3))), m, seed, **noise)
+    return _two_segments(np_rotvec_to_matrix(rng.normal(0.0, spread, (m, 3))), m, seed, **noise)
 
 
 def _axis_error_deg(found, true):

@@ -156,3 +156,14 @@ def test_a_fixed_tracker_keeps_its_angle():
     _apply_gauge(model, chain, slide=0.0, angle=0.5, flip=False)
     fix = canonicalize(model, start, chain)
     assert not fix.changes_angles and fix.angle_offset_deg == {}
+
+
+@settings(max_examples=40, deadline=None)
+@given(unit, st.floats(0.0, 3.1))
+def test_batched_rotation_vectors_agree_with_axis_angle_quaternions(axis, angle):
+    from kinid.geometry import np_rotvec_to_matrix
+
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    expected = np_quat_to_matrix(np_axis_angle_quat(axis, angle))
+    got = np_rotvec_to_matrix(np.stack([angle * axis, np.zeros(3)]))
+    assert np.allclose(got[0], expected, atol=1e-12) and np.allclose(got[1], np.eye(3))
