@@ -9,14 +9,14 @@ error (mm) of:
 - ``identify``: ``kinid identify --robot start.urdf --data data.npz`` run as a subprocess with
   the CLI's default settings (so what is measured is what a user gets), with its wall time,
   ``val_mse`` and the reported standard errors (``joints.<name>.std``, when refinement ran);
-- ``floor``: the noise floor, the same estimator (:func:`kinid.refine.refine`) started at the
+- ``floor``: the noise floor, the same estimator (:func:`kinid.identify.refine.refine`) started at the
   truth: the true model with the true tracker offsets, the true per-frame angles;
 - ``sara`` (1-DOF knee only): the classical functional reference, SARA's axis with the SCoRE
-  least-squares point on it (:func:`kinid.functional.sara_axis`) from the raw femur and tibia
+  least-squares point on it (:func:`kinid.identify.functional.sara_axis`) from the raw femur and tibia
   poses of the training frames. Those are the tracker (measured) frames, the frames in which
   ``truth.json`` and ``report.json`` express the joints, so the estimates compare directly;
-- ``functional`` (1-DOF knee only): kinid's own cheap start (:func:`kinid.functional.hinge_axis`
-  and :func:`kinid.functional.pivot_point`).
+- ``functional`` (1-DOF knee only): kinid's own cheap start (:func:`kinid.identify.functional.hinge_axis`
+  and :func:`kinid.identify.functional.pivot_point`).
 
 Cases: ``knee_1dof`` (femur, tibia tracked), ``knee_3dof`` (femur, tibia; two untracked
 intermediate bodies), ``finger_4dof`` (every segment tracked), ``arm_6dof`` (only base and flange).
@@ -78,8 +78,8 @@ def _simulate(case: Case, noise: tuple[float, float], frames: int, seed: int, wo
     """
     import kinid
     from kinid.errors import ExportError
-    from kinid.io.recording_io import write_recording
-    from kinid.simulate import perturb, simulate
+    from kinid.recording.io import write_recording
+    from kinid.tools.simulate import perturb, simulate
 
     model = kinid.load_robot(MODELS / case.model)
     recording, truth, q = simulate(
@@ -126,7 +126,7 @@ def _entries(errors: dict, joints: dict | None = None) -> dict:
 
 def _run_identify(data: Path, start: Path, work: Path, extra: list[str]) -> dict:
     """``kinid identify`` at its defaults as a subprocess: errors, std, val_mse, wall time."""
-    from kinid.evaluate import compare_joints
+    from kinid.tools.evaluate import compare_joints
 
     out = work / "run"
     cmd = [sys.executable, "-m", "kinid", "identify", "--robot", str(start), "--data", str(data)]
@@ -161,14 +161,14 @@ def _noise_floor(case: Case, recording, truth: dict, q: np.ndarray) -> dict:
     import torch
 
     import kinid
-    from kinid.chain import REGISTRATION, TrackedChain
-    from kinid.dataset import PoseDataset
-    from kinid.evaluate import compare_joints
     from kinid.geometry import np_matrix_to_quat
-    from kinid.identify import IdentifyConfig
-    from kinid.model import BODY_TRANSFORMS
-    from kinid.refine import RefineSettings, refine
-    from kinid.report import joint_geometry
+    from kinid.identify.chain import REGISTRATION, TrackedChain
+    from kinid.identify.dataset import PoseDataset
+    from kinid.identify.joint_geometry import joint_geometry
+    from kinid.identify.refine import RefineSettings, refine
+    from kinid.identify.run import IdentifyConfig
+    from kinid.model.kinematic_model import BODY_TRANSFORMS
+    from kinid.tools.evaluate import compare_joints
 
     began = time.perf_counter()
     config = IdentifyConfig()
@@ -194,7 +194,7 @@ def _noise_floor(case: Case, recording, truth: dict, q: np.ndarray) -> dict:
     covariance = getattr(outcome, "covariance", None)
     if covariance is not None:
         try:
-            from kinid.uncertainty import joint_std
+            from kinid.identify.uncertainty import joint_std
 
             for name, std in joint_std(model, params, covariance, tracked).items():
                 joints[name]["std"] = std
@@ -224,9 +224,9 @@ def _training_frames(recording, val_fraction: float) -> tuple[np.ndarray, np.nda
 
 def _references(case: Case, recording, truth: dict) -> list[dict]:
     """SARA (+ SCoRE point) and kinid's functional start on the two tracked segments."""
-    from kinid.evaluate import compare_joints
-    from kinid.functional import hinge_axis, pivot_point, relative_poses, sara_axis
-    from kinid.identify import IdentifyConfig
+    from kinid.identify.functional import hinge_axis, pivot_point, relative_poses, sara_axis
+    from kinid.identify.run import IdentifyConfig
+    from kinid.tools.evaluate import compare_joints
 
     (joint,) = truth["joints"]
     parent_name, child_name = recording.bodies[:2]

@@ -1,5 +1,5 @@
 """``python -m kinid`` runs the command line."""
 
-from kinid.cli import cli
+from kinid.cli.main import cli
 
 cli(prog_name="kinid")

@@ -6,11 +6,17 @@ Conventions: quaternions are ``(w, x, y, z)``; a rigid transform is a pair ``(R,
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import torch
 from torch import Tensor
 
 __all__ = [
+    "homogeneous",
+    "translation",
+    "pose_matrix",
+    "matrix_pos_quat",
     "np_rotvec_to_matrix",
     "normalize",
     "so3_log",
@@ -178,3 +184,26 @@ def np_rotvec_to_matrix(rotvecs: np.ndarray) -> np.ndarray:
     k -= k.transpose(0, 2, 1)
     sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
     return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
+
+
+def homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """(4, 4) float64 matrix of a rotation and a translation."""
+    out = np.eye(4)
+    out[:3, :3] = rot
+    out[:3, 3] = trans
+    return out
+
+
+def translation(vec: Iterable[float]) -> np.ndarray:
+    """(4, 4) pure translation."""
+    return homogeneous(np.eye(3), np.asarray(list(vec), dtype=np.float64))
+
+
+def pose_matrix(pos: Iterable[float], quat: np.ndarray) -> np.ndarray:
+    """(4, 4) float64 matrix of a position and a ``(w, x, y, z)`` quaternion."""
+    return homogeneous(np_quat_to_matrix(np.asarray(quat, dtype=np.float64)), np.asarray(pos))
+
+
+def matrix_pos_quat(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pos (3,), quat (4,))`` of a rigid (4, 4) matrix, the inverse of :func:`pose_matrix`."""
+    return np.array(matrix[:3, 3], dtype=np.float64), np_matrix_to_quat(matrix[:3, :3])

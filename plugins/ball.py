@@ -15,10 +15,10 @@ from torch import Tensor
 
 import kinid
 from kinid.errors import ExportError
+from kinid.formatting import fmt_vec
 from kinid.geometry import so3_exp
-from kinid.io.fmt import fmt_vec
-from kinid.joint import POSITIONS, JointType, MjcfJoint, UrdfStep
-from kinid.spec import JointSpec
+from kinid.model.joint_type import POSITIONS, JointType, MjcfJoint, UrdfStep
+from kinid.model.spec import JointSpec
 
 
 class BallJoint(JointType):

@@ -2,7 +2,7 @@
 
 A baseline with no approximation error from a network: every training frame owns its own q,
 learned with the geometry. Frames outside the training set (validation, export) are solved by
-per-frame inverse kinematics on the current geometry (:func:`kinid.ik.solve_ik`), starting from
+per-frame inverse kinematics on the current geometry (:func:`kinid.identify.ik.solve_ik`), starting from
 the training frame nearest in time. With a variational regularizer it also learns a per-frame
 log-variance. Options: ``ik_iterations`` (default 50).
 """
@@ -14,9 +14,9 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.dataset import Batch
-from kinid.encoder import Encoder, EncoderContext, Latent
-from kinid.ik import solve_ik
+from kinid.identify.batch import Batch
+from kinid.identify.encoder import Encoder, EncoderContext, Latent
+from kinid.identify.ik import solve_ik
 from kinid.options import parse_options
 
 

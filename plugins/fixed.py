@@ -11,8 +11,8 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.joint import JointType, MjcfJoint, UrdfStep
-from kinid.spec import JointSpec
+from kinid.model.joint_type import JointType, MjcfJoint, UrdfStep
+from kinid.model.spec import JointSpec
 
 
 class FixedJoint(JointType):

@@ -13,8 +13,8 @@ from torch import Tensor
 
 import kinid
 from kinid.geometry import so3_exp
-from kinid.joint import JointType, MjcfJoint, UrdfStep
-from kinid.spec import JointSpec
+from kinid.model.joint_type import JointType, MjcfJoint, UrdfStep
+from kinid.model.spec import JointSpec
 
 
 class FreeJoint(JointType):

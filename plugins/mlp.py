@@ -33,10 +33,10 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.dataset import Batch
-from kinid.encoder import Encoder, EncoderContext, Latent
 from kinid.errors import ConfigError
 from kinid.geometry import so3_log
+from kinid.identify.batch import Batch
+from kinid.identify.encoder import Encoder, EncoderContext, Latent
 from kinid.options import as_bool, as_int_tuple, parse_options
 
 ACTIVATIONS = {

@@ -11,10 +11,9 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.geometry import normalize
-from kinid.io.fmt import translation
-from kinid.joint import AXES, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
-from kinid.spec import JointSpec
+from kinid.geometry import normalize, translation
+from kinid.model.joint_type import AXES, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
+from kinid.model.spec import JointSpec
 
 
 class PrismaticJoint(JointType):

@@ -17,8 +17,8 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.encoder import Latent
-from kinid.regularizer import Regularizer
+from kinid.identify.encoder import Latent
+from kinid.identify.regularizer import Regularizer
 
 
 class AERegularizer(Regularizer):

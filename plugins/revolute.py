@@ -11,10 +11,16 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.geometry import normalize, np_axis_angle_quat, np_quat_to_matrix, skew
-from kinid.io.fmt import homogeneous, translation
-from kinid.joint import AXES, POSITIONS, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
-from kinid.spec import JointSpec
+from kinid.geometry import (
+    homogeneous,
+    normalize,
+    np_axis_angle_quat,
+    np_quat_to_matrix,
+    skew,
+    translation,
+)
+from kinid.model.joint_type import AXES, POSITIONS, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
+from kinid.model.spec import JointSpec
 
 
 class RevoluteJoint(JointType):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from kinid.plugins import get_plugin_manager
+from kinid.plugins.manager import get_plugin_manager
 
 REPO = Path(__file__).resolve().parents[1]
 PLUGIN_PKG = REPO / "tests" / "plugin_pkg"

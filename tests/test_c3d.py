@@ -1,4 +1,4 @@
-"""The C3D reader: segment poses fitted to marker clusters (kinid.io.c3d)."""
+"""The C3D reader: segment poses fitted to marker clusters (kinid.recording.formats.c3d)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pytest
 
 import kinid
 from kinid.errors import DataError
-from kinid.io.c3d import COLLINEAR_TOLERANCE, fit_cluster_poses, read_c3d
-from kinid.io.recording_io import RECORDING_FORMATS
+from kinid.recording.formats.c3d import COLLINEAR_TOLERANCE, fit_cluster_poses, read_c3d
+from kinid.recording.io import RECORDING_FORMATS
 
 DATA = Path(__file__).resolve().parent / "data"
 TINY = DATA / "tiny.c3d"

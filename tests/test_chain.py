@@ -7,10 +7,10 @@ import pytest
 import torch
 
 import kinid
-from kinid.chain import REGISTRATION, TrackedChain
-from kinid.dataset import PoseDataset
-from kinid.metrics import pose_residual
-from kinid.simulate import simulate
+from kinid.identify.chain import REGISTRATION, TrackedChain
+from kinid.identify.dataset import PoseDataset
+from kinid.identify.metrics import pose_residual
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 

@@ -19,25 +19,25 @@ import torch
 from click.testing import CliRunner
 
 import kinid
-from kinid.checkpoint import (
-    CHECKPOINT_FILE,
-    INPUTS_FILE,
-    Checkpointer,
-    CheckpointError,
-    atomic_save,
-)
-from kinid.cli import cli
-from kinid.identify import (
+from kinid.cli.main import cli
+from kinid.identify.regularizer import Regularizer
+from kinid.identify.run import (
     DEFAULT_STAGES,
     AutoencoderStage,
     IdentifyConfig,
     InitialGuessStage,
     identify,
 )
-from kinid.outputs import OUTPUT_FILES
-from kinid.regularizer import Regularizer
-from kinid.simulate import simulate
-from kinid.training import Trainer, TrainSettings
+from kinid.identify.training import Trainer, TrainSettings
+from kinid.runs.checkpoint import (
+    CHECKPOINT_FILE,
+    INPUTS_FILE,
+    Checkpointer,
+    CheckpointError,
+    atomic_save,
+)
+from kinid.runs.outputs import OUTPUT_FILES
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 
@@ -159,7 +159,7 @@ def test_a_process_killed_between_write_and_rename_leaves_the_old_checkpoint(tmp
     atomic_save(lambda handle: torch.save({"epoch": 1}, handle), path)
     code = (
         "import os, sys, torch\n"
-        "from kinid.checkpoint import atomic_save\n"
+        "from kinid.runs.checkpoint import atomic_save\n"
         "os.replace = lambda *a: os._exit(3)  # the process dies right before the rename\n"
         "atomic_save(lambda h: torch.save({'epoch': 2}, h), sys.argv[1])\n"
     )

@@ -15,8 +15,8 @@ import torch
 import yourdfpy
 from click.testing import CliRunner
 
-from kinid.cli import cli
-from kinid.outputs import OUTPUT_FILES
+from kinid.cli.main import cli
+from kinid.runs.outputs import OUTPUT_FILES
 
 from .conftest import REPO
 

@@ -16,8 +16,8 @@ import pytest
 
 from kinid.errors import DataError
 from kinid.geometry import np_matrix_to_quat
-from kinid.io.recording_io import CSV_COMPONENTS, read_recording, write_recording
-from kinid.recording import SAMPLING_TOLERANCE, Recording
+from kinid.recording.io import CSV_COMPONENTS, read_recording, write_recording
+from kinid.recording.recording import SAMPLING_TOLERANCE, Recording
 
 from .conftest import SHARED_DATA
 from .test_reader_fuzz import (

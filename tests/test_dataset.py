@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import kinid
-from kinid.chain import TrackedChain
-from kinid.dataset import MIN_TRAIN_FRAMES, PoseDataset
-from kinid.simulate import simulate
+from kinid.identify.chain import TrackedChain
+from kinid.identify.dataset import MIN_TRAIN_FRAMES, PoseDataset
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 

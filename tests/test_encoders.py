@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 import kinid
 from kinid.geometry import so3_exp, so3_log
-from kinid.identify import IdentifyConfig, PrepareStage, identify
-from kinid.simulate import simulate
-from kinid.training import TrainSettings
+from kinid.identify.run import IdentifyConfig, PrepareStage, identify
+from kinid.identify.training import TrainSettings
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 

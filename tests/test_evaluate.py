@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 import kinid
-from kinid.cli import cli
-from kinid.evaluate import compare_joints, summary
-from kinid.report import joint_geometry
+from kinid.cli.main import cli
+from kinid.identify.joint_geometry import joint_geometry
+from kinid.tools.evaluate import compare_joints, summary
 
 from .conftest import REPO
 

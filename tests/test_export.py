@@ -12,7 +12,7 @@ from lxml import etree
 
 import kinid
 from kinid.errors import ExportError
-from kinid.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
+from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 from tests.test_urdf_reader import random_q, yourdfpy_poses
 
 MODELS = Path(__file__).parent / "models"
@@ -453,8 +453,8 @@ def test_trained_geometry_full_precision(tmp_path: Path, source: str, fmt: str) 
 
 
 def test_rpy_reproduces_rotations_at_gimbal_lock(tmp_path: Path) -> None:
-    from kinid.io.urdf_reader import rpy_to_matrix
-    from kinid.io.urdf_writer import matrix_to_rpy
+    from kinid.model.formats.urdf_reader import rpy_to_matrix
+    from kinid.model.formats.urdf_writer import matrix_to_rpy
 
     rng = np.random.default_rng(7)
     rotations = [

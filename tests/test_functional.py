@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import kinid
-from kinid.functional import (
+from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix, np_rotvec_to_matrix
+from kinid.identify.functional import (
     hinge_axis,
     pivot_point,
     relative_poses,
@@ -18,7 +19,6 @@ from kinid.functional import (
     sara_axis,
     score_centre,
 )
-from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix, np_rotvec_to_matrix
 
 
 def _hinge_motion(axis, pivot_a, pivot_b, angles, noise=0.0, seed=0):

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import kinid
-from kinid.chain import TrackedChain
-from kinid.gauge import _rotation_about_line, canonicalize, twist_angle
 from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
+from kinid.identify.chain import TrackedChain
+from kinid.identify.gauge import _rotation_about_line, canonicalize, twist_angle
 
 from .conftest import REPO
 

@@ -10,9 +10,9 @@ import torch
 
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
-from kinid.identify import DEFAULT_STAGES, IdentifyConfig, identify
-from kinid.simulate import simulate
-from kinid.training import TrainSettings
+from kinid.identify.run import DEFAULT_STAGES, IdentifyConfig, identify
+from kinid.identify.training import TrainSettings
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 
@@ -60,7 +60,7 @@ def test_knee_axis_recovered_within_one_degree(knee_recording, reg):
     assert (
         _axis_error_deg(
             truth,
-            {"joints": kinid.report.joint_geometry(start, {"femur": "femur", "tibia": "tibia"})},
+            {"joints": kinid.identify.joint_geometry.joint_geometry(start, {"femur": "femur", "tibia": "tibia"})},
             "knee_flexion",
             "parent",
         )
@@ -146,7 +146,7 @@ def test_registered_chain_learns_the_world_registration():
     joint = run.report["joints"]["knee_flexion"]
     assert joint["parent_frame"] == "world" and joint["child_frame"] == "tibia"
     # at the true geometry, the encoder-free check: IK reproduces the data exactly
-    from kinid.ik import solve_ik
+    from kinid.identify.ik import solve_ik
 
     batch = run.dataset.batch(run.dataset.val_frames)
     q = solve_ik(run.chain, batch, run.model.qpos0())
@@ -181,7 +181,7 @@ def test_unknown_plugin_names_list_the_available(knee_recording):
 def test_functional_start_finds_a_knee_whose_trackers_are_far_from_the_model(knee_recording):
     """Clusters 15 cm and 40° away from the segment frames: the file start is hopeless."""
     recording, truth = knee_recording
-    from kinid.recording import Recording
+    from kinid.recording.recording import Recording
 
     offset = np.eye(4)
     offset[:3, :3] = np_quat_to_matrix(np_axis_angle_quat(np.array([1.0, 1.0, 0.0]), 0.7))
@@ -208,7 +208,7 @@ def test_functional_start_finds_a_knee_whose_trackers_are_far_from_the_model(kne
 
 def test_a_recording_in_millimetres_fed_as_metres_is_refused(knee_recording):
     recording, _ = knee_recording
-    from kinid.recording import Recording
+    from kinid.recording.recording import Recording
 
     scaled = {}
     for name, pose in recording.poses.items():

@@ -6,10 +6,10 @@ import numpy as np
 import torch
 
 import kinid
-from kinid.chain import TrackedChain
-from kinid.dataset import PoseDataset
-from kinid.ik import solve_ik
-from kinid.simulate import simulate
+from kinid.identify.chain import TrackedChain
+from kinid.identify.dataset import PoseDataset
+from kinid.identify.ik import solve_ik
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 

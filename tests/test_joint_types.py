@@ -11,8 +11,8 @@ from torch.func import functional_call
 
 from kinid import KinematicModel
 from kinid.geometry import np_quat_to_matrix
-from kinid.plugins import joint_types
-from kinid.spec import FrameSpec, JointSpec, ModelSpec
+from kinid.model.spec import FrameSpec, JointSpec, ModelSpec
+from kinid.plugins.manager import joint_types
 
 BUILTIN_TYPES = ["revolute", "prismatic", "fixed", "ball", "free"]
 ALL_TYPES = BUILTIN_TYPES + ["screw"]  # screw comes from tests/plugin_pkg
@@ -21,7 +21,7 @@ ALL_TYPES = BUILTIN_TYPES + ["screw"]  # screw comes from tests/plugin_pkg
 @pytest.fixture(scope="module")
 def registry():
     """Every joint type, the test package's screw joint included (registered for this module)."""
-    from kinid.plugins import get_plugin_manager
+    from kinid.plugins.manager import get_plugin_manager
 
     from .conftest import import_screw_plugin
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
-from kinid.metrics import matrix_residual, pose_errors, pose_residual
+from kinid.identify.metrics import matrix_residual, pose_errors, pose_residual
 
 
 def _pose(rot: np.ndarray, trans) -> torch.Tensor:

@@ -15,7 +15,7 @@ from lxml import etree
 import kinid
 from kinid.errors import ModelFileError, ModelStructureError, UnknownNameError
 from kinid.geometry import np_quat_to_matrix
-from kinid.io.mjcf_reader import read_mjcf
+from kinid.model.formats.mjcf_reader import read_mjcf
 
 MODELS = Path(__file__).parent / "models" / "mjcf"
 HAND = Path(__file__).parents[1] / ".." / "shared" / "data" / "hand_testbench" / "hand_init.xml"

@@ -9,7 +9,7 @@ from torch.func import functional_call
 
 from kinid import KinematicModel, ModelStructureError, UnknownNameError
 from kinid.geometry import np_quat_to_matrix
-from kinid.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
+from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 
 
 def _chain_spec() -> ModelSpec:

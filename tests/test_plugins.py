@@ -17,7 +17,7 @@ import torch
 import kinid
 from kinid import hookspecs
 from kinid.errors import DuplicateNameError, PluginError, UnknownNameError
-from kinid.plugins import (
+from kinid.plugins.manager import (
     BUILTIN_PLUGINS,
     encoders,
     get_plugin_manager,
@@ -286,7 +286,7 @@ def test_out_of_tree_regularizer_drives_identify(installed_plugin, tmp_path):
     """``--reg l2q`` from the installed package trains; an unknown ``--reg`` lists it."""
     from click.testing import CliRunner
 
-    from kinid.cli import cli
+    from kinid.cli.main import cli
 
     robot = REPO / "models" / "knee_1dof.urdf"
     simulated = CliRunner().invoke(

@@ -26,8 +26,8 @@ from hypothesis import strategies as st
 
 from kinid.errors import KinidError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
-from kinid.io.recording_io import read_recording, write_recording
-from kinid.recording import ORTHONORMAL_TOLERANCE, Recording
+from kinid.recording.io import read_recording, write_recording
+from kinid.recording.recording import ORTHONORMAL_TOLERANCE, Recording
 
 DATA = Path(__file__).resolve().parent / "data"
 TINY_C3D = DATA / "tiny.c3d"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import kinid
-from kinid.identify import IdentifyConfig, identify
-from kinid.training import TrainSettings
+from kinid.identify.run import IdentifyConfig, identify
+from kinid.identify.training import TrainSettings
 
 from .conftest import SHARED_DATA
 

@@ -10,10 +10,10 @@ import pytest
 
 from kinid.errors import DataError
 from kinid.geometry import np_axis_angle_quat
-from kinid.io.motive import quaternion_poses, read_motive, sniff_motive
-from kinid.io.recording_io import RECORDING_FORMATS, read_recording, write_recording
-from kinid.io.testbench_csv import read_testbench, sniff_testbench
-from kinid.recording import Recording
+from kinid.recording.formats.motive import quaternion_poses, read_motive, sniff_motive
+from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
+from kinid.recording.io import RECORDING_FORMATS, read_recording, write_recording
+from kinid.recording.recording import Recording
 
 from .conftest import SHARED_DATA
 
@@ -402,7 +402,7 @@ def test_real_knee_file(name: str) -> None:
 @needs_knee
 def test_real_knee_quaternion_order_is_physical() -> None:
     # Read scalar first, a point of the tool stays within a few mm of a fixed point of the base
-    # (the knee); read scalar last the same fit leaves 60-80 mm (see kinid.io.testbench_csv).
+    # (the knee); read scalar last the same fit leaves 60-80 mm (see kinid.recording.formats.testbench_csv).
     recording = read_recording(KNEE_DIR / "pros_th_2.csv")
     assert _pivot_rms(recording) < 3e-3
     raw = np.loadtxt(KNEE_DIR / "pros_th_2.csv", delimiter=",", skiprows=4, usecols=range(14))

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from kinid.errors import DataError, DuplicateNameError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
-from kinid.io.recording_io import (
+from kinid.recording.io import (
     CSV_COMPONENTS,
     RECORDING_FORMATS,
     RecordingFormat,
@@ -23,7 +23,7 @@ from kinid.io.recording_io import (
     register_recording_format,
     write_recording,
 )
-from kinid.recording import Recording
+from kinid.recording.recording import Recording
 
 from .conftest import SHARED_DATA
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import torch
 
-from kinid.encoder import Latent
-from kinid.plugins import regularizers
+from kinid.identify.encoder import Latent
+from kinid.plugins.manager import regularizers
 
 
 def _get(name, weight=None):

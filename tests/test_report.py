@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 import kinid
-from kinid.report import joint_geometry, versions
+from kinid.identify.joint_geometry import joint_geometry, versions
 
 from .conftest import REPO
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import kinid
-from kinid.simulate import default_tracked_bodies, simulate
+from kinid.tools.simulate import default_tracked_bodies, simulate
 
 from .conftest import REPO
 
@@ -92,7 +92,7 @@ def test_tracker_offsets_move_the_measured_frames_and_the_truth_with_them():
 
 
 def test_perturb_tilts_every_axis_by_the_given_angle():
-    from kinid.simulate import perturb
+    from kinid.tools.simulate import perturb
 
     model = _model("arm_6dof.urdf")
     start = perturb(model, 10.0, 5.0, seed=1)

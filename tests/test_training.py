@@ -9,10 +9,10 @@ import pytest
 import torch
 
 import kinid
-from kinid.identify import IdentifyConfig, identify
-from kinid.regularizer import Regularizer
-from kinid.simulate import simulate
-from kinid.training import Trainer, TrainSettings
+from kinid.identify.regularizer import Regularizer
+from kinid.identify.run import IdentifyConfig, identify
+from kinid.identify.training import Trainer, TrainSettings
+from kinid.tools.simulate import simulate
 
 from .conftest import REPO
 

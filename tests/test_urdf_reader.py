@@ -11,7 +11,7 @@ import yourdfpy
 
 import kinid
 from kinid.errors import ModelFileError, ModelStructureError, UnknownNameError
-from kinid.io.urdf_reader import URDF_ELEMENTS, read_urdf, rpy_to_matrix
+from kinid.model.formats.urdf_reader import URDF_ELEMENTS, read_urdf, rpy_to_matrix
 
 URDF_DIR = Path(__file__).parent / "models" / "urdf"
 FIXTURES = sorted(URDF_DIR.glob("*.urdf"))

@@ -19,13 +19,19 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.encoder import Latent
 from kinid.errors import ExportError
-from kinid.geometry import normalize, np_axis_angle_quat, np_quat_to_matrix, rodrigues
-from kinid.io.fmt import homogeneous, translation
-from kinid.joint import AXES, POSITIONS, JointType, UrdfStep
-from kinid.regularizer import Regularizer
-from kinid.spec import JointSpec
+from kinid.geometry import (
+    homogeneous,
+    normalize,
+    np_axis_angle_quat,
+    np_quat_to_matrix,
+    rodrigues,
+    translation,
+)
+from kinid.identify.encoder import Latent
+from kinid.identify.regularizer import Regularizer
+from kinid.model.joint_type import AXES, POSITIONS, JointType, UrdfStep
+from kinid.model.spec import JointSpec
 
 
 class ScrewJoint(JointType):

@@ -1,0 +1,1 @@
+"""The ``kinid`` command line, one module per command group."""

@@ -1,0 +1,1 @@
+"""The identification pipeline: config, run state, stages, and the pieces they use."""

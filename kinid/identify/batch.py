@@ -1,0 +1,45 @@
+"""The frames one training or evaluation step sees: measured poses, masks, frame indices."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from torch import Tensor
+
+__all__ = ["Batch"]
+
+
+@dataclass
+class Batch:
+    """Frames fed to an encoder and the loss.
+
+    Attributes:
+        world: ``(b, n, 3, 4)`` measured poses (zeros where not measured).
+        relative: ``(b, n, 3, 4)`` poses in the anchor's measured frame (``world`` when the chain
+            has no anchor), zeros where not measured.
+        mask: ``(b, n)`` True where measured.
+        anchor: ``(b, 3, 4)`` measured anchor pose, or None for a registered chain.
+        index: ``(b,)`` position of each frame in the training set, ``-1`` for other frames.
+        frames: ``(b,)`` frame numbers in the recording.
+    """
+
+    world: Tensor
+    relative: Tensor
+    mask: Tensor
+    anchor: Tensor | None
+    index: Tensor
+    frames: Tensor
+
+    def __len__(self) -> int:
+        return self.world.shape[0]
+
+    def __getitem__(self, rows: slice | Tensor) -> Batch:
+        """The frames ``rows`` of this batch (a slice or an index tensor)."""
+        return Batch(
+            world=self.world[rows],
+            relative=self.relative[rows],
+            mask=self.mask[rows],
+            anchor=None if self.anchor is None else self.anchor[rows],
+            index=self.index[rows],
+            frames=self.frames[rows],
+        )

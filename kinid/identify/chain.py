@@ -1,0 +1,177 @@
+"""The decoder of an identification run: joint angles → predicted measured poses.
+
+:class:`TrackedChain` binds a :class:`kinid.KinematicModel` to the bodies a recording tracks. Each
+tracked body gets a tracker frame (:meth:`KinematicModel.add_tracker`) whose learnable offset maps
+the body's model frame to the frame the motion-capture cluster reports. The chain is placed in the
+data's world in one of two ways:
+
+- **anchored** (the usual case): a tracked body with no moving joint between it and the model's
+  world — the root segment — anchors the chain. Every prediction is made relative to its measured
+  pose, so the model's world placement drops out. The anchor's tracker offset is fixed at the
+  identity (it is a gauge of the whole chain), and its own pose is reproduced exactly.
+- **registered**: when no such body is tracked, the model's world is the data's world up to a
+  learnable rigid registration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor
+
+from kinid.errors import ConfigError, UnknownNameError
+from kinid.model import kernel
+from kinid.model.kinematic_model import TRACKER, KinematicModel
+from kinid.model.rigid import RigidTransform
+from kinid.model.tree import tracked_below
+
+__all__ = ["TrackedChain", "REGISTRATION"]
+
+REGISTRATION = "registration"
+"""Parameter group of the world registration of a chain without an anchor."""
+
+
+class TrackedChain(torch.nn.Module):
+    """A model with trackers on the recorded bodies; predicts their measured poses from q.
+
+    Args:
+        model: The model to identify; trackers are added to it.
+        bodies: Names of the tracked bodies (model body/link names), in the data's order.
+
+    Raises:
+        UnknownNameError: A body the model does not have (lists the model's bodies).
+        ConfigError: A floating (free-joint) body that is not the anchor, or no body given.
+    """
+
+    def __init__(self, model: KinematicModel, bodies: Sequence[str]) -> None:
+        super().__init__()
+        if not bodies:
+            raise ConfigError("no tracked bodies to identify the model from")
+        model_bodies = [n for n in model.frame_names if model.frame_kind(n) != TRACKER]
+        for name in bodies:
+            if name not in model_bodies:
+                raise UnknownNameError(
+                    "body",
+                    name,
+                    model_bodies,
+                    context=f"data body not in model {model.source or model.name}",
+                )
+        self.model = model
+        self.bodies = list(bodies)
+        self.anchor = self._find_anchor()
+        """Index into :attr:`bodies` of the anchoring body, or None (registered)."""
+        for body in model.floating_bodies():
+            if self.anchor is None or body != self.bodies[self.anchor]:
+                raise ConfigError(
+                    f"floating body {body!r} of {model.source or model.name} is not the tracked "
+                    "root segment; kinid cannot place it (track it, or weld it to the world)"
+                )
+        self.trackers = [
+            name if model.frame_kind(name) == TRACKER else model.add_tracker(name)
+            for name in self.bodies
+        ]
+        if self.anchor is not None:
+            anchor = model.frame_transforms[model.frame_names.index(self.trackers[self.anchor])]
+            for param in anchor.parameters():
+                param.requires_grad_(False)
+            self.registration = None
+        else:
+            dtype = model.frame_transforms[0].pos.dtype
+            self.registration = RigidTransform([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]).to(dtype)
+
+    def _find_anchor(self) -> int | None:
+        """The tracked body closest to the world with no moving joint above it (or None)."""
+        best, best_depth = None, None
+        for index, name in enumerate(self.bodies):
+            depth, moving, frame = 0, False, name
+            while frame is not None:
+                for joint in self.model.frame_joint_names(frame):
+                    module = self.model.joint(joint)
+                    own_free = frame == name and module.floating
+                    moving |= bool(module.ndof or module.floating) and not own_free
+                frame = self.model.parent(frame)
+                depth += 1
+            if not moving and (best_depth is None or depth < best_depth):
+                best, best_depth = index, depth
+        return best
+
+    def tracked_parents(self) -> list[int]:
+        """For each tracked body, the index of the nearest tracked body above it (or -1)."""
+        index = {name: i for i, name in enumerate(self.bodies)}
+        out = []
+        for name in self.bodies:
+            parent = self.model.parent(name)
+            while parent is not None and parent not in index:
+                parent = self.model.parent(parent)
+            out.append(-1 if parent is None else index[parent])
+        return out
+
+    def dof_bodies(self) -> list[int]:
+        """For each column of q, the tracked body whose pose (in its tracked parent) it moves.
+
+        That is the only tracked body the joint's subtree reaches first; ``-1`` when the subtree
+        reaches several or none, or the joint mimics another.
+        """
+        index = {name: i for i, name in enumerate(self.bodies)}
+        out = [-1] * self.model.n_dof
+        for frame in self.model.frame_names:
+            for joint in self.model.frame_joint_names(frame):
+                below = tracked_below(self.model, frame, index)
+                for column in self.model.joint_columns(joint):
+                    out[column] = index[below[0]] if len(below) == 1 else -1
+        return out
+
+    @property
+    def anchor_name(self) -> str | None:
+        """Name of the anchoring body, or None."""
+        return None if self.anchor is None else self.bodies[self.anchor]
+
+    def geometry_parameters(self, groups: Sequence[str]) -> list[torch.nn.Parameter]:
+        """Trainable parameters of the given model groups plus the registration, if any.
+
+        Raises:
+            UnknownNameError: An unknown group (lists the groups).
+        """
+        available = self.model.parameter_groups()
+        params: list[torch.nn.Parameter] = []
+        for group in groups:
+            if group == REGISTRATION:
+                if self.registration is not None:
+                    params.extend(self.registration.parameters())
+                continue
+            if group not in available:
+                raise UnknownNameError(
+                    "parameter group", group, [*available, REGISTRATION], context="--learn"
+                )
+            params.extend(p for p in available[group] if p.requires_grad)
+        seen: set[int] = set()
+        return [p for p in params if not (id(p) in seen or seen.add(id(p)))]
+
+    def forward(self, q: Tensor, anchor_pose: Tensor | None = None) -> Tensor:
+        """Predicted measured poses of every tracked body.
+
+        Args:
+            q: ``(b, n_dof)`` joint coordinates.
+            anchor_pose: ``(b, 3, 4)`` measured pose of the anchor (anchored chains only).
+
+        Returns:
+            ``(b, n_bodies, 3, 4)`` affine poses ``[R | t]`` in the data's world frame.
+        """
+        # a floating anchor stays at its file pose: the relative prediction cancels it
+        world = self.model.forward_affine(q, frames=self.trackers)
+        poses = torch.stack([world[name] for name in self.trackers], dim=1)  # (b, n, 3, 4)
+        if self.anchor is not None:
+            if anchor_pose is None:
+                raise ValueError("an anchored chain needs the anchor's measured pose")
+            relative = kernel.invert(poses[:, self.anchor])  # (b, 3, 4)
+            base = kernel.compose(anchor_pose, relative)  # data world ← model world
+            return kernel.compose(base.unsqueeze(1), poses)
+        rot, trans = self.registration()
+        return kernel.compose(kernel.affine(rot, trans), poses)
+
+    def world_from_model(self) -> Tensor | None:
+        """The registration ``(3, 4)`` (data world ← model world), or None when anchored."""
+        if self.registration is None:
+            return None
+        return kernel.affine(*self.registration())

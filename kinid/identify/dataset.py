@@ -1,0 +1,115 @@
+"""A recording laid out for training: pose tensors, masks, the train/validation split, batches.
+
+Frames are usable when the anchor (if any) and at least one other body were measured; a body
+missing in a usable frame is masked out of the loss, not dropped with the whole frame. The
+validation set is the last ``val_fraction`` of the usable frames in time order, as in the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from kinid.errors import DataError
+from kinid.identify.batch import Batch
+from kinid.identify.chain import TrackedChain
+from kinid.model import kernel
+from kinid.recording.recording import Recording
+
+__all__ = ["PoseDataset", "MIN_TRAIN_FRAMES"]
+
+MIN_TRAIN_FRAMES = 20
+"""Fewest usable training frames an identification accepts."""
+
+
+class PoseDataset:
+    """The recording as tensors, split into training and validation frames.
+
+    Args:
+        recording: The measured poses (bodies already renamed to model names).
+        chain: The decoder, which fixes the body order and the anchor.
+        val_fraction: Share of the usable frames (the last ones in time) held out.
+        dtype: Tensor dtype.
+
+    Raises:
+        DataError: The anchor is never measured with another body, or fewer than
+            :data:`MIN_TRAIN_FRAMES` usable training frames (or no validation frame) remain.
+    """
+
+    def __init__(
+        self,
+        recording: Recording,
+        chain: TrackedChain,
+        val_fraction: float = 0.1,
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
+        self.recording = recording
+        self.bodies = chain.bodies
+        poses = np.stack([recording.poses[name][:, :3, :] for name in self.bodies], axis=1)
+        measured = ~np.isnan(poses[..., 0, 0])  # (m, n)
+        poses = np.where(measured[..., None, None], poses, 0.0)
+        self.anchor = chain.anchor
+        others = measured.copy()
+        if self.anchor is not None:
+            others[:, self.anchor] = False
+            usable = measured[:, self.anchor] & others.any(axis=1)
+        else:
+            usable = measured.any(axis=1)
+        where = {"path": recording.source}
+        if not usable.any():
+            reason = (
+                f"no frame measures the anchor {chain.anchor_name!r} together with another body"
+                if self.anchor is not None
+                else "every frame is missing"
+            )
+            raise DataError(reason, **where)
+        order = np.arange(recording.n_frames)
+        if recording.time is not None:
+            order = np.argsort(recording.time, kind="stable")
+        ordered = order[usable[order]]
+        n_val = int(round(val_fraction * len(ordered))) if val_fraction > 0 else 0
+        if val_fraction > 0:
+            n_val = max(n_val, 1)
+        self.train_frames = np.sort(ordered[: len(ordered) - n_val])
+        self.val_frames = np.sort(ordered[len(ordered) - n_val :])
+        if len(self.train_frames) < MIN_TRAIN_FRAMES:
+            raise DataError(
+                f"only {len(self.train_frames)} usable training frames (of {recording.n_frames}); "
+                f"at least {MIN_TRAIN_FRAMES} are needed",
+                **where,
+            )
+        self.usable = usable
+        self.world = torch.tensor(poses, dtype=dtype)
+        self.mask = torch.tensor(measured)
+        if self.anchor is not None:
+            inverse = kernel.invert(self.world[:, self.anchor]).unsqueeze(1)  # (m, 1, 3, 4)
+            self.relative = kernel.compose(inverse, self.world) * self.mask[..., None, None]
+        else:
+            self.relative = self.world
+        self._train_index = np.full(recording.n_frames, -1, dtype=np.int64)
+        self._train_index[self.train_frames] = np.arange(len(self.train_frames))
+
+    @property
+    def n_bodies(self) -> int:
+        """Number of tracked bodies."""
+        return len(self.bodies)
+
+    def batch(self, frames: np.ndarray | Tensor, device: torch.device | str = "cpu") -> Batch:
+        """The frames ``frames`` (recording frame numbers) as a :class:`Batch` on ``device``."""
+        frames = torch.as_tensor(np.asarray(frames), dtype=torch.long)
+        anchor = None if self.anchor is None else self.world[frames, self.anchor].to(device)
+        return Batch(
+            world=self.world[frames].to(device),
+            relative=self.relative[frames].to(device),
+            mask=self.mask[frames].to(device),
+            anchor=anchor,
+            index=torch.as_tensor(self._train_index[frames.numpy()]).to(device),
+            frames=frames.to(device),
+        )
+
+    def train_batches(self, batch_size: int, generator: torch.Generator) -> list[np.ndarray]:
+        """One epoch of shuffled training frame numbers, in chunks of ``batch_size``."""
+        order = torch.randperm(len(self.train_frames), generator=generator).numpy()
+        frames = self.train_frames[order]
+        return [frames[i : i + batch_size] for i in range(0, len(frames), batch_size)]

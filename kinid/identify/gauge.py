@@ -1,0 +1,253 @@
+"""Canonical gauges: one unique model for the many that explain the data equally well.
+
+The geometry of a tracked chain has directions the measurements cannot see:
+
+- **point along the axis**: a hinge's point can slide along its axis line;
+- **axis sign**: ``(a, q)`` and ``(-a, 2·ref - q)`` give the same motion;
+- **angle offset**: ``q → q + τ`` of the last moving joint above a tracked body is undone by
+  rotating that body's tracker offset about the joint line (the cluster's orientation on its
+  segment is unknown).
+
+:func:`canonicalize` fixes each of them by a rule, without changing any prediction:
+
+- the point is the point of the line closest to the origin of the joint's frame (the child
+  body's frame in both URDF and MJCF), which is also the point the report gives;
+- the axis keeps the sense it had in the start model;
+- the angle offset is chosen so that the child's tracker offset has no twist about the joint
+  axis relative to its starting rotation: ``q = 0`` means the cluster sits, about the joint
+  axis, where the start model put it (the body frame for ``--init file``).
+
+Angle offsets of joints further up a multi-joint path (e.g. a 6-DOF arm tracked only at base and
+flange) trade with the geometry of the joints below them, which the report does not give as
+gauge-free; they are left where the run put them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from kinid.geometry import homogeneous, np_matrix_to_quat
+from kinid.model.kinematic_model import TRACKER
+
+__all__ = ["GaugeFix", "canonicalize", "is_hinge", "twist_angle"]
+
+
+@dataclass
+class GaugeFix:
+    """What :func:`canonicalize` changed.
+
+    Attributes:
+        scale: ``(n_dof,)`` factor of each coordinate (``-1`` where an axis was flipped).
+        offset: ``(n_dof,)`` added after scaling: ``q_new = scale · q_old + offset``.
+        slid_mm: Per hinge, how far its point moved along the axis (mm).
+        flipped: Hinges whose axis sense was restored.
+        angle_offset_deg: Per hinge directly above a tracked body, the offset taken out of its
+            angle (deg).
+    """
+
+    scale: np.ndarray
+    offset: np.ndarray
+    slid_mm: dict[str, float] = field(default_factory=dict)
+    flipped: list[str] = field(default_factory=list)
+    angle_offset_deg: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def changes_angles(self) -> bool:
+        """Whether any coordinate changed."""
+        return bool(np.any(self.scale != 1.0) or np.any(self.offset != 0.0))
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary (``report.json``'s ``gauge``)."""
+        return {
+            "rules": {
+                "point": "closest to the origin of the joint's frame",
+                "axis_sign": "as in the start model",
+                "angle_offset": "no twist of the child's tracker offset about the axis, "
+                "relative to its starting rotation",
+            },
+            "point_slid_mm": {k: round(v, 6) for k, v in self.slid_mm.items()},
+            "axis_flipped": list(self.flipped),
+            "angle_offset_deg": {k: round(v, 6) for k, v in self.angle_offset_deg.items()},
+        }
+
+
+def twist_angle(rotation: np.ndarray, axis: np.ndarray) -> float:
+    """Angle ``τ`` of the twist in ``rotation = R(axis, τ) · S`` with ``S`` a swing (⟂ axis).
+
+    Args:
+        rotation: ``(3, 3)`` rotation matrix.
+        axis: ``(3,)`` unit axis.
+
+    Returns:
+        ``τ`` in radians, in ``(-π, π]``.
+    """
+    quat = np_matrix_to_quat(rotation)  # (w, x, y, z)
+    along = float(quat[1:] @ axis)
+    return float(2.0 * math.atan2(along, quat[0])) if (along or quat[0]) else 0.0
+
+
+def is_hinge(module) -> bool:
+    """Whether ``module`` is a one-DOF rotation about a learnable line (axis and point)."""
+    return (
+        module.ndof == 1
+        and module.angular
+        and hasattr(module, "axis_raw")
+        and isinstance(getattr(module, "point", None), torch.nn.Parameter)
+    )
+
+
+def _rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    rot = np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+    return homogeneous(rot, point - rot @ point)
+
+
+def canonicalize(model, start, chain) -> GaugeFix:
+    """Move ``model`` (in place) to its canonical gauge; predictions do not change.
+
+    Args:
+        model: The identified :class:`kinid.KinematicModel` (with trackers).
+        start: The start model (same joints; its axes give the sense, its tracker offsets the
+            reference rotation; trackers it lacks count as the body frame).
+        chain: The :class:`kinid.identify.chain.TrackedChain` of the run (which trackers are learnable).
+
+    Returns:
+        What changed, including the map of the coordinates ``q_new = scale · q_old + offset``
+        that the angles and the encoder must follow.
+    """
+    n_dof = model.n_dof
+    fix = GaugeFix(scale=np.ones(n_dof), offset=np.zeros(n_dof))
+    start_joints = start.joints()
+    with torch.no_grad():
+        for name, module in model.joints().items():
+            if not is_hinge(module):
+                continue
+            column = model.joint_columns(name)[0]
+            reference = start_joints.get(name)
+            if reference is not None and float(module.axis @ reference.axis.to(module.axis)) < 0:
+                module.axis_raw.neg_()
+                fix.scale[column] = -1.0
+                fix.offset[column] = 2.0 * module.ref
+                if module.range is not None:
+                    low, high = module.range
+                    module.range = (2.0 * module.ref - high, 2.0 * module.ref - low)
+                fix.flipped.append(name)
+            axis = module.axis
+            along = float(module.point @ axis)
+            module.point.sub_(along * axis)
+            fix.slid_mm[name] = abs(along) * 1000.0
+        for body, tracker in zip(chain.bodies, chain.trackers, strict=True):
+            if chain.anchor is not None and body == chain.bodies[chain.anchor]:
+                continue
+            _fix_angle_offset(model, start, body, tracker, fix)
+    return fix
+
+
+def _last_hinge_above(model, body: str) -> tuple[str, str, list[str]] | None:
+    """``(joint, frame owning it, frames from below it down to body)`` or None.
+
+    The joint must be the last moving joint above ``body`` and a hinge.
+    """
+    below: list[str] = []
+    frame = body
+    while frame is not None:
+        joints = model.frame_joint_names(frame)
+        moving = [j for j in joints if model.joint(j).ndof]
+        if moving:
+            joint = moving[-1]
+            if not is_hinge(model.joint(joint)) or joints[-1] != joint:
+                return None  # not a hinge, or constant joints after it in its body
+            return joint, frame, list(reversed(below))
+        below.append(frame)
+        frame = model.parent(frame)
+    return None
+
+
+def _fix_angle_offset(model, start, body: str, tracker: str, fix: GaugeFix) -> None:
+    found = _last_hinge_above(model, body)
+    if found is None:
+        return
+    joint, owner, path = found
+    module = model.joint(joint)
+    if model.mimic_of(joint) is not None:
+        return
+    index = {n: i for i, n in enumerate(model.frame_names)}
+    tracker_transform = model.frame_transforms[index[tracker]]
+    if not tracker_transform.quat_raw.requires_grad:
+        return  # a fixed (known) tracker: the data fix the angle
+    # kinid applies a body's joints in order in its frame, so a hinge's (axis, point) is its line
+    # in the owner's frame after the joint (a rotation about a line leaves the line in place)
+    axis_o = module.axis.detach().cpu().double().numpy()
+    point_o = module.point.detach().cpu().double().numpy()
+    down = np.eye(4)  # the body's frame in the owner's
+    for frame in path:
+        down = down @ model.frame_transforms[index[frame]].matrix()
+    up = np.linalg.inv(down)
+    axis_b = up[:3, :3] @ axis_o
+    start_index = {n: i for i, n in enumerate(start.frame_names)}
+    start_rot = np.eye(3)
+    if tracker in start_index:
+        start_rot = start.frame_transforms[start_index[tracker]].matrix()[:3, :3]
+    tau = twist_angle(tracker_transform.matrix()[:3, :3] @ start_rot.T, axis_b)
+    if abs(tau) < 1e-15:
+        return
+    # Rot(q) = Rot(q + τ)·Rot(-τ): the content of the owner after the joint turns by -τ
+    turn = _rotation_about_line(axis_o, point_o, -tau)
+    changes = _carry(model, owner, turn, index)
+    if changes is None:
+        return  # a joint below cannot carry the turn with its coordinates unchanged
+    with torch.no_grad():
+        for apply in changes:
+            apply()
+    column = model.joint_columns(joint)[0]
+    fix.offset[column] += tau
+    fix.angle_offset_deg[joint] = math.degrees(tau)
+
+
+def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list | None:
+    """The edits that carry ``turn`` (applied in ``frame`` after its joints) into its subtree.
+
+    A tracker below absorbs it (its offset is learnable); a body passes it on through its fixed
+    transform and its joints, whose lines turn with it (hinges and slides keep their
+    coordinates). Returns None when a joint below is of another kind.
+    """
+    edits: list = []
+    parent = index[frame]
+    for child, parent_index in enumerate(model._parents):
+        if parent_index != parent:
+            continue
+        name = model.frame_names[child]
+        transform = model.frame_transforms[child]
+        if model.frame_kind(name) == TRACKER:
+            new = turn @ transform.matrix()
+            edits.append(lambda t=transform, m=new: t.set_matrix(m))
+            continue
+        fixed = transform.matrix()
+        inner = np.linalg.inv(fixed) @ turn @ fixed
+        for joint_name in model.frame_joint_names(name):
+            joint = model.joint(joint_name)
+            if joint.ndof == 0 and not joint.floating:
+                constant = np.eye(4)
+                rot, trans = joint.transform(torch.zeros(1, 0, dtype=torch.float64))
+                constant[:3, :3] = rot[0].detach().cpu().double().numpy()
+                constant[:3, 3] = trans[0].detach().cpu().double().numpy()
+                inner = np.linalg.inv(constant) @ inner @ constant
+                continue
+            if not hasattr(joint, "axis_raw") or joint.ndof != 1:
+                return None
+            axis = inner[:3, :3] @ joint.axis.detach().cpu().double().numpy()
+            edits.append(
+                lambda j=joint, a=axis: j.axis_raw.copy_(torch.as_tensor(a).to(j.axis_raw))
+            )
+            if isinstance(getattr(joint, "point", None), torch.nn.Parameter):
+                point = inner[:3, :3] @ joint.point.detach().cpu().double().numpy() + inner[:3, 3]
+                edits.append(lambda j=joint, p=point: j.point.copy_(torch.as_tensor(p).to(j.point)))
+        below = _carry(model, name, inner, index)
+        if below is None:
+            return None
+        edits.extend(below)
+    return edits

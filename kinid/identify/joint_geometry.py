@@ -1,0 +1,137 @@
+"""Joint geometry in the measured frames: the gauge-free part of an identified model.
+
+For each joint, the axis (unit vector) and a point on its line are expressed in the measured
+frame of the nearest tracked body above it (``parent_frame``) and in that of the tracked body
+below it (``child_frame``: the only tracked body the subtree under the joint reaches first;
+None when there are several or none), with every joint at ``q = 0``. The reported point is the
+point of the line closest to the child frame's origin (the parent frame's when there is no
+child), so it does not depend on where along the axis the parametrisation keeps its point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from kinid.model.kinematic_model import KinematicModel
+from kinid.model.tree import tracked_above, tracked_below
+
+__all__ = ["joint_geometry", "WORLD"]
+
+WORLD = "world"
+"""``parent_frame`` of a joint with no tracked body above it (the data's world frame)."""
+
+
+def _line_point(axis: np.ndarray, point: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """The point of the line (``point``, ``axis``) closest to ``reference``."""
+    return point + axis * float(np.dot(reference - point, axis))
+
+
+def _moving_joints_between(
+    model: KinematicModel, body: str, joint: str, parent: str | None, child: str | None
+) -> tuple[int | None, int | None]:
+    """Moving joints between ``joint`` and its parent / child frame (None without that frame).
+
+    Zero on a side means the entry on that side is free of the other joints' gauges.
+    """
+
+    def moving(frame: str) -> list[str]:
+        return [j for j in model.frame_joint_names(frame) if model.joint(j).ndof]
+
+    own = moving(body)
+    position = own.index(joint)
+    to_parent = None
+    if parent is not None:
+        to_parent, frame = position, model.parent(body)
+        while frame is not None and frame != parent:
+            to_parent += len(moving(frame))
+            frame = model.parent(frame)
+    to_child = None
+    if child is not None:
+        to_child, frame = len(own) - position - 1, child
+        while frame is not None and frame != body:
+            to_child += len(moving(frame))
+            frame = model.parent(frame)
+    return to_parent, to_child
+
+
+def _joint_line(module) -> tuple[np.ndarray | None, np.ndarray]:
+    """Axis (or None) and a point of a joint, in the frame it acts in."""
+    axis = getattr(module, "axis", None)
+    point = getattr(module, "point", None)
+    axis_np = None if axis is None else axis.detach().cpu().double().numpy()
+    if point is None:
+        point_np = np.zeros(3)
+    else:
+        point_np = point.detach().cpu().double().numpy()
+    return axis_np, point_np
+
+
+def joint_geometry(
+    model: KinematicModel,
+    tracked: dict[str, str],
+    world_from_model: np.ndarray | None = None,
+) -> dict[str, dict]:
+    """Every moving joint's axis and point in the measured frames around it.
+
+    Args:
+        model: The model (with tracker frames).
+        tracked: Tracked body name → the frame whose poses the data gives (its tracker frame,
+            or the body itself when its frame is the measured one).
+        world_from_model: ``(4, 4)`` data world ← model world, used for joints whose parent frame
+            is the world; identity when None.
+
+    Returns:
+        Joint name → ``{"type", "parent_frame", "axis_in_parent", "point_in_parent",
+        "child_frame", "axis_in_child", "point_in_child"}`` (lists of floats; the axis entries are
+        None for joints without an axis, the child entries None without a child frame).
+    """
+    with torch.no_grad():
+        q = torch.zeros(model.n_dof, dtype=torch.float64)
+        joint_frames = {n: p.cpu().double().numpy() for n, p in model.joint_frame_poses(q).items()}
+        wanted = sorted(set(tracked.values()))
+        world = {n: p.cpu().double().numpy() for n, p in model(q, frames=wanted).items()}
+    registration = np.eye(4) if world_from_model is None else np.asarray(world_from_model)
+    out: dict[str, dict] = {}
+    for body in model.frame_names:
+        for name in model.frame_joint_names(body):
+            module = model.joint(name)
+            if module.floating or module.ndof == 0:
+                continue
+            axis_local, point_local = _joint_line(module)
+            pose = joint_frames[name]
+            axis_w = None if axis_local is None else pose[:3, :3] @ axis_local
+            point_w = pose[:3, :3] @ point_local + pose[:3, 3]
+            parent = tracked_above(model, body, tracked)
+            below = tracked_below(model, body, tracked)
+            child = below[0] if len(below) == 1 else None
+            frames = {}
+            if parent is None:
+                frames["parent"] = (WORLD, registration)  # model world → data world
+            else:
+                frames["parent"] = (parent, np.linalg.inv(world[tracked[parent]]))
+            if child is not None:
+                frames["child"] = (child, np.linalg.inv(world[tracked[child]]))
+            reference = point_w
+            if child is not None:
+                reference = world[tracked[child]][:3, 3]
+            elif parent is not None:
+                reference = world[tracked[parent]][:3, 3]
+            if axis_w is not None:
+                point_w = _line_point(axis_w, point_w, reference)
+            entry: dict = {"type": module.type_name}
+            between = _moving_joints_between(model, body, name, parent, child)
+            entry["joints_to_parent"], entry["joints_to_child"] = between
+            for side in ("parent", "child"):
+                if side not in frames:
+                    entry.update({f"{side}_frame": None, f"axis_in_{side}": None})
+                    entry[f"point_in_{side}"] = None
+                    continue
+                frame_name, inverse = frames[side]
+                entry[f"{side}_frame"] = frame_name
+                entry[f"axis_in_{side}"] = (
+                    None if axis_w is None else (inverse[:3, :3] @ axis_w).tolist()
+                )
+                entry[f"point_in_{side}"] = (inverse[:3, :3] @ point_w + inverse[:3, 3]).tolist()
+            out[name] = entry
+    return out

@@ -1,0 +1,370 @@
+"""Second-order refinement: Levenberg-Marquardt over the geometry and every frame's angles.
+
+After the autoencoder, the geometry θ and the per-frame coordinates q_f are refined jointly on the
+scaled pose residual. Given θ the frames are independent, so the normal equations have an
+arrow structure: small ``(n_dof, n_dof)`` blocks per frame, one ``(p, p)`` block for θ and the
+couplings between them. The frame blocks are eliminated (Schur complement), the reduced system in
+θ is solved, and the frame steps follow by back-substitution. Jacobians come from forward-mode AD
+(one Jacobian-vector product per parameter or DOF over all frames at once). Pairs whose residual
+is far above the typical one are down-weighted (Huber weights, iteratively reweighted), and the
+iteration stops on a convergence test, not a fixed count.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from kinid.identify.batch import Batch
+from kinid.identify.ik import _FORWARD_AD, forward_jacobian
+from kinid.identify.metrics import pose_residual
+
+__all__ = ["RefineSettings", "RefineOutcome", "refine"]
+
+
+@dataclass
+class RefineSettings:
+    """Settings of the refinement.
+
+    Attributes:
+        max_iterations: Most LM iterations.
+        tolerance: Stop when an accepted step lowers the cost by less than this fraction.
+        huber: Residual norm (in loss units, per pair) above ``huber × median`` gets weight
+            ``huber × median / norm``; 0 disables the robust weights.
+        reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
+            as outliers; 0 keeps every pair.
+        reweight_iterations: The robust weights are recomputed after each of the first this
+            many steps, then kept fixed until convergence.
+        chi2_tolerance: Also stop when a step lowers the cost by less than this many residual
+            variances (cost / degrees of freedom): the estimate then moves by a small fraction of
+            its standard error per step.
+        pos_scale: Position residual scale (metres).
+        rot_scale: Rotation residual scale (radians).
+        chunk_elements: Jacobian entries held at once (frames are processed in chunks of
+            about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
+        geodesic: Add the geodesic acceleration to each step, which follows curved, narrow
+            valleys of the cost (weakly determined joints) in far fewer iterations.
+        progress: Called with ``(iteration, cost)`` after each accepted step.
+    """
+
+    max_iterations: int = 100
+    tolerance: float = 1e-10
+    huber: float = 3.0
+    reject: float = 10.0
+    reweight_iterations: int = 10
+    chi2_tolerance: float = 1e-2
+    pos_scale: float = 1e-3
+    rot_scale: float = math.radians(0.25)
+    chunk_elements: int = 4_000_000
+    geodesic: bool = True
+    progress: Callable[[int, float], None] | None = None
+
+
+@dataclass
+class RefineOutcome:
+    """What the refinement did.
+
+    Attributes:
+        iterations: LM iterations run.
+        cost_start: Weighted cost before.
+        cost_end: Weighted cost after.
+        converged: Whether the convergence test was met.
+        downweighted: Share of (frame, body) pairs with a robust weight below 1.
+        history: Cost after each iteration.
+        covariance: See the attribute docstring.
+    """
+
+    iterations: int = 0
+    cost_start: float = math.nan
+    cost_end: float = math.nan
+    converged: bool = False
+    downweighted: float = 0.0
+    history: list[float] = field(default_factory=list)
+    weights: Tensor | None = None
+    """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
+    null_space: Tensor | None = None
+    """``(p, k)`` directions of the geometry the data leave free (see :func:`_uncertainty`)."""
+    covariance: Tensor | None = None
+    """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
+    arbitrary; only gauge-free functions of it are meaningful)."""
+
+
+SETTLED_STEPS = 3
+"""Consecutive steps below ``chi2_tolerance`` that end the refinement."""
+NULL_RTOL = 1e-10
+"""Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
+MAX_ATTEMPTS = 30
+"""Damping increases tried per iteration before the point counts as a minimum."""
+DAMPING_UP = 2.0
+DAMPING_DOWN = 3.0
+"""Damping factors on a rejected and an accepted step (slow decrease: "delayed gratification")."""
+
+
+def _solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
+    """Solve the damped arrow system for the gradients ``(g_θ, g_q)`` by its Schur complement.
+
+    Args:
+        system: ``(U_d, W, U_d⁻¹Wᵀ, S)``: damped frame blocks, couplings, their product and the
+            damped Schur complement of the geometry.
+        grad_t: ``(p,)`` geometry gradient.
+        grad_q: ``(m, d)`` frame gradients.
+
+    Returns:
+        The steps ``(δθ, δq)`` solving ``H δ = -g``.
+    """
+    u_d, w, u_inv_wt, schur = system
+    u_inv_g = torch.linalg.solve(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
+    rhs = -grad_t + (w @ u_inv_g).squeeze(-1).sum(0)
+    step_t = torch.linalg.solve(schur, rhs)
+    correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
+    return step_t, -(u_inv_g.squeeze(-1) + correction)
+
+
+def _scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tensor) -> float:
+    """Norm of a step in the metric of the normal matrix's diagonal."""
+    return float(((step_t.square() * scale_t).sum() + (step_q.square() * scale_q).sum()).sqrt())
+
+
+def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) -> Tensor:
+    """Robust weight of each (frame, body) pair from its residual norm.
+
+    Pairs above ``huber × median`` get the Huber weight ``huber × median / norm``; pairs above
+    ``reject × median`` (when ``reject > 0``) get 0: they are outliers (a swapped marker, a
+    flipped cluster), and a pose that wrong carries no information on the geometry.
+    """
+    norms = residual.norm(dim=-1)  # (m, n)
+    informative = mask & (norms > 1e-6)  # the anchor's pairs are reproduced (to rounding)
+    if huber <= 0 or not bool(informative.any()):
+        return mask.to(residual.dtype)
+    median = norms[informative].median().clamp(min=1e-12)
+    threshold = huber * median
+    weights = torch.where(norms > threshold, threshold / norms.clamp(min=1e-30), 1.0)
+    if reject > 0:
+        weights = torch.where(norms > reject * median, 0.0, weights)
+    return weights * mask.to(residual.dtype)
+
+
+@dataclass
+class _Normal:
+    """The arrow-structured Gauss-Newton system at one point, frames in chunks."""
+
+    u: Tensor  # (m, d, d) frame blocks
+    w: Tensor  # (m, p, d) couplings
+    v: Tensor  # (p, p) geometry block
+    g_q: Tensor  # (m, d) frame gradients
+    g_t: Tensor  # (p,) geometry gradient
+    scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
+
+
+def refine(
+    chain,
+    params: list[torch.nn.Parameter],
+    batch: Batch,
+    q: Tensor,
+    settings: RefineSettings | None = None,
+) -> tuple[Tensor, RefineOutcome]:
+    """Refine ``params`` (in place) and the coordinates ``q`` of the frames of ``batch``.
+
+    Args:
+        chain: The :class:`kinid.identify.chain.TrackedChain`.
+        params: The geometry parameters to refine (members of ``chain``).
+        batch: The frames (normally all training frames).
+        q: ``(m, n_dof)`` starting coordinates (e.g. the encoder's).
+        settings: Refinement settings.
+
+    Returns:
+        The refined ``(m, n_dof)`` coordinates and the outcome.
+    """
+    settings = settings or RefineSettings()
+    lookup = {id(p): name for name, p in chain.named_parameters()}
+    names = [lookup[id(p)] for p in params]
+    sizes = [p.numel() for p in params]
+    shapes = [p.shape for p in params]
+    theta = torch.cat([p.detach().reshape(-1) for p in params])
+    q = q.detach().to(theta.dtype).clone()
+    m, n_dof, n_theta = q.shape[0], q.shape[1], theta.numel()
+    outcome = RefineOutcome()
+    k = 12 * batch.world.shape[1]
+    chunk = max(1, settings.chunk_elements // max(1, k * (n_theta + n_dof)))
+    pieces = [slice(i, min(i + chunk, m)) for i in range(0, m, chunk)]
+
+    def unpack(vector: Tensor) -> list[Tensor]:
+        return [v.reshape(s) for v, s in zip(vector.split(sizes), shapes, strict=True)]
+
+    def residual(theta_vec: Tensor, q_mat: Tensor, part: Batch) -> Tensor:
+        state = dict(zip(names, unpack(theta_vec), strict=True))
+        pred = torch.func.functional_call(chain, state, (q_mat, part.anchor))
+        return pose_residual(pred, part.world, part.mask, settings.pos_scale, settings.rot_scale)
+
+    def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
+        return torch.cat([residual(theta_vec, q_mat[s], batch[s]) for s in pieces])
+
+    def weighted_on(s: slice, weights: Tensor):
+        """The weighted, flattened ``(c, k)`` residual of the frames ``s`` as a function."""
+        part, sqrt_w = batch[s], weights[s].sqrt().unsqueeze(-1)
+
+        def weighted(tt: Tensor, qq: Tensor) -> Tensor:
+            return (residual(tt, qq, part) * sqrt_w).reshape(qq.shape[0], -1)
+
+        return weighted
+
+    def curvature_gradient(theta_vec, q_mat, weights, step_t, step_q) -> tuple[Tensor, Tensor]:
+        """``Jᵀ r_vv`` for the second directional derivative of the residual along the step.
+
+        ``r_vv ≈ (2/h)·((r(x + h·δ) - r(x))/h - J·δ)`` (finite difference of one forward-mode
+        product), and ``Jᵀ r_vv`` comes from one reverse-mode product.
+        """
+        h = 0.1
+        g_t = torch.zeros_like(theta_vec)
+        g_q = []
+        for s in pieces:
+            weighted = weighted_on(s, weights)
+            with _FORWARD_AD:
+                r0, jv = torch.func.jvp(weighted, (theta_vec, q_mat[s]), (step_t, step_q[s]))
+            ahead = weighted(theta_vec + h * step_t, q_mat[s] + h * step_q[s])
+            r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
+            with torch.enable_grad():
+                _, pull = torch.func.vjp(weighted, theta_vec, q_mat[s])
+                part_t, part_q = pull(r_vv)
+            g_t += part_t
+            g_q.append(part_q)
+        return g_t, torch.cat(g_q)
+
+    def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> _Normal:
+        u, w, g_q, scores = [], [], [], []
+        v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
+        for s in pieces:
+            q_part = q_mat[s]
+            fn = weighted_on(s, weights)
+            rw = fn(theta_vec, q_part)
+            jq = forward_jacobian(lambda qq, fn=fn: fn(theta_vec, qq), q_part)  # (c, k, d)
+            jt = forward_jacobian(lambda tt, fn=fn, qq=q_part: fn(tt, qq), theta_vec)  # (c, k, p)
+            u.append(jq.transpose(1, 2) @ jq)
+            w.append(jt.transpose(1, 2) @ jq)
+            v += torch.einsum("mkp,mkr->pr", jt, jt)
+            g_q.append((jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1))
+            scores.append(torch.einsum("mkp,mk->mp", jt, rw))
+        scores_t = torch.cat(scores)
+        return _Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
+
+    def minimize(theta: Tensor, q: Tensor):
+        """Levenberg-Marquardt with geodesic acceleration at the current scales."""
+        r = all_residuals(theta, q)
+        weights = _weights(r, batch.mask, settings.huber, settings.reject)
+        cost = float((weights.unsqueeze(-1) * r.square()).sum())
+        cost_first = cost
+        informative = batch.mask & (r.norm(dim=-1) > 1e-6)
+        dof = max(6.0 * float(informative.sum()) - n_dof * m - n_theta, 1.0)
+        damping = 1e-3
+        settled_steps = 0
+        current = None  # the normal equations at the current point, when computed
+        eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
+        eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
+        converged = False
+        for _ in range(settings.max_iterations - outcome.iterations):
+            current = normal_equations(theta, q, weights)
+            u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
+            accepted = False
+            scale_t, scale_q = v.diagonal(), u.diagonal(dim1=1, dim2=2)
+            for _attempt in range(MAX_ATTEMPTS):
+                u_d = u + damping * torch.diag_embed(scale_q) + eye_q
+                v_d = v + damping * torch.diag(scale_t) + eye_t
+                u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
+                schur = v_d - torch.einsum("mpd,mdr->pr", w, u_inv_wt)
+                system = (u_d, w, u_inv_wt, schur)
+                step_t, step_q = _solve_arrow(system, g_t, g_q)
+                if settings.geodesic:
+                    # geodesic acceleration (Transtrum & Sethna): follow the curved valley
+                    curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q)
+                    accel_t, accel_q = _solve_arrow(system, curv_t, curv_q)
+                    speed = _scaled_norm(step_t, step_q, scale_t, scale_q)
+                    if 2.0 * _scaled_norm(accel_t, accel_q, scale_t, scale_q) > 0.75 * speed:
+                        damping = min(damping * DAMPING_UP, 1e12)
+                        continue
+                    step_t, step_q = step_t + 0.5 * accel_t, step_q + 0.5 * accel_q
+                theta_new, q_new = theta + step_t, q + step_q
+                r_new = all_residuals(theta_new, q_new)
+                cost_new = float((weights.unsqueeze(-1) * r_new.square()).sum())
+                if math.isfinite(cost_new) and cost_new < cost:
+                    accepted = True
+                    break
+                damping = min(damping * DAMPING_UP, 1e12)
+            outcome.iterations += 1
+            if not accepted:
+                converged = True  # no descent left at any damping: a minimum
+                break
+            gain = (cost - cost_new) / max(cost, 1e-300)
+            # the decrease in units of the residual variance: below ~0.01 the step moved the
+            # estimate by a small fraction of its own standard error
+            small = (cost - cost_new) < settings.chi2_tolerance * cost_new / dof
+            settled_steps = settled_steps + 1 if small else 0
+            settled = settled_steps >= SETTLED_STEPS  # a damped step can be small by itself
+            theta, q, r = theta_new, q_new, r_new
+            current = None
+            damping = max(damping / DAMPING_DOWN, 1e-12)
+            if outcome.iterations <= settings.reweight_iterations:
+                # iteratively reweighted; then the weights stay, so the objective is fixed and
+                # the convergence test is meaningful (a hard rejection threshold can cycle)
+                weights = _weights(r, batch.mask, settings.huber, settings.reject)
+                cost = float((weights.unsqueeze(-1) * r.square()).sum())
+            else:
+                cost = cost_new
+            outcome.history.append(cost)
+            if settings.progress is not None:
+                settings.progress(outcome.iterations, cost)
+            tiny = float(step_t.abs().max()) <= 1e-12 * (1.0 + float(theta.abs().max()))
+            reweighting = outcome.iterations <= settings.reweight_iterations
+            exact = cost <= 1e-24 * max(cost_first, 1.0)
+            if gain < settings.tolerance or tiny or exact or (settled and not reweighting):
+                converged = True  # no progress that matters, no step left, or an exact fit
+                break
+        return theta, q, r, weights, cost, current, converged
+
+    with torch.no_grad():
+        start = all_residuals(theta, q)
+        start_weights = _weights(start, batch.mask, settings.huber, settings.reject)
+        outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
+        theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
+        if current is None:
+            current = normal_equations(theta, q, weights)
+        outcome.covariance, outcome.null_space = _uncertainty(current)
+        for param, value in zip(params, unpack(theta), strict=True):
+            param.copy_(value)
+        outcome.cost_end = cost
+        informative = batch.mask & (r.norm(dim=-1) > 1e-6)
+        if bool(informative.any()):
+            outcome.downweighted = float((weights[informative] < 1.0).double().mean())
+        outcome.weights = weights
+    return q, outcome
+
+
+def _uncertainty(normal: _Normal) -> tuple[Tensor, Tensor]:
+    """Robust covariance of θ and the directions the data leave free, at the optimum.
+
+    The covariance is the sandwich ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` with the frame angles profiled out:
+    ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
+    per-frame score, both from the weighted residual and its Jacobians; frames are treated as
+    independent, residuals within a frame are not, which is what the lever arm of the anchor's
+    noise makes them. The free directions are ``H``'s eigenvectors with eigenvalues below
+    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
+    cannot determine the geometry, physical directions too. ``H⁺`` gives both zero variance, so
+    :func:`kinid.identify.uncertainty.joint_std` checks which reported quantities move along them.
+
+    Returns:
+        ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
+    """
+    n_dof = normal.u.shape[-1]
+    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
+    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
+    reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
+    scores = normal.scores - reduced.squeeze(-1)
+    values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
+    kept = values > NULL_RTOL * values.abs().max().clamp(min=1e-300)
+    basis = vectors[:, kept]
+    bread = (basis / values[kept]) @ basis.T  # the pseudo-inverse of H
+    return bread @ (scores.T @ scores) @ bread, vectors[:, ~kept]

@@ -1,0 +1,416 @@
+"""The autoencoder stage: encoder and geometry trained together by Adam on mini-batches.
+
+The learning rate follows a cosine from ``lr`` down to ``lr · final_lr_fraction`` over the run
+(epochs or time budget, whichever ends first), which removes most of Adam's late drift. The state
+with the lowest validation loss is kept and restored at the end. A non-finite loss or gradient
+restores the last good state and halves the learning rate; after a few such back-offs the stage
+stops and keeps the best state, never writing NaN parameters.
+
+:meth:`Trainer.run` hands its loop state to a ``checkpoint`` callback at every epoch end and
+continues from such a state (``resume``), bit for bit (:mod:`kinid.runs.checkpoint`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import torch
+
+from kinid.identify.dataset import PoseDataset
+from kinid.identify.encoder import Encoder
+from kinid.identify.metrics import (
+    DEFAULT_POS_SCALE,
+    DEFAULT_ROT_SCALE,
+    pose_residual,
+    reported_errors,
+)
+from kinid.identify.regularizer import Regularizer, mean_squared_residual
+
+__all__ = [
+    "DEFAULT_EPOCHS",
+    "TrainSettings",
+    "HistoryRow",
+    "TrainOutcome",
+    "Trainer",
+    "encode_frames",
+]
+
+DEFAULT_EPOCHS = 300
+"""Epochs of an autoencoder stage when none are given (the reference's setting)."""
+MAX_BACKOFFS = 6
+"""Non-finite steps tolerated (each halves the learning rate) before the stage gives up."""
+EVAL_TRAIN_FRAMES = 1000
+"""Training frames (evenly spaced) used for the training metrics of the history."""
+
+
+@dataclass
+class TrainSettings:
+    """Settings of the autoencoder stage.
+
+    Attributes:
+        epochs: Passes over the training frames; None means :data:`DEFAULT_EPOCHS` (an
+            identification run with refinement uses :data:`kinid.identify.run.REFINED_EPOCHS`).
+        time_budget: Wall-clock seconds after which training stops, or None.
+        batch_size: Frames per Adam step.
+        lr: Adam learning rate of the encoder (and regularizer) parameters.
+        geometry_lr: Adam learning rate of the geometry (axes in radians-ish, points in metres).
+        final_lr_fraction: The cosine schedule ends at this fraction of the learning rates.
+        eval_every: Evaluate the validation frames every this many epochs (0: automatic, about
+            50 evaluations per run).
+        grad_clip: Largest gradient norm (per parameter set) before clipping.
+        pos_scale: Position residual scale in metres (1 mm by default).
+        rot_scale: Rotation residual scale in radians (1 degree by default).
+        restore_best: Restore the state with the lowest validation loss at the end.
+    """
+
+    epochs: int | None = None
+    time_budget: float | None = None
+    batch_size: int = 256
+    lr: float = 1e-3
+    geometry_lr: float = 1e-3
+    final_lr_fraction: float = 0.01
+    eval_every: int = 0
+    grad_clip: float = 1e3
+    pos_scale: float = DEFAULT_POS_SCALE
+    rot_scale: float = DEFAULT_ROT_SCALE
+    restore_best: bool = True
+
+
+@dataclass
+class HistoryRow:
+    """One evaluation of the training run (a row of ``history.csv``)."""
+
+    epoch: int
+    step: int
+    time_s: float
+    lr: float
+    train_loss: float
+    val_loss: float
+    train_mse: float
+    val_mse: float
+    val_pos_rmse_mm: float
+    val_rot_rmse_deg: float
+
+    def as_dict(self) -> dict:
+        """The row as a plain dict."""
+        return asdict(self)
+
+
+@dataclass
+class TrainOutcome:
+    """What the stage did.
+
+    Attributes:
+        history: One row per evaluation.
+        best_epoch: Epoch of the restored state.
+        stop_reason: ``epochs``, ``time budget``, ``interrupted`` or ``diverged``.
+        backoffs: Non-finite steps that were recovered from.
+        seconds: Wall time of the stage.
+    """
+
+    history: list[HistoryRow] = field(default_factory=list)
+    best_epoch: int = 0
+    stop_reason: str = "epochs"
+    backoffs: int = 0
+    seconds: float = 0.0
+
+
+def encode_frames(
+    encoder: Encoder, chain, dataset: PoseDataset, frames: np.ndarray, chunk: int = 8192
+):
+    """Encoded joint coordinates ``(len(frames), n_dof)`` and predicted poses, in chunks."""
+    qs, preds = [], []
+    device = chain.model.frame_transforms[0].pos.device
+    with torch.no_grad():
+        for start in range(0, len(frames), chunk):
+            batch = dataset.batch(frames[start : start + chunk], device)
+            q = encoder.infer(batch, chain).mean.detach()
+            qs.append(q)
+            preds.append(chain(q, batch.anchor))
+    return torch.cat(qs), torch.cat(preds)
+
+
+class Trainer:
+    """Runs the autoencoder stage.
+
+    Args:
+        chain: The decoder (:class:`kinid.identify.chain.TrackedChain`).
+        encoder: The encoder.
+        regularizer: The regularizer.
+        dataset: The training data.
+        geometry: The geometry parameters to learn.
+        settings: Stage settings.
+        generator: Random generator for batch order (seeded by the caller).
+    """
+
+    def __init__(
+        self,
+        chain,
+        encoder: Encoder,
+        regularizer: Regularizer,
+        dataset: PoseDataset,
+        geometry: list[torch.nn.Parameter],
+        settings: TrainSettings,
+        generator: torch.Generator,
+    ) -> None:
+        self.chain = chain
+        self.encoder = encoder
+        self.regularizer = regularizer
+        self.dataset = dataset
+        if settings.epochs is None:
+            settings = replace(settings, epochs=DEFAULT_EPOCHS)
+        self.settings = settings
+        self.generator = generator
+        self.device = chain.model.frame_transforms[0].pos.device
+        net = [p for p in regularizer.parameters() if p.requires_grad]
+        enc = [p for p in encoder.parameters() if p.requires_grad]
+        groups = []
+        if enc:
+            lr = encoder.lr or settings.lr
+            groups.append({"params": enc, "lr": lr, "base_lr": lr})
+        if net:
+            groups.append({"params": net, "lr": settings.lr, "base_lr": settings.lr})
+        if geometry:
+            groups.append(
+                {"params": geometry, "lr": settings.geometry_lr, "base_lr": settings.geometry_lr}
+            )
+        self.params = enc + net + list(geometry)
+        self.optimizer = torch.optim.Adam(groups) if groups else None
+        self.modules = torch.nn.ModuleList([chain, encoder, regularizer])
+        step = max(1, len(dataset.train_frames) // EVAL_TRAIN_FRAMES)
+        self._train_eval = dataset.train_frames[::step]
+        self._val_batch = dataset.batch(dataset.val_frames, self.device)
+
+    def _scaled(self, pred, batch):
+        s = self.settings
+        return pose_residual(pred, batch.world, batch.mask, s.pos_scale, s.rot_scale)
+
+    def evaluate(self) -> dict:
+        """Training and validation metrics of the current state."""
+        self.modules.eval()
+        out = {}
+        with torch.no_grad():
+            for label, frames in (("train", self._train_eval), ("val", self.dataset.val_frames)):
+                if len(frames) == 0:
+                    out[label] = {"loss": float("nan"), "mse": float("nan")}
+                    continue
+                _, pred = encode_frames(self.encoder, self.chain, self.dataset, frames)
+                batch = self.dataset.batch(frames, self.device)
+                loss = float(mean_squared_residual(self._scaled(pred, batch), batch.mask))
+                errors = reported_errors(pred, batch.world, batch.mask, self.dataset.anchor)
+                out[label] = {**errors, "loss": loss}
+        self.modules.train()
+        return out
+
+    def _progress(self, epoch: int, elapsed: float) -> float:
+        fraction = epoch / max(self.settings.epochs, 1)
+        if self.settings.time_budget:
+            fraction = max(fraction, elapsed / self.settings.time_budget)
+        return min(fraction, 1.0)
+
+    def _set_lr(self, fraction: float, backoff: float) -> float:
+        s = self.settings
+        cosine = 0.5 * (1.0 + math.cos(math.pi * fraction))
+        factor = (s.final_lr_fraction + (1.0 - s.final_lr_fraction) * cosine) * backoff
+        assert self.optimizer is not None
+        for group in self.optimizer.param_groups:
+            group["lr"] = group["base_lr"] * factor
+        return factor
+
+    def run(
+        self,
+        progress: Callable[[HistoryRow], None] | None = None,
+        *,
+        checkpoint: Callable[[Callable[[], dict]], None] | None = None,
+        resume: dict | None = None,
+        stop_on_interrupt: bool = True,
+    ) -> TrainOutcome:
+        """Train; ``progress`` is called with each history row.
+
+        Args:
+            progress: Called with each history row.
+            checkpoint: Called at the end of every epoch with a function that returns the loop's
+                state (optimizer, epoch, best and last good states, history; plain tensors and
+                numbers). The caller decides whether to save it; building it copies nothing.
+                The modules' own parameters and the random generators are not in it: the caller
+                saves them alongside.
+            resume: A state given to ``checkpoint`` by an earlier run of this trainer; training
+                continues from it. The modules and generators must already hold the values they
+                had when it was taken.
+            stop_on_interrupt: A ``KeyboardInterrupt`` ends training cleanly (stop reason
+                ``interrupted``) with the best state restored. When False it propagates, leaving
+                the modules as they are (the caller resumes from its last checkpoint).
+        """
+        s = self.settings
+        start = time.perf_counter()
+        if resume is None:
+            loop = _Loop(best_state=copy.deepcopy(self.modules.state_dict()))
+            loop.good_state = (loop.best_state, None)
+            outcome = TrainOutcome()
+        else:
+            loop, outcome = self._restore(resume)
+        eval_every = s.eval_every or max(1, s.epochs // 50)
+        if self.optimizer is None or s.epochs == 0:
+            outcome.stop_reason = "nothing to learn" if self.optimizer is None else "epochs"
+
+        def elapsed() -> float:
+            return loop.elapsed + time.perf_counter() - start
+
+        try:
+            while self.optimizer is not None and loop.epoch < s.epochs:
+                began = elapsed()
+                if s.time_budget is not None and began >= s.time_budget:
+                    outcome.stop_reason = "time budget"
+                    break
+                for frames in self.dataset.train_batches(s.batch_size, self.generator):
+                    loop.factor = self._set_lr(self._progress(loop.epoch, began), loop.backoff)
+                    if not self._step(frames):
+                        outcome.backoffs += 1
+                        if outcome.backoffs > MAX_BACKOFFS:
+                            outcome.stop_reason = "diverged"
+                            raise _Stop
+                        loop.backoff *= 0.5
+                        self.modules.load_state_dict(loop.good_state[0])
+                        if loop.good_state[1] is not None:
+                            # a copy: the optimizer keeps (and updates) the tensors it is given
+                            self.optimizer.load_state_dict(copy.deepcopy(loop.good_state[1]))
+                        continue
+                    loop.step += 1
+                loop.epoch += 1
+                now = elapsed()
+                budget_left = s.time_budget is not None and now >= s.time_budget
+                due = loop.epoch % eval_every == 0 or loop.epoch == s.epochs or budget_left
+                if s.time_budget is not None and now - loop.last_eval >= s.time_budget / 50:
+                    due = True
+                if due:
+                    loop.last_eval = now
+                    self._evaluate_into(loop, outcome, progress, elapsed)
+                if checkpoint is not None:
+                    checkpoint(lambda: self._state(loop, outcome, elapsed()))
+        except _Stop:
+            pass
+        except KeyboardInterrupt:
+            if not stop_on_interrupt:
+                raise
+            outcome.stop_reason = "interrupted"
+        if s.restore_best or outcome.stop_reason == "diverged":
+            self.modules.load_state_dict(loop.best_state)
+        outcome.seconds = elapsed()
+        return outcome
+
+    def _step(self, frames: np.ndarray) -> bool:
+        """One Adam step on ``frames``; False (no step) on a non-finite loss or gradient."""
+        assert self.optimizer is not None
+        batch = self.dataset.batch(frames, self.device)
+        latent = self.encoder(batch)
+        q = self.regularizer.sample(latent)
+        residual = self._scaled(self.chain(q, batch.anchor), batch)
+        loss, _ = self.regularizer.loss(residual, latent, batch.mask)
+        self.optimizer.zero_grad(set_to_none=True)
+        finite = bool(torch.isfinite(loss))
+        if finite:
+            loss.backward()
+            norm = torch.nn.utils.clip_grad_norm_(self.params, self.settings.grad_clip)
+            finite = bool(torch.isfinite(norm))
+        if finite:
+            self.optimizer.step()
+        return finite
+
+    def _evaluate_into(self, loop: _Loop, outcome: TrainOutcome, progress, elapsed) -> None:
+        """Evaluate; keep the state as the last good one (and the best one) and add a row."""
+        assert self.optimizer is not None
+        metrics = self.evaluate()
+        val_loss = metrics["val"]["loss"]
+        if not math.isfinite(metrics["train"]["loss"]):
+            return
+        loop.good_state = (
+            copy.deepcopy(self.modules.state_dict()),
+            copy.deepcopy(self.optimizer.state_dict()),
+        )
+        if val_loss < loop.best_loss or not math.isfinite(loop.best_loss):
+            loop.best_loss = val_loss
+            loop.best_state = loop.good_state[0]
+            outcome.best_epoch = loop.epoch
+        row = HistoryRow(
+            epoch=loop.epoch,
+            step=loop.step,
+            time_s=elapsed(),
+            lr=self.settings.lr * loop.factor,
+            train_loss=metrics["train"]["loss"],
+            val_loss=val_loss,
+            train_mse=metrics["train"]["mse"],
+            val_mse=metrics["val"]["mse"],
+            val_pos_rmse_mm=metrics["val"]["pos_rmse_mm"],
+            val_rot_rmse_deg=metrics["val"]["rot_rmse_deg"],
+        )
+        outcome.history.append(row)
+        if progress is not None:
+            progress(row)
+
+    def _state(self, loop: _Loop, outcome: TrainOutcome, elapsed: float) -> dict:
+        """The loop's state at an epoch boundary (references, not copies)."""
+        assert self.optimizer is not None
+        return {
+            "epoch": loop.epoch,
+            "step": loop.step,
+            "factor": loop.factor,
+            "backoff": loop.backoff,
+            "best_loss": loop.best_loss,
+            "best_state": loop.best_state,
+            "good_modules": loop.good_state[0],
+            "good_optimizer": loop.good_state[1],
+            "optimizer": self.optimizer.state_dict(),
+            "last_eval": loop.last_eval,
+            "elapsed": elapsed,
+            "history": [row.as_dict() for row in outcome.history],
+            "best_epoch": outcome.best_epoch,
+            "stop_reason": outcome.stop_reason,
+            "backoffs": outcome.backoffs,
+        }
+
+    def _restore(self, state: dict) -> tuple[_Loop, TrainOutcome]:
+        """The loop and outcome of :meth:`_state`; the optimizer is loaded from it."""
+        if self.optimizer is not None:
+            self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+        loop = _Loop(
+            epoch=int(state["epoch"]),
+            step=int(state["step"]),
+            factor=float(state["factor"]),
+            backoff=float(state["backoff"]),
+            best_loss=float(state["best_loss"]),
+            best_state=state["best_state"],
+            good_state=(state["good_modules"], state["good_optimizer"]),
+            last_eval=float(state["last_eval"]),
+            elapsed=float(state["elapsed"]),
+        )
+        outcome = TrainOutcome(
+            history=[HistoryRow(**row) for row in state["history"]],
+            best_epoch=int(state["best_epoch"]),
+            stop_reason=str(state["stop_reason"]),
+            backoffs=int(state["backoffs"]),
+        )
+        return loop, outcome
+
+
+@dataclass
+class _Loop:
+    """The training loop's state between epochs."""
+
+    epoch: int = 0
+    step: int = 0
+    factor: float = 1.0
+    backoff: float = 1.0
+    best_loss: float = math.inf
+    best_state: dict | None = None
+    good_state: tuple = (None, None)
+    last_eval: float = 0.0
+    elapsed: float = 0.0
+
+
+class _Stop(Exception):
+    """Internal: leave the training loop."""

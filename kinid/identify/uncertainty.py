@@ -1,0 +1,113 @@
+"""Standard errors of the reported joint geometry from a covariance of the parameters.
+
+The reported axes and points (:func:`kinid.identify.joint_geometry.joint_geometry`) are functions of the geometry
+parameters θ; their Jacobian is taken by central differences and the covariance of θ (from
+:func:`kinid.identify.refine.refine`) propagated through it. The axis error is the RMS angle of the unit
+axis (degrees), the point error the RMS displacement of the line perpendicular to the axis (mm).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from kinid.identify.joint_geometry import joint_geometry
+
+__all__ = ["joint_std"]
+
+
+def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str]]]:
+    values, keys = [], []
+    for name, entry in joints.items():
+        for side in ("parent", "child"):
+            for kind in ("axis", "point"):
+                value = entry.get(f"{kind}_in_{side}")
+                if value is not None:
+                    values.extend(value)
+                    keys.append((name, side, kind))
+    return np.asarray(values, dtype=np.float64), keys
+
+
+UNDETERMINED = 1e-4
+"""Share of a quantity's sensitivity along the free directions above which it is undetermined
+(a gauge-free quantity has none, up to the finite-difference error)."""
+
+
+def _moves_along(rows: np.ndarray, free: np.ndarray) -> bool:
+    along = np.linalg.norm(rows @ free)
+    return bool(along > UNDETERMINED * max(np.linalg.norm(rows), 1e-12))
+
+
+def joint_std(
+    model,
+    params: list[torch.nn.Parameter],
+    covariance: torch.Tensor,
+    tracked: dict[str, str],
+    world_from_model: np.ndarray | None = None,
+    step: float = 1e-7,
+    null_space: torch.Tensor | None = None,
+) -> dict[str, dict]:
+    """Standard errors of every joint's reported axis and point.
+
+    Returns, per joint, ``{"axis_in_parent_deg", "point_in_parent_mm", "axis_in_child_deg",
+    "point_in_child_mm"}`` for the sides that exist.
+
+    Args:
+        model: The model at the optimum.
+        params: The parameters the covariance is over, in its order (restored afterwards).
+        covariance: ``(p, p)`` covariance of the flattened ``params``.
+        tracked: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
+        world_from_model: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
+        step: Central-difference step on each parameter.
+        null_space: ``(p, k)`` directions the data leave free. A reported quantity that moves
+            along one of them is not determined by the data: its std is ``inf`` (the
+            covariance's pseudo-inverse would give it zero). Gauge directions move none.
+    """
+    flat = torch.cat([p.detach().reshape(-1) for p in params])
+    sizes = [p.numel() for p in params]
+    base, keys = _flatten(joint_geometry(model, tracked, world_from_model))
+    jacobian = np.zeros((base.size, flat.numel()))
+
+    def assign(vector: torch.Tensor) -> None:
+        with torch.no_grad():
+            for param, value in zip(params, vector.split(sizes), strict=True):
+                param.copy_(value.reshape(param.shape))
+
+    try:
+        for i in range(flat.numel()):
+            columns = []
+            for sign in (1.0, -1.0):
+                moved = flat.clone()
+                moved[i] += sign * step
+                assign(moved)
+                columns.append(_flatten(joint_geometry(model, tracked, world_from_model))[0])
+            jacobian[:, i] = (columns[0] - columns[1]) / (2 * step)
+    finally:
+        assign(flat)
+    cov = jacobian @ covariance.detach().cpu().double().numpy() @ jacobian.T
+    free = None if null_space is None else null_space.detach().cpu().double().numpy()
+    out: dict[str, dict] = {}
+    for index, (name, side, kind) in enumerate(keys):
+        block = cov[3 * index : 3 * index + 3, 3 * index : 3 * index + 3]
+        rows = jacobian[3 * index : 3 * index + 3]
+        if kind == "point" and (name, side, "axis") in keys:
+            axis = base[3 * keys.index((name, side, "axis")) :][:3]
+            rows = (np.eye(3) - np.outer(axis, axis)) @ rows  # sliding along the axis is free
+        if free is not None and free.shape[1] and _moves_along(rows, free):
+            suffix = "deg" if kind == "axis" else "mm"
+            out.setdefault(name, {})[f"{kind}_in_{side}_{suffix}"] = math.inf
+            continue
+        if kind == "axis":
+            value = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
+            out.setdefault(name, {})[f"axis_in_{side}_deg"] = value
+        else:
+            axis_index = keys.index((name, side, "axis")) if (name, side, "axis") in keys else None
+            if axis_index is not None:
+                axis = base[3 * axis_index : 3 * axis_index + 3]
+                perp = np.eye(3) - np.outer(axis, axis)
+                block = perp @ block @ perp
+            value = 1e3 * math.sqrt(max(np.trace(block), 0.0))
+            out.setdefault(name, {})[f"point_in_{side}_mm"] = value
+    return out

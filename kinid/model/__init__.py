@@ -1,0 +1,1 @@
+"""The kinematic model: joint types, the forward-kinematics kernel, specs, model-file formats."""

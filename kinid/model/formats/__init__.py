@@ -1,0 +1,1 @@
+"""Model-file formats (URDF, MJCF): readers and writers."""

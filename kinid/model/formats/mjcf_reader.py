@@ -1,0 +1,403 @@
+"""Read MJCF (MuJoCo XML) into a :class:`kinid.model.spec.ModelSpec`, matching ``mj_kinematics``.
+
+The file is parsed with lxml, not with MuJoCo, so kinematic-only files (no masses) load.
+Supported: ``<compiler angle eulerseq autolimits>``, every orientation attribute, ``<default>``
+classes with ``class``/``childclass``, nested ``<frame>`` elements, ``<include>``, sites, hinge /
+slide / ball / free joints (and joint types of plugins, by their ``mjcf_types``), several joints per
+body, and ``<equality><joint>`` couplings. Geoms and inertials are kept for the writer only.
+
+Frames of the spec, in order: the world body's sites (parent None), then every body in MuJoCo's
+order (depth-first pre-order, world = id 0) each followed by its sites (``kind="site"``). The
+world body itself is not a frame.
+
+Names: an unnamed body is called ``body_<id>`` with MuJoCo's body id (first body = 1), an unnamed
+joint ``joint_<id>`` and an unnamed site ``site_<id>`` with MuJoCo's joint / site ids (0-based,
+in body order, world sites first); should such a name be taken, ``_2``, ``_3``... is appended.
+Bodies and sites share kinid's frame namespace, so a site named like a body is refused.
+
+Units: with ``angle="degree"`` (MuJoCo's default) the ``ref``/``range``/``springref`` of joint
+types whose ``angular`` flag is set (hinge, ball, and plugin types that say so) are converted to
+radians; other types get them as written.
+
+``<equality><joint joint1="A" joint2="B" polycoef="c0 c1 0 0 0">`` (active, linear) makes A a
+mimic of B: MuJoCo's ``qA - refA = c0 + c1 (qB - refB)`` becomes ``qA = c1 qB + (refA + c0 -
+c1 refB)``. kinid enforces it kinematically; ``mj_kinematics`` does not (MuJoCo enforces it as a
+constraint during simulation), so compare against MuJoCo with q that satisfy it. Other equality
+constraints are ignored.
+
+Kept for the writer: ``FrameSpec.attrs["mjcf_inertial"]`` (the ``<inertial>`` attributes, a
+rotation as ``quat``), ``FrameSpec.attrs["mjcf_geoms"]`` (geom attributes after defaults, without
+``class``, ``pos``/``quat`` or ``fromto`` in the body frame), ``FrameSpec.attrs["mjcf_body"]``
+(other body attributes), ``FrameSpec.attrs["mjcf_site"]`` of a site (its attributes after
+defaults but its name and pose) and ``JointSpec.attrs`` (the other joint attributes after
+defaults).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+from kinid.errors import ModelStructureError
+from kinid.formatting import fmt_float
+from kinid.model.formats.mjcf_defaults import DefaultClasses, MjcfSource, joint_limits, parse_bool
+from kinid.model.formats.mjcf_orientation import (
+    IDENTITY,
+    ORIENTATION_ATTRS,
+    Compiler,
+    Where,
+    compose,
+    geom_attrs,
+    inertial_attrs,
+    orientation,
+    parse_floats,
+    placement,
+    rotate,
+)
+from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
+
+__all__ = ["read_mjcf", "MJCF_GEOMS", "MJCF_INERTIAL", "MJCF_BODY", "MJCF_SITE"]
+
+MJCF_GEOMS = "mjcf_geoms"
+"""``FrameSpec.attrs`` key: list of geom attribute dicts in the body frame."""
+MJCF_INERTIAL = "mjcf_inertial"
+"""``FrameSpec.attrs`` key: the body's ``<inertial>`` attributes."""
+MJCF_BODY = "mjcf_body"
+"""``FrameSpec.attrs`` key: other ``<body>`` attributes (``mocap``, ``gravcomp``...)."""
+MJCF_SITE = "mjcf_site"
+"""``FrameSpec.attrs`` key of a site: its attributes after defaults other than name and pose."""
+
+_JOINT_OWN = {"name", "type", "pos", "axis", "ref", "range", "limited", "class"}
+_BODY_OWN = {"name", "pos", "childclass", *ORIENTATION_ATTRS}
+_SITE_OWN = {"name", "pos", "fromto", "class", *ORIENTATION_ATTRS}
+_UNSUPPORTED = {"replicate", "attach", "composite", "flexcomp"}
+
+
+@dataclass
+class _Item:
+    """A joint or site read from the file, placed in its body's frame."""
+
+    attrs: dict[str, str]
+    where: Where
+    pos: np.ndarray
+    quat: np.ndarray
+    axis: np.ndarray | None = None
+    name: str = ""
+
+
+@dataclass
+class _Body:
+    id: int
+    parent: int | None
+    explicit: str | None
+    where: Where
+    pos: np.ndarray
+    quat: np.ndarray
+    joints: list[_Item] = field(default_factory=list)
+    sites: list[_Item] = field(default_factory=list)
+    attrs: dict = field(default_factory=dict)
+    specs: list[JointSpec] = field(default_factory=list)
+    name: str = ""
+
+
+def read_mjcf(path: str | Path) -> ModelSpec:
+    """Parse an MJCF file.
+
+    Args:
+        path: The main model file.
+
+    Returns:
+        The kinematic tree with MuJoCo's frames, ready for :class:`kinid.KinematicModel`.
+
+    Raises:
+        ModelFileError: Unreadable or malformed file (with its line), a bad number or attribute.
+        ModelStructureError: No ``<worldbody>``, a wrong root element, duplicate names, an unknown
+            default class, a misplaced free joint, a bad include.
+        UnknownNameError: A joint type that no plugin reads from MJCF.
+    """
+    return _Reader(Path(path)).read()
+
+
+class _Reader:
+    def __init__(self, path: Path) -> None:
+        from kinid.plugins.manager import joint_types
+
+        self.path = path
+        self.source = MjcfSource(path)
+        self.registry = joint_types()
+        self.defaults = DefaultClasses()
+        self.compiler = Compiler()
+        self.bodies: list[_Body] = []
+
+    def where(self, element: etree._Element, path: Path) -> Where:
+        return self.source.where(element, path)
+
+    # --- top level ---------------------------------------------------------------------------
+
+    def read(self) -> ModelSpec:
+        root = self.source.root
+        if root.tag != "mujoco":
+            raise self.where(root, self.path).error(
+                f"root element must be <mujoco>, not <{root.tag}>", ModelStructureError
+            )
+        sections = list(self.source.children(root, self.path))
+        for element, path in sections:
+            if element.tag == "compiler":
+                where = self.where(element, path)
+                self.compiler = self.compiler.updated(dict(element.attrib), where)
+        for element, path in sections:
+            if element.tag == "default":
+                self.defaults.add_section(element, path, self.source)
+        worlds = [(el, p) for el, p in sections if el.tag == "worldbody"]
+        if not worlds:
+            raise ModelStructureError("no <worldbody> element", path=self.path, element="<mujoco>")
+        world = _Body(0, None, "world", self.where(worlds[0][0], worlds[0][1]), *IDENTITY)
+        self.bodies.append(world)
+        pending: list[tuple[etree._Element, Path, np.ndarray, np.ndarray, str | None]] = []
+        for element, path in worlds:
+            childclass = element.get("childclass")
+            if childclass:
+                self.defaults.check(childclass, self.where(element, path))
+            self._content(world, element, path, IDENTITY, childclass or None, pending)
+        self._bodies(pending, world)
+        self._name_all()
+        joints = self._joint_specs()
+        for element, path in sections:
+            if element.tag == "equality":
+                self._equalities(element, path, joints)
+        return self._spec(root)
+
+    # --- bodies ------------------------------------------------------------------------------
+
+    def _resolve(self, element, path, childclass: str | None) -> tuple[dict, dict, Where]:
+        """Own attributes (without ``class``), class defaults, and location of an element."""
+        where = self.where(element, path)
+        own = dict(element.attrib)
+        name = own.pop("class", None)
+        cls = self.defaults.check(name, where) if name else (childclass or self.defaults.root)
+        return own, self.defaults.attrs(element.tag, cls), where
+
+    def _content(self, body: _Body, element, path, frame, childclass, pending) -> None:
+        """Read the children of a body, frame or worldbody; child bodies go to ``pending``."""
+        for child, child_path in self.source.children(element, path):
+            tag = child.tag
+            if tag in ("body", "frame"):
+                where = self.where(child, child_path)
+                own = dict(child.attrib)
+                quat = orientation(own, self.compiler, where)
+                pos = parse_floats(own.get("pos", "0 0 0"), 3, "pos", where)
+                pose = compose(*frame, pos, IDENTITY[1] if quat is None else quat)
+                inner = own.get("childclass")
+                inner = self.defaults.check(inner, where) if inner else childclass
+                if tag == "body":
+                    pending.append((child, child_path, *pose, inner))
+                else:
+                    self._content(body, child, child_path, pose, inner, pending)
+            elif tag in ("joint", "freejoint"):
+                self._joint(body, child, child_path, frame, childclass)
+            elif tag == "site":
+                own, default, where = self._resolve(child, child_path, childclass)
+                pos, quat = placement(own, default, self.compiler, where, frame)
+                body.sites.append(_Item({**default, **own}, where, pos, quat))
+            elif tag == "geom" and body.id > 0:
+                own, default, where = self._resolve(child, child_path, childclass)
+                geom = geom_attrs(own, default, self.compiler, where, frame)
+                body.attrs.setdefault(MJCF_GEOMS, []).append(geom)
+            elif tag == "inertial" and body.id > 0:
+                where = self.where(child, child_path)
+                inertial = inertial_attrs(dict(child.attrib), self.compiler, where, frame)
+                body.attrs[MJCF_INERTIAL] = inertial
+            elif tag in _UNSUPPORTED:
+                raise self.where(child, child_path).error(
+                    f"<{tag}> is not supported by kinid's MJCF reader; expand it first "
+                    "(e.g. save the model from MuJoCo with mj_saveLastXML)"
+                )
+
+    def _bodies(self, pending, parent: _Body) -> None:
+        for element, path, pos, quat, childclass in pending:
+            where = self.where(element, path)
+            body = _Body(len(self.bodies), parent.id, element.get("name") or None, where, pos, quat)
+            extra = {k: v for k, v in element.attrib.items() if k not in _BODY_OWN}
+            if extra:
+                body.attrs[MJCF_BODY] = extra
+            self.bodies.append(body)
+            inner: list = []
+            self._content(body, element, path, IDENTITY, childclass, inner)
+            self._bodies(inner, body)
+
+    # --- joints ------------------------------------------------------------------------------
+
+    def _joint(self, body: _Body, element, path, frame, childclass) -> None:
+        if element.tag == "freejoint":
+            where = self.where(element, path)
+            attrs = {**element.attrib, "type": "free"}
+        else:
+            own, default, where = self._resolve(element, path, childclass)
+            attrs = {**default, **own}
+        if body.id == 0:
+            raise where.error("joints are not allowed in <worldbody>", ModelStructureError)
+        pos = parse_floats(attrs.get("pos", "0 0 0"), 3, "pos", where)
+        axis = parse_floats(attrs.get("axis", "0 0 1"), 3, "axis", where)
+        # the axis stays in the <frame>'s coordinates until it is normalised in _joint_spec
+        body.joints.append(_Item(attrs, where, frame[0] + rotate(frame[1], pos), frame[1], axis))
+
+    def _joint_spec(self, body: _Body, item: _Item) -> JointSpec:
+        attrs, where = item.attrs, item.where
+        mjcf_type = attrs.get("type", "hinge")
+        cls = self.registry.for_format("mjcf_types", mjcf_type, context=where.context())
+        if cls.floating and (body.parent != 0 or len(body.joints) != 1):
+            raise where.error(
+                f"a {mjcf_type} joint must be the only joint of a top-level body (a child of "
+                "<worldbody>)",
+                ModelStructureError,
+            )
+        axis = item.axis
+        angular = cls.angular
+        if mjcf_type not in ("ball", "free"):
+            if np.linalg.norm(axis) < 1e-14:
+                raise where.error("attribute axis has zero length")
+            axis = axis / np.linalg.norm(axis)
+        axis = rotate(item.quat, axis)
+        ref = float(parse_floats(attrs.get("ref", "0"), 1, "ref", where)[0])
+        if cls.ndof != 1:  # MuJoCo ignores ref for ball and free joints
+            ref = 0.0
+        elif angular:
+            ref = self.compiler.angle(ref)
+        limits = None if cls.floating else joint_limits(attrs, self.compiler, where, angular)
+        extra = {k: v for k, v in attrs.items() if k not in _JOINT_OWN}
+        if angular and cls.ndof == 1 and "springref" in extra and self.compiler.degree:
+            springref = parse_floats(extra["springref"], 1, "springref", where)[0]
+            extra["springref"] = fmt_float(self.compiler.angle(float(springref)))
+        spec = JointSpec(
+            name=item.name,
+            type=cls.type_name,
+            axis=axis,
+            pos=item.pos,
+            ref=ref,
+            range=limits,
+            attrs=extra,
+        )
+        return cls.read_spec(spec, attrs)
+
+    def _joint_specs(self) -> dict[str, tuple[_Body, JointSpec, Where]]:
+        out = {}
+        for body in self.bodies:
+            body.specs = [self._joint_spec(body, item) for item in body.joints]
+            for item, spec in zip(body.joints, body.specs, strict=True):
+                out[spec.name] = (body, spec, item.where)
+        return out
+
+    def _equalities(self, element, path, joints) -> None:
+        for child, child_path in self.source.children(element, path):
+            if child.tag != "joint":
+                continue
+            own, default, where = self._resolve(child, child_path, None)
+            attrs = {**default, **own}
+            active = parse_bool(attrs.get("active", "true"), "active", where)
+            if not active or "joint2" not in attrs:
+                continue
+            coef = parse_floats(attrs.get("polycoef", "0 1 0 0 0"), 5, "polycoef", where)
+            if np.any(coef[2:] != 0):
+                continue
+            names = [attrs.get("joint1", ""), attrs["joint2"]]
+            for name in names:
+                if name not in joints:
+                    raise where.error(
+                        f"joint {name!r} does not exist; joints: " + ", ".join(joints),
+                        ModelStructureError,
+                    )
+            follower, leader = joints[names[0]][1], joints[names[1]][1]
+            for spec in (follower, leader):
+                if self.registry.get(spec.type).ndof != 1 or self.registry.get(spec.type).floating:
+                    raise where.error(
+                        f"joint {spec.name!r} is a {spec.type} joint; a joint coupling needs "
+                        "one-DOF joints",
+                        ModelStructureError,
+                    )
+            if follower.mimic is not None:
+                raise where.error(f"joint {names[0]!r} is coupled twice", ModelStructureError)
+            offset = follower.ref + coef[0] - coef[1] * leader.ref
+            follower.mimic = MimicSpec(names[1], multiplier=float(coef[1]), offset=float(offset))
+
+    # --- names and output --------------------------------------------------------------------
+
+    def _name_all(self) -> None:
+        sites = [s for b in self.bodies for s in b.sites]
+        joints = [j for b in self.bodies for j in b.joints]
+        frame_names: dict[str, str] = {}  # name -> kind, across bodies and sites
+        for kind, items in (("body", self.bodies[1:]), ("site", sites)):
+            for item in items:
+                name = (item.explicit if kind == "body" else item.attrs.get("name")) or None
+                if name is None:
+                    continue
+                if name in frame_names:
+                    other = frame_names[name]
+                    note = "" if other == kind else " (bodies and sites share kinid's frame names)"
+                    raise item.where.error(
+                        f"duplicate name {name!r}: a {other} has it{note}", ModelStructureError
+                    )
+                frame_names[name] = kind
+                item.name = name
+        joint_names: set[str] = set()
+        for item in joints:
+            name = item.attrs.get("name")
+            if name:
+                if name in joint_names:
+                    raise item.where.error(f"duplicate joint name {name!r}", ModelStructureError)
+                joint_names.add(name)
+                item.name = name
+        taken = set(frame_names)
+        for prefix, items, names in (
+            ("body", self.bodies[1:], taken),
+            ("site", sites, taken),
+            ("joint", joints, joint_names),
+        ):
+            for index, item in enumerate(items, start=1 if prefix == "body" else 0):
+                if not item.name:
+                    item.name = _fresh(f"{prefix}_{index}", names)
+                    names.add(item.name)
+        self.bodies[0].name = "world"
+
+    def _spec(self, root: etree._Element) -> ModelSpec:
+        frames = []
+        for body in self.bodies:
+            if body.id > 0:
+                parent = self.bodies[body.parent].name if body.parent else None
+                frames.append(
+                    FrameSpec(
+                        name=body.name,
+                        parent=parent,
+                        pos=body.pos,
+                        quat=body.quat,
+                        joints=body.specs,
+                        kind="body",
+                        attrs=body.attrs,
+                    )
+                )
+            parent = body.name if body.id > 0 else None
+            for site in body.sites:
+                extra = {k: v for k, v in site.attrs.items() if k not in _SITE_OWN}
+                frames.append(
+                    FrameSpec(
+                        name=site.name,
+                        parent=parent,
+                        pos=site.pos,
+                        quat=site.quat,
+                        kind="site",
+                        attrs={MJCF_SITE: extra},
+                    )
+                )
+        name = root.get("model") or self.path.stem
+        return ModelSpec(name=name, frames=frames, source=str(self.path))
+
+
+def _fresh(name: str, taken: set[str]) -> str:
+    if name not in taken:
+        return name
+    k = 2
+    while f"{name}_{k}" in taken:
+        k += 1
+    return f"{name}_{k}"

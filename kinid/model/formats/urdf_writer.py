@@ -1,0 +1,227 @@
+"""URDF writer: the current geometry of a :class:`kinid.KinematicModel` as a URDF file.
+
+Written with lxml and :func:`kinid.formatting.fmt_vec`, so every number keeps full float64 precision
+(yourdfpy's writer goes through Euler angles that lose digits near ±90° pitch). The file keeps, for
+the same q, every frame's name and pose, every joint's name and the meaning of q:
+
+- A frame ``F`` is written as the link ``F``. Its fixed transform and joints become a chain of
+  URDF joints, built from each joint plugin's :meth:`~kinid.model.joint_type.JointType.to_urdf` steps (which
+  bake MuJoCo's ``ref`` and a hinge's ``pos`` into the origins). The first URDF joint of kinid joint
+  ``J`` is named ``J``, further ones ``J__2``, ``J__3``...; the link after URDF joint ``X`` that is
+  not the last of the chain is the massless helper link ``F__X``. When the chain ends with a fixed
+  transform that is not the identity (a hinge with ``pos`` ≠ 0), a fixed joint ``F__tail`` closes
+  it; a frame without joints (sites, trackers, welded bodies) hangs off its parent by the fixed
+  joint ``F__fixed``.
+- The root link is the model's only parentless frame when it is a joint-free frame at the
+  identity (a URDF root link); otherwise a new link named ``model.world_name`` (or ``"world"``
+  when that is unset or taken; ``_`` appended while taken) carries every parentless frame (MJCF
+  top-level bodies and world sites) by fixed joints.
+- A free joint becomes a ``floating`` joint from the root link whose origin is the frame's world
+  pose (the joint-free frames above it composed), as kinid requires floating joints on bodies
+  fixed to the world.
+- Mimic joints become ``<mimic>``; links keep the XML kept by the URDF reader.
+
+Raises :class:`kinid.errors.ExportError` when a joint type has no URDF form (ball joints).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+from kinid.atomic import atomic_write_xml
+from kinid.errors import ExportError
+from kinid.formatting import fmt_float, fmt_vec
+from kinid.geometry import pose_matrix
+from kinid.model.formats.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
+from kinid.model.joint_type import UrdfStep
+from kinid.model.spec import FrameSpec, ModelSpec
+
+__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy"]
+
+_DEFAULT_EFFORT = "0"
+_DEFAULT_VELOCITY = "0"
+
+
+def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
+    """URDF roll/pitch/yaw of a rotation matrix, such that ``Rz(y)·Ry(p)·Rx(r)`` reproduces it.
+
+    Yaw comes from the first column; roll and pitch from ``Rz(yaw)ᵀ·R``, so the result
+    reproduces the matrix to rounding error even at pitch ±90° (gimbal lock).
+    """
+    rot = np.asarray(rot, dtype=np.float64)
+    yaw = np.arctan2(rot[1, 0], rot[0, 0]) if np.hypot(rot[0, 0], rot[1, 0]) > 1e-300 else 0.0
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    rest = rz.T @ rot  # = Ry(p) · Rx(r)
+    pitch = np.arctan2(-rest[2, 0], rest[0, 0])
+    roll = np.arctan2(-rest[1, 2], rest[1, 1])
+    return np.array([roll, pitch, yaw])
+
+
+def _pose(frame: FrameSpec) -> np.ndarray:
+    return pose_matrix(frame.pos, frame.quat)
+
+
+def _origin(parent, matrix: np.ndarray) -> None:
+    etree.SubElement(
+        parent, "origin", xyz=fmt_vec(matrix[:3, 3]), rpy=fmt_vec(matrix_to_rpy(matrix[:3, :3]))
+    )
+
+
+class _Writer:
+    def __init__(self, model) -> None:
+        self.model = model
+        self.spec: ModelSpec = model.to_spec()
+        self.robot = etree.Element("robot", name=self.spec.name)
+        self.links: list = []
+        self.joints: list = []
+        self.names = {f.name for f in self.spec.frames}
+
+    def link(self, name: str, frame: FrameSpec | None = None) -> None:
+        element = etree.Element("link", name=name)
+        if frame is not None:
+            for text in frame.attrs.get(URDF_ELEMENTS, []):
+                element.append(etree.fromstring(text))
+        self.links.append(element)
+
+    def joint(
+        self,
+        name: str,
+        parent: str,
+        child: str,
+        origin: np.ndarray,
+        step: UrdfStep,
+        attrs: dict[str, str],
+        mimic,
+    ) -> None:
+        element = etree.Element("joint", name=name, type=step.type)
+        _origin(element, origin)
+        etree.SubElement(element, "parent", link=parent)
+        etree.SubElement(element, "child", link=child)
+        if step.type in ("revolute", "continuous", "prismatic"):
+            etree.SubElement(element, "axis", xyz=fmt_vec(step.axis))
+        if step.type in ("revolute", "prismatic") or (
+            step.type == "continuous" and "urdf:effort" in attrs
+        ):
+            limit = etree.SubElement(element, "limit")
+            if step.type != "continuous" and step.limits is not None:
+                limit.set("lower", fmt_float(step.limits[0]))
+                limit.set("upper", fmt_float(step.limits[1]))
+            limit.set("effort", attrs.get("urdf:effort", _DEFAULT_EFFORT))
+            limit.set("velocity", attrs.get("urdf:velocity", _DEFAULT_VELOCITY))
+        if mimic is not None:
+            etree.SubElement(
+                element,
+                "mimic",
+                joint=mimic[0],
+                multiplier=fmt_float(mimic[1]),
+                offset=fmt_float(mimic[2]),
+            )
+        if JOINT_EXTRA in attrs:
+            for extra in etree.fromstring(f"<x>{attrs[JOINT_EXTRA]}</x>"):
+                element.append(extra)
+        self.joints.append(element)
+
+    def root_name(self) -> tuple[str, FrameSpec | None]:
+        roots = [f for f in self.spec.frames if f.parent is None]
+        if (
+            len(roots) == 1
+            and not roots[0].joints
+            and np.allclose(_pose(roots[0]), np.eye(4), rtol=0, atol=0)
+        ):
+            return roots[0].name, roots[0]
+        name = self.spec.world_name if self.spec.world_name not in (None, *self.names) else "world"
+        while name in self.names:
+            name += "_"
+        return name, None
+
+    def fixed_world_pose(self, name: str | None) -> np.ndarray:
+        """World pose of a frame whose ancestors are all joint-free."""
+        pose = np.eye(4)
+        while name is not None:
+            frame = self.spec.frame(name)
+            pose = _pose(frame) @ pose
+            name = frame.parent
+        return pose
+
+    def frame(self, frame: FrameSpec, parent: str, above: np.ndarray) -> None:
+        pending = above @ _pose(frame)
+        steps: list[tuple[str, UrdfStep, dict, object]] = []
+        for joint in frame.joints:
+            module = self.model.joint(joint.name)
+            try:
+                joint_steps, tail = module.to_urdf()
+            except ExportError as exc:
+                raise ExportError(f"{self.spec.name}: body {frame.name!r}: {exc}") from exc
+            for k, step in enumerate(joint_steps):
+                name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
+                mimic = step.mimic
+                if mimic is None and joint.mimic is not None and step.type != "fixed":
+                    mimic = (joint.mimic.leader, joint.mimic.multiplier, joint.mimic.offset)
+                steps.append(
+                    (
+                        name,
+                        UrdfStep(pending @ step.origin, step.type, step.axis, step.limits, None),
+                        joint.attrs,
+                        mimic,
+                    )
+                )
+                pending = np.eye(4)
+            pending = pending @ tail
+        closing = not steps or not np.array_equal(pending, np.eye(4))
+        if closing:
+            name = f"{frame.name}__fixed" if not steps else f"{frame.name}__tail"
+            steps.append((name, UrdfStep(pending, "fixed"), {}, None))
+        link_above = parent
+        for k, (name, step, attrs, mimic) in enumerate(steps):
+            last = k == len(steps) - 1
+            child = frame.name if last else f"{frame.name}__{name}"
+            if last:
+                self.link(child, frame)
+            else:
+                self.link(child)
+            self.joint(name, link_above, child, step.origin, step, attrs, mimic)
+            link_above = child
+
+    def write(self) -> etree._Element:
+        root, root_frame = self.root_name()
+        self.link(root, root_frame)
+        for frame in self.spec.frames:
+            if frame is root_frame:
+                continue
+            if any(self.model.joint(j.name).floating for j in frame.joints):
+                # a floating joint hangs off the root link; its joint-free ancestors are composed
+                self.frame(frame, root, self.fixed_world_pose(frame.parent))
+            else:
+                self.frame(frame, frame.parent if frame.parent is not None else root, np.eye(4))
+        for text in self.spec.attrs.get(URDF_ELEMENTS, []):
+            self.robot.append(etree.fromstring(text))
+        for element in self.links + self.joints:
+            self.robot.append(element)
+        return self.robot
+
+
+def urdf_tree(model) -> etree._Element:
+    """The ``<robot>`` element :func:`write_urdf` writes.
+
+    Raises:
+        ExportError: A joint cannot be expressed in URDF (the message names it).
+    """
+    return _Writer(model).write()
+
+
+def write_urdf(model, path: str | Path) -> None:
+    """Write ``model``'s current geometry as a URDF file (full float64 precision).
+
+    Args:
+        model: A :class:`kinid.KinematicModel`.
+        path: Output ``.urdf`` path.
+
+    Raises:
+        ExportError: A joint cannot be expressed in URDF (e.g. a ball joint); names the joint.
+    """
+    robot = urdf_tree(model)
+    atomic_write_xml(robot, path)

@@ -1,0 +1,507 @@
+"""The learnable, differentiable kinematic model.
+
+:class:`KinematicModel` is built from a :class:`kinid.model.spec.ModelSpec`. Its learnable geometry —
+joint axes and positions (owned by the joint-type plugins), fixed frame transforms and tracker
+offsets — are its ``parameters()``, stored in float64 so that no precision is lost between a file
+and the model; ``.to(torch.float32)`` / ``.to("cuda")`` work as on any module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
+from kinid.model import kernel
+from kinid.model.joint_type import AXES, POSITIONS, JointType
+from kinid.model.rigid import RigidTransform
+from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
+
+__all__ = ["KinematicModel", "BODY_TRANSFORMS", "TRACKER_OFFSETS", "TRACKER"]
+
+BODY_TRANSFORMS = "body_transforms"
+"""Parameter group of the fixed transforms of bodies, links and sites."""
+TRACKER_OFFSETS = "tracker_offsets"
+"""Parameter group of the offsets of trackers added with :meth:`KinematicModel.add_tracker`."""
+TRACKER = "tracker"
+"""``FrameSpec.kind`` of a tracker frame."""
+
+
+@dataclass(frozen=True)
+class _JointSlot:
+    """Where a joint takes its coordinates from."""
+
+    module_index: int
+    columns: tuple[int, ...]  # columns of q (empty for fixed and floating joints)
+    mimic: tuple[int, float, float] | None  # (leader column, multiplier, offset)
+
+
+class KinematicModel(torch.nn.Module):
+    """A kinematic tree whose geometry is learnable.
+
+    Args:
+        spec: The tree, e.g. from :func:`kinid.load_robot`.
+        registry: Joint-type registry; defaults to the one the loaded plugins provide.
+
+    Raises:
+        ModelStructureError: Duplicate names, a parent that does not exist or comes later, a mimic
+            joint whose leader is missing, a floating joint below the root.
+        UnknownNameError: A joint type no plugin provides.
+    """
+
+    def __init__(self, spec: ModelSpec, registry=None) -> None:
+        super().__init__()
+        if registry is None:
+            from kinid.plugins.manager import joint_types
+
+            registry = joint_types()
+        self.name = spec.name
+        self.source = spec.source
+        self.world_name = spec.world_name
+        self._spec_attrs = dict(spec.attrs)
+        self.frame_names: list[str] = []
+        self._frames: list[FrameSpec] = []
+        self._parents: list[int] = []
+        self._frame_joints: list[list[_JointSlot]] = []
+        self.frame_transforms = torch.nn.ModuleList()
+        self.joint_modules = torch.nn.ModuleList()
+        self.joint_names: list[str] = []
+        """Names of q's columns, in order (a multi-DOF joint contributes one name per DOF)."""
+        self._joint_index: dict[str, int] = {}
+        self._joint_columns: dict[str, tuple[int, ...]] = {}
+        self._frame_index: dict[str, int] = {}
+        self._pending_mimics: list[tuple[int, int, JointSpec]] = []
+        for frame in spec.frames:
+            self._add_frame(frame, registry, spec.source)
+        self._resolve_mimics(spec.source)
+        self._floating = frozenset(
+            i
+            for i, slots in enumerate(self._frame_joints)
+            if any(self.joint_modules[s.module_index].floating for s in slots)
+        )
+        """Indices of the frames a floating joint drives (fixed after construction)."""
+
+    # --- construction ------------------------------------------------------------------------
+
+    def _add_frame(self, frame: FrameSpec, registry, source: str | None) -> None:
+        where = f"<{frame.kind} name={frame.name!r}>"
+        if frame.name in self._frame_index:
+            raise ModelStructureError(
+                f"duplicate body name {frame.name!r}", path=source, element=where
+            )
+        if frame.parent is not None and frame.parent not in self._frame_index:
+            raise ModelStructureError(
+                f"parent {frame.parent!r} does not exist (or is not above this body)",
+                path=source,
+                element=where,
+            )
+        index = len(self.frame_names)
+        self._frame_index[frame.name] = index
+        self.frame_names.append(frame.name)
+        self._frames.append(frame)
+        self._parents.append(-1 if frame.parent is None else self._frame_index[frame.parent])
+        self.frame_transforms.append(RigidTransform(frame.pos, frame.quat))
+        slots = []
+        for position, joint in enumerate(frame.joints):
+            cls = registry.get(
+                joint.type, context=f"{source or self.name}: <joint name={joint.name!r}>"
+            )
+            if joint.name in self._joint_index:
+                raise ModelStructureError(
+                    f"duplicate joint name {joint.name!r}", path=source, element=where
+                )
+            module: JointType = cls(joint)
+            if module.floating and (len(frame.joints) != 1 or not self._fixed_to_world(index)):
+                raise ModelStructureError(
+                    f"{module.type_name} joint {joint.name!r} must be the only joint of a body "
+                    "that is fixed to the world (a root body)",
+                    path=source,
+                    element=where,
+                )
+            module_index = len(self.joint_modules)
+            self.joint_modules.append(module)
+            self._joint_index[joint.name] = module_index
+            if joint.mimic is not None:
+                self._pending_mimics.append((index, position, joint))
+                slots.append(_JointSlot(module_index, (), None))
+                continue
+            names = module.dof_names()
+            columns = tuple(range(len(self.joint_names), len(self.joint_names) + len(names)))
+            self.joint_names.extend(names)
+            self._joint_columns[joint.name] = columns
+            slots.append(_JointSlot(module_index, columns, None))
+        self._frame_joints.append(slots)
+
+    def _fixed_to_world(self, index: int) -> bool:
+        """True when no moving joint acts between the world and frame ``index``'s parent."""
+        parent = self._parents[index]
+        while parent >= 0:
+            for slot in self._frame_joints[parent]:
+                module = self.joint_modules[slot.module_index]
+                if module.ndof or module.floating:
+                    return False
+            parent = self._parents[parent]
+        return True
+
+    def _resolve_mimics(self, source: str | None) -> None:
+        for frame_index, position, joint in self._pending_mimics:
+            mimic = joint.mimic
+            assert mimic is not None
+            leader_columns = self._joint_columns.get(mimic.leader)
+            if leader_columns is None or len(leader_columns) != 1:
+                raise ModelStructureError(
+                    f"mimic joint {joint.name!r} follows {mimic.leader!r}, which is not a one-DOF "
+                    f"joint of this model; one-DOF joints: "
+                    + ", ".join(n for n, c in self._joint_columns.items() if len(c) == 1),
+                    path=source,
+                    element=f"<joint name={joint.name!r}>",
+                )
+            slot = self._frame_joints[frame_index][position]
+            self._frame_joints[frame_index][position] = _JointSlot(
+                slot.module_index, (), (leader_columns[0], mimic.multiplier, mimic.offset)
+            )
+        self._pending_mimics = []
+
+    def add_tracker(
+        self,
+        body: str,
+        name: str | None = None,
+        pos: Iterable[float] = (0.0, 0.0, 0.0),
+        quat: Iterable[float] = (1.0, 0.0, 0.0, 0.0),
+    ) -> str:
+        """Attach a tracker frame with a learnable fixed offset to ``body``.
+
+        The tracker's pose appears in :meth:`forward`'s output under its name, and its offset is
+        in the :data:`TRACKER_OFFSETS` parameter group.
+
+        Args:
+            body: The body (link) the tracker is rigidly attached to.
+            name: Tracker frame name; defaults to ``"<body>__tracker"``.
+            pos: Initial offset translation in the body frame.
+            quat: Initial offset rotation (w, x, y, z).
+
+        Returns:
+            The tracker frame's name.
+        """
+        self._check_frame(body)
+        name = name or f"{body}__tracker"
+        if name in self._frame_index:
+            raise DuplicateNameError("body", name, context=self.name)
+        ref = self.frame_transforms[0].pos
+        frame = FrameSpec(
+            name=name,
+            parent=body,
+            pos=np.asarray(list(pos)),
+            quat=np.asarray(list(quat)),
+            kind=TRACKER,
+        )
+        index = len(self.frame_names)
+        self._frame_index[name] = index
+        self.frame_names.append(name)
+        self._frames.append(frame)
+        self._parents.append(self._frame_index[body])
+        self.frame_transforms.append(
+            RigidTransform(frame.pos, frame.quat).to(ref.dtype).to(ref.device)
+        )
+        self._frame_joints.append([])
+        return name
+
+    # --- queries -----------------------------------------------------------------------------
+
+    @property
+    def n_dof(self) -> int:
+        """Number of columns of q."""
+        return len(self.joint_names)
+
+    def joint(self, name: str) -> JointType:
+        """The joint module called ``name``."""
+        if name not in self._joint_index:
+            raise UnknownNameError("joint", name, self._joint_index, context=self.name)
+        return self.joint_modules[self._joint_index[name]]
+
+    def joints(self) -> dict[str, JointType]:
+        """Every joint module by name, in tree order."""
+        return {name: self.joint_modules[i] for name, i in self._joint_index.items()}
+
+    def joint_columns(self, name: str) -> tuple[int, ...]:
+        """Columns of q owned by joint ``name`` (empty for fixed, floating and mimic joints)."""
+        self.joint(name)
+        return self._joint_columns.get(name, ())
+
+    def mimic_of(self, name: str) -> tuple[str, float, float] | None:
+        """``(leader, multiplier, offset)`` when joint ``name`` mimics another joint, else None."""
+        index = self._joint_index[self.joint(name).name]
+        for slots in self._frame_joints:
+            for slot in slots:
+                if slot.module_index == index and slot.mimic is not None:
+                    leader, gain, offset = slot.mimic
+                    return self._column_owner(leader), gain, offset
+        return None
+
+    def parent(self, frame: str) -> str | None:
+        """Name of a frame's parent (None at the world)."""
+        index = self._parents[self._check_frame(frame)]
+        return None if index < 0 else self.frame_names[index]
+
+    def frame_kind(self, frame: str) -> str:
+        """``body``, ``link``, ``site`` or ``tracker``."""
+        return self._frames[self._check_frame(frame)].kind
+
+    def frame_joint_names(self, frame: str) -> list[str]:
+        """Names of the joints acting on ``frame``, in order."""
+        slots = self._frame_joints[self._check_frame(frame)]
+        return [self.joint_modules[s.module_index].name for s in slots]
+
+    def floating_bodies(self) -> list[str]:
+        """Root bodies that carry a free/floating joint."""
+        return [self.frame_names[i] for i in sorted(self._floating)]
+
+    def qpos0(self) -> Tensor:
+        """Joint coordinates of the pose in the file (MuJoCo's ``qpos0``), shape ``(n_dof,)``."""
+        out = torch.zeros(self.n_dof, dtype=torch.float64)
+        for name, columns in self._joint_columns.items():
+            if columns:
+                out[list(columns)] = self.joint(name).qpos0()
+        return out
+
+    def joint_ranges(self) -> Tensor:
+        """``(n_dof, 2)`` lower/upper limits of q; ``±inf`` where unlimited."""
+        out = torch.full((self.n_dof, 2), float("inf"), dtype=torch.float64)
+        out[:, 0] = -float("inf")
+        for name, columns in self._joint_columns.items():
+            joint_range = self.joint(name).range
+            if joint_range is not None and len(columns) == 1:
+                out[columns[0]] = torch.tensor(joint_range, dtype=torch.float64)
+        return out
+
+    def _check_frame(self, name: str) -> int:
+        if name not in self._frame_index:
+            raise UnknownNameError("body", name, self.frame_names, context=self.name)
+        return self._frame_index[name]
+
+    # --- parameter groups --------------------------------------------------------------------
+
+    def parameter_groups(self) -> dict[str, list[torch.nn.Parameter]]:
+        """Learnable parameters by group.
+
+        Groups: ``axes``, ``positions``, ``body_transforms``, ``tracker_offsets`` and any group a
+        joint-type plugin declares.
+        """
+        groups: dict[str, list[torch.nn.Parameter]] = {
+            AXES: [],
+            POSITIONS: [],
+            BODY_TRANSFORMS: [],
+            TRACKER_OFFSETS: [],
+        }
+        for frame, transform in zip(self._frames, self.frame_transforms, strict=True):
+            key = TRACKER_OFFSETS if frame.kind == TRACKER else BODY_TRANSFORMS
+            groups[key].extend(transform.parameters())
+        for module in self.joint_modules:
+            for group, params in module.groups().items():
+                groups.setdefault(group, []).extend(params)
+        return groups
+
+    def set_trainable(self, groups: Iterable[str], trainable: bool) -> None:
+        """Switch ``requires_grad`` of whole parameter groups.
+
+        Raises:
+            UnknownNameError: A group name that does not exist; lists the groups.
+        """
+        available = self.parameter_groups()
+        for group in groups:
+            if group not in available:
+                raise UnknownNameError("parameter group", group, available, context=self.name)
+            for param in available[group]:
+                param.requires_grad_(trainable)
+
+    def freeze(self, *groups: str) -> None:
+        """Stop learning the given parameter groups (all groups when none are given)."""
+        self.set_trainable(groups or self.parameter_groups(), False)
+
+    def unfreeze(self, *groups: str) -> None:
+        """Learn the given parameter groups again (all groups when none are given)."""
+        self.set_trainable(groups or self.parameter_groups(), True)
+
+    # --- kinematics --------------------------------------------------------------------------
+
+    def forward(
+        self,
+        q: Tensor,
+        root_poses: Mapping[str, Tensor] | None = None,
+        frames: Sequence[str] | None = None,
+    ) -> dict[str, Tensor]:
+        """World poses of the frames for joint coordinates ``q``.
+
+        Args:
+            q: ``(m, n_dof)`` (or ``(n_dof,)``) joint coordinates in the order of
+                :attr:`joint_names`; cast to the model's dtype and device.
+            root_poses: Measured ``(m, 4, 4)`` world poses of floating (free-joint) root bodies;
+                a floating body not given stays at its pose in the file.
+            frames: Names of the frames to return; all when None.
+
+        Returns:
+            Frame name → ``(m, 4, 4)`` world pose (``(4, 4)`` for 1-D ``q``). For MJCF the world is
+            MuJoCo's world body; for URDF it is the root link.
+        """
+        out = self.forward_affine(q, root_poses, frames)
+        return {name: kernel.homogeneous(pose) for name, pose in out.items()}
+
+    def forward_rt(
+        self,
+        q: Tensor,
+        root_poses: Mapping[str, Tensor] | None = None,
+        frames: Sequence[str] | None = None,
+    ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        """Like :meth:`forward` but returns rotations ``(m, 3, 3)`` and translations ``(m, 3)``."""
+        out = self.forward_affine(q, root_poses, frames)
+        return ({n: p[..., :3] for n, p in out.items()}, {n: p[..., 3] for n, p in out.items()})
+
+    def forward_affine(
+        self,
+        q: Tensor,
+        root_poses: Mapping[str, Tensor] | None = None,
+        frames: Sequence[str] | None = None,
+    ) -> dict[str, Tensor]:
+        """Like :meth:`forward` but returns affine ``(m, 3, 4)`` poses ``[R | t]``."""
+        ref = self.frame_transforms[0].pos
+        q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device)
+        single = q.ndim == 1
+        if single:
+            q = q.unsqueeze(0)
+        if q.ndim != 2 or q.shape[1] != self.n_dof:
+            raise ValueError(
+                f"{self.name}: q must have shape (m, {self.n_dof}) for joints {self.joint_names}; "
+                f"got {tuple(q.shape)}"
+            )
+        if root_poses:
+            floating = self.floating_bodies()
+            for name in root_poses:
+                if name not in floating:
+                    raise UnknownNameError("floating body", name, floating, context=self.name)
+        world = kernel.run(self, q, root_poses, self._needed_frames(frames))
+        out: dict[str, Tensor] = {}
+        for name in self.frame_names if frames is None else frames:
+            pose = world[self._frame_index[name]].expand(q.shape[0], 3, 4)
+            out[name] = pose[0] if single else pose
+        return out
+
+    def joint_frame_poses(self, q: Tensor | None = None) -> dict[str, Tensor]:
+        """World pose of the frame each joint acts in (its axis and point are expressed there).
+
+        That frame is the parent's pose times the body's fixed transform times the motions of the
+        joints listed before it on the same body.
+
+        Args:
+            q: ``(n_dof,)`` coordinates; :meth:`qpos0`-free zeros when None.
+
+        Returns:
+            Joint name → ``(4, 4)`` world pose at ``q`` (floating roots at their file pose).
+        """
+        ref = self.frame_transforms[0].pos
+        if q is None:
+            q = torch.zeros(self.n_dof, dtype=ref.dtype, device=ref.device)
+        q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device).reshape(1, self.n_dof)
+        parents = sorted({p for p in self._parents if p >= 0})
+        world = self.forward_affine(q, frames=[self.frame_names[i] for i in parents])
+        out: dict[str, Tensor] = {}
+        eye = torch.eye(3, 4, dtype=ref.dtype, device=ref.device)
+        for index, slots in enumerate(self._frame_joints):
+            if not slots:
+                continue
+            parent = self._parents[index]
+            pose = eye if parent < 0 else world[self.frame_names[parent]][0]
+            pose = kernel.compose(pose, kernel.affine(*self.frame_transforms[index]()))
+            for slot in slots:
+                module = self.joint_modules[slot.module_index]
+                out[module.name] = kernel.homogeneous(pose)
+                if module.floating:
+                    continue
+                if slot.mimic is not None:
+                    leader, gain, offset = slot.mimic
+                    qj = q[:, leader : leader + 1] * gain + offset
+                else:
+                    qj = q[:, list(slot.columns)]
+                rot, trans = module.transform(qj)
+                pose = kernel.compose(pose, kernel.affine(rot[0], trans[0]))
+        return out
+
+    def _needed_frames(self, frames: Sequence[str] | None) -> list[int]:
+        if frames is None:
+            return list(range(len(self.frame_names)))
+        needed: set[int] = set()
+        for name in frames:
+            index = self._check_frame(name)
+            while index >= 0 and index not in needed:
+                needed.add(index)
+                index = self._parents[index]
+        return sorted(needed)
+
+    # --- export ------------------------------------------------------------------------------
+
+    def to_spec(self) -> ModelSpec:
+        """The current (learned) geometry as a :class:`ModelSpec`."""
+        frames = []
+        items = zip(self._frames, self.frame_transforms, self._frame_joints, strict=True)
+        for frame, transform, slots in items:
+            pos, quat = transform.numpy()
+            joints = []
+            for slot in slots:
+                module = self.joint_modules[slot.module_index]
+                joint = module.to_spec()
+                if slot.mimic is not None:
+                    leader_col, gain, offset = slot.mimic
+                    joint.mimic = MimicSpec(self._column_owner(leader_col), gain, offset)
+                joints.append(joint)
+            frames.append(
+                FrameSpec(
+                    name=frame.name,
+                    parent=frame.parent,
+                    pos=pos,
+                    quat=quat,
+                    joints=joints,
+                    kind=frame.kind,
+                    attrs=frame.attrs,
+                )
+            )
+        return ModelSpec(
+            name=self.name,
+            frames=frames,
+            source=self.source,
+            world_name=self.world_name,
+            attrs=self._spec_attrs,
+        )
+
+    def _column_owner(self, column: int) -> str:
+        for name, columns in self._joint_columns.items():
+            if column in columns:
+                return name
+        raise KeyError(column)
+
+    def to_urdf(self, path: str | Path) -> None:
+        """Write the current geometry as URDF (full float64 precision).
+
+        Raises:
+            ExportError: A joint cannot be expressed in URDF (e.g. a ball joint).
+        """
+        from kinid.model.formats.urdf_writer import write_urdf
+
+        write_urdf(self, path)
+
+    def to_mjcf(self, path: str | Path) -> None:
+        """Write the current geometry as MJCF that MuJoCo compiles (full float64 precision).
+
+        Raises:
+            ExportError: A joint cannot be expressed in MJCF.
+        """
+        from kinid.model.formats.mjcf_writer import write_mjcf
+
+        write_mjcf(self, path)
+
+    def extra_repr(self) -> str:
+        """Name, frame count and q's columns, shown in the module's repr."""
+        return f"name={self.name!r}, frames={len(self.frame_names)}, joints={self.joint_names}"

@@ -1,0 +1,1 @@
+"""Recordings of tracked poses: the recording type and its file formats."""

@@ -1,0 +1,1 @@
+"""Recording file formats: readers and writers."""

@@ -1,0 +1,1 @@
+"""Runs on disk: output directories and checkpoints."""

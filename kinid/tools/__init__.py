@@ -1,0 +1,1 @@
+"""Tools around identification: simulation, evaluation against a truth, grids, plots."""

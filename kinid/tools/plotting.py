@@ -1,0 +1,219 @@
+"""Figures of an identification run (matplotlib, drawn off-screen)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["plot_training"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_training(run, path: str | Path) -> None:
+    """``training.png``: train/validation loss per epoch, and validation errors over time.
+
+    Args:
+        run: A finished :class:`kinid.identify.run.IdentifyRun`.
+        path: PNG file to write.
+    """
+    plt = _pyplot()
+    history = run.outcome.history
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    if history:
+        epochs = [r.epoch for r in history]
+        left.semilogy(epochs, [r.train_loss for r in history], label="train loss")
+        left.semilogy(epochs, [r.val_loss for r in history], label="validation loss")
+        left.axvline(run.outcome.best_epoch, color="grey", ls=":", label="kept state")
+        seconds = [r.time_s for r in history]
+        right.plot(seconds, [r.val_pos_rmse_mm for r in history], color="C2", label="position")
+        right.set_ylabel("validation position RMSE (mm)")
+        twin = right.twinx()
+        twin.plot(seconds, [r.val_rot_rmse_deg for r in history], color="C3", label="rotation")
+        twin.set_ylabel("validation rotation RMSE (deg)")
+        lines = right.get_lines() + twin.get_lines()
+        right.legend(lines, [line.get_label() for line in lines], loc="upper right")
+        left.legend()
+    else:
+        left.text(0.5, 0.5, "no training epochs", ha="center", va="center")
+    scales = run.report.get("loss_scales", {})
+    left.set_xlabel("epoch")
+    left.set_ylabel(
+        "loss (scaled residual², 1 = {:g} mm or {:g}°)".format(
+            1e3 * scales.get("pos_scale_m", float("nan")),
+            57.29577951308232 * scales.get("rot_scale_rad", float("nan")),
+        )
+    )
+    right.set_xlabel("training time (s)")
+    metrics = run.report.get("metrics", {})
+    fig.suptitle(
+        f"{run.model.name}: --reg {run.config.reg} --encoder {run.config.encoder}   "
+        f"val_mse {metrics.get('val_mse', float('nan')):.3g}, "
+        f"{metrics.get('val_pos_rmse_mm', float('nan')):.2f} mm, "
+        f"{metrics.get('val_rot_rmse_deg', float('nan')):.2f}°"
+    )
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _read_csv(path: Path) -> list[dict]:
+    import csv
+
+    with Path(path).open(newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+def plot_loss_curves(runs: dict[tuple[str, str], list[Path]], path: str | Path) -> None:
+    """Validation loss per epoch of every run, one panel per model, one colour per regularizer.
+
+    Args:
+        runs: ``(model label, regularizer)`` → run directories (one per seed).
+        path: PNG file to write.
+    """
+    plt = _pyplot()
+    models = sorted({model for model, _ in runs})
+    regs = sorted({reg for _, reg in runs})
+    fig, axes = plt.subplots(
+        1, len(models), figsize=(5.2 * len(models), 4.0), squeeze=False, constrained_layout=True
+    )
+    for ax, model in zip(axes[0], models, strict=True):
+        for colour, reg in enumerate(regs):
+            for seed, run_dir in enumerate(runs.get((model, reg), [])):
+                history = Path(run_dir) / "history.csv"
+                if not history.exists():
+                    continue
+                rows = [r for r in _read_csv(history) if r["stage"] == "autoencoder"]
+                ax.semilogy(
+                    [int(r["epoch"]) for r in rows],
+                    [float(r["val_mse"]) for r in rows],
+                    color=f"C{colour}",
+                    alpha=0.8,
+                    lw=1.2,
+                    label=reg if seed == 0 else None,
+                )
+        ax.set_title(model)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("validation MSE (4×4 entries, m)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(title="regularizer (one line per seed)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_angle_trajectories(
+    runs: dict[str, Path], path: str | Path, seconds: float | None = None
+) -> None:
+    """Encoded joint angles over time of several runs (e.g. AE vs AE+ICA), one panel per joint.
+
+    Args:
+        runs: Legend label → run directory (with ``angles.csv``).
+        path: PNG file to write.
+        seconds: Length of the excerpt shown from the start of the recording (all when None).
+    """
+    import math
+
+    plt = _pyplot()
+    tables = {label: _read_csv(Path(d) / "angles.csv") for label, d in runs.items()}
+    first = next(iter(tables.values()))
+    joints = [c for c in first[0] if c != "time"] if first else []
+    fig, axes = plt.subplots(
+        len(joints),
+        1,
+        figsize=(10, 2.2 * max(len(joints), 1)),
+        sharex=True,
+        squeeze=False,
+        constrained_layout=True,
+    )
+    for row_axes, joint in zip(axes, joints, strict=True):
+        ax = row_axes[0]
+        for label, rows in tables.items():
+            times = [float(r["time"]) if "time" in r else i for i, r in enumerate(rows)]
+            start = times[0] if times else 0.0
+            keep = [i for i, t in enumerate(times) if seconds is None or t - start <= seconds]
+            values = [
+                math.degrees(float(rows[i][joint])) if rows[i][joint] else math.nan for i in keep
+            ]
+            ax.plot([times[i] - start for i in keep], values, lw=1.0, label=label)
+        ax.set_ylabel(f"{joint} (deg)")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].legend(loc="upper right")
+    axes[-1][0].set_xlabel("time (s)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_axes_3d(
+    initial, identified, path: str | Path, title: str = "", half_length: float | None = None
+) -> None:
+    """The model's bodies at q = 0 with each joint axis drawn as a line, initial vs identified.
+
+    Args:
+        initial: The starting :class:`kinid.KinematicModel`.
+        identified: The identified model (same bodies and joints).
+        path: PNG file to write.
+        title: Figure title.
+        half_length: Half the drawn length of each axis line, metres (default: 8 % of the
+            model's size).
+    """
+    import numpy as np
+    import torch
+
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7.5, 6.5), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    with torch.no_grad():
+        q = torch.zeros(identified.n_dof, dtype=torch.float64)
+        poses = {n: p.numpy() for n, p in identified(q).items()}
+
+    def is_tracker(name: str) -> bool:  # trackers read back from a file are plain links
+        return identified.frame_kind(name) == "tracker" or name.endswith("__tracker")
+
+    bodies = [n for n in identified.frame_names if not is_tracker(n)]
+    for name in bodies:
+        parent = identified.parent(name)
+        if parent is None:
+            continue
+        a, b = poses[parent][:3, 3], poses[name][:3, 3]
+        ax.plot(*np.stack([a, b]).T, color="0.3", lw=2.5, solid_capstyle="round")
+        ax.scatter(*b, color="0.3", s=12)
+    extent = np.stack([poses[n][:3, 3] for n in bodies])
+    size = max(float(np.ptp(extent, axis=0).max()), 0.05)
+    half_length = half_length or 0.08 * size
+    for model, style, label in ((initial, "--", "initial"), (identified, "-", "identified")):
+        with torch.no_grad():
+            frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
+        first = True
+        for joint_name, pose in frames.items():
+            joint = model.joint(joint_name)
+            axis, point = getattr(joint, "axis", None), getattr(joint, "point", None)
+            if axis is None or point is None:
+                continue
+            pose = pose.numpy()
+            a = pose[:3, :3] @ axis.detach().numpy()
+            p = pose[:3, :3] @ point.detach().numpy() + pose[:3, 3]
+            segment = np.stack([p - half_length * a, p + half_length * a])
+            ax.plot(
+                *segment.T,
+                style,
+                color="C0" if label == "identified" else "C3",
+                lw=1.8,
+                label=label if first else None,
+            )
+            first = False
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    points = np.stack([poses[n][:3, 3] for n in bodies])
+    centre, span = points.mean(0), max(float(np.ptp(points, axis=0).max()), 0.05)
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
+        setter(c - span / 2, c + span / 2)
+    ax.legend(loc="upper left")
+    ax.set_title(title or f"{identified.name}: joint axes, initial (dashed) vs identified")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
