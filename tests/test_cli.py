@@ -169,7 +169,7 @@ def test_data_command_describes_a_recording(tmp_path):
     import json
 
     model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, _, _ = kinid.tools.simulate(model, 100, seed=0)
+    recording, _, _ = kinid.simulate(model, 100, seed=0)
     recording.poses["tibia"][:10] = float("nan")
     path = tmp_path / "rec.npz"
     kinid.write_recording(recording, path)

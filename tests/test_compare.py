@@ -20,7 +20,7 @@ from .conftest import REPO
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, _, _ = kinid.tools.simulate(model, 300, seed=0)
+    recording, _, _ = kinid.simulate(model, 300, seed=0)
     path = tmp_path_factory.mktemp("data") / "knee.npz"
     kinid.write_recording(recording, path)
     return path

@@ -5,7 +5,8 @@ run; :func:`run_task` runs one of them and writes its output directory. Running 
 mapping :func:`run_task` over the tasks with an executor — :func:`run_grid` uses a local process
 pool (``jobs`` processes, one torch thread each), and a cluster engine can map the same function
 over the same tasks. :func:`summarize` reads the finished run directories back and aggregates
-them (mean ± standard deviation per model × regularizer cell).
+them (mean ± standard deviation per model × regularizer cell); :func:`write_grid_outputs` writes
+the grid's tables and figures.
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ from pathlib import Path
 __all__ = [
     "GridTask",
     "make_grid",
+    "task_config",
     "run_task",
     "run_grid",
     "summarize",
     "markdown_table",
     "csv_table",
+    "model_labels",
+    "write_grid_outputs",
 ]
 
 METRICS = ("val_mse", "val_pos_rmse_mm", "val_rot_rmse_deg", "train_mse")
@@ -45,7 +49,8 @@ class GridTask:
         seed: Seed.
         out: The run's output directory.
         label: The model's label in tables (its file stem unless given).
-        config: Extra :class:`kinid.identify.run.IdentifyConfig` fields (``epochs``, ``encoder``...).
+        config: Extra :class:`kinid.identify.config.IdentifyConfig` fields (``epochs``,
+            ``encoder``...), as :meth:`~kinid.identify.config.IdentifyConfig.from_options` takes.
         read: Keyword arguments of :func:`kinid.read_recording` (``units``, ``mapping``...).
     """
 
@@ -75,13 +80,17 @@ def make_grid(
     config: dict | None = None,
     read: dict | None = None,
 ) -> list[GridTask]:
-    """Every (model, regularizer, seed) combination as a task writing under ``out/runs``."""
+    """Every (model, regularizer, seed) combination as a task writing under ``out/runs``.
+
+    Raises:
+        ConfigError: ``config`` is not a valid configuration (:func:`task_config`).
+    """
     seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
     labels = list(labels) if labels else [Path(r).stem for r in robots]
     if len(set(labels)) != len(labels):
         raise ValueError(f"model labels must be unique, got {labels}")
     root = Path(out).resolve() / "runs"
-    return [
+    tasks = [
         GridTask(
             robot=str(Path(robot).resolve()),
             data=str(Path(data).resolve()),
@@ -96,6 +105,20 @@ def make_grid(
         for reg in regs
         for seed in seed_list
     ]
+    for task in tasks:
+        task_config(task)  # a bad option fails here, not in every worker
+    return tasks
+
+
+def task_config(task: GridTask):
+    """The :class:`kinid.identify.config.IdentifyConfig` of a task (its ``config``, reg, seed).
+
+    Raises:
+        ConfigError: An unknown option, a value of the wrong type or out of range.
+    """
+    from kinid.identify.config import IdentifyConfig
+
+    return IdentifyConfig.from_options({**task.config, "reg": task.reg, "seed": task.seed})
 
 
 def run_task(task: GridTask) -> dict:
@@ -107,8 +130,7 @@ def run_task(task: GridTask) -> dict:
     import torch
 
     from kinid.errors import KinidError
-    from kinid.identify.run import IdentifyConfig, identify
-    from kinid.identify.training import TrainSettings
+    from kinid.identify.run import identify
     from kinid.model.load import load_robot
     from kinid.recording.io import read_recording
     from kinid.runs.outputs import write_run
@@ -116,11 +138,7 @@ def run_task(task: GridTask) -> dict:
     torch.set_num_threads(1)
     record = {"task": asdict(task)}
     try:
-        options = dict(task.config)
-        train = TrainSettings(
-            **{k: options.pop(k) for k in list(options) if k in TrainSettings.__dataclass_fields__}
-        )
-        config = IdentifyConfig(reg=task.reg, seed=task.seed, train=train, **options)
+        config = task_config(task)
         recording = read_recording(task.data, **task.read)
         run = identify(load_robot(task.robot), recording, config)
         write_run(run, task.out, force=True)
@@ -229,3 +247,52 @@ def csv_table(rows: Sequence[dict]) -> str:
         writer.writeheader()
         writer.writerows(rows)
     return buffer.getvalue()
+
+
+def model_labels(robots: Sequence[str | Path]) -> list[str]:
+    """The grid's label of each model: its file stem, numbered when two stems are the same."""
+    stems = [Path(r).stem for r in robots]
+    if len(set(stems)) == len(stems):
+        return stems
+    return [f"{i}-{stem}" for i, stem in enumerate(stems)]
+
+
+def write_grid_outputs(out: Path, tasks: Sequence[GridTask]) -> str:
+    """Write table.md, table.csv and the figures of a finished grid into ``out``.
+
+    The figures are the loss curves of every run and, per model, the axes of its first run
+    against the starting model and (with several regularizers) the angle trajectories.
+
+    Returns:
+        The markdown table.
+    """
+    from kinid.model.load import load_robot
+    from kinid.tools.plotting import plot_angle_trajectories, plot_axes_3d, plot_loss_curves
+
+    rows = summarize(tasks)
+    table = markdown_table(rows)
+    (out / "table.md").write_text(table)
+    (out / "table.csv").write_text(csv_table(rows))
+    runs: dict = {}
+    for task in tasks:
+        if (Path(task.out) / "report.json").exists():
+            runs.setdefault(task.cell, []).append(Path(task.out))
+    if runs:
+        plot_loss_curves(runs, out / "loss_curves.png")
+    for label in sorted({t.label for t in tasks}):
+        first = {reg: dirs[0] for (model, reg), dirs in runs.items() if model == label}
+        if not first:
+            continue
+        robot = next(t.robot for t in tasks if t.label == label)
+        reg, run_dir = sorted(first.items())[0]
+        plot_axes_3d(
+            load_robot(robot),
+            load_robot(run_dir / "identified.urdf"),
+            out / f"axes_{label}.png",
+            title=f"{label} ({reg}, seed 0): initial vs identified",
+        )
+        if len(first) > 1:
+            plot_angle_trajectories(
+                {reg: d for reg, d in sorted(first.items())}, out / f"angles_{label}.png"
+            )
+    return table

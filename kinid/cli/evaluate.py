@@ -1,0 +1,64 @@
+"""``kinid evaluate``: joint errors of an identified model against a known truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+__all__ = ["evaluate"]
+
+
+@click.command()
+@click.option(
+    "--report",
+    "report_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="report.json of kinid identify (or its output directory).",
+)
+@click.option(
+    "--truth",
+    "truth_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="truth.json of kinid simulate.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+def evaluate(report_path: Path, truth_path: Path, as_json: bool) -> None:
+    """Axis (deg) and line (mm) errors of identified joints against a known truth."""
+    from kinid.errors import DataError
+    from kinid.tools.evaluate import compare_joints, rows, summary
+
+    if report_path.is_dir():
+        report_path = report_path / "report.json"
+    loaded = []
+    for path in (report_path, truth_path):
+        try:
+            loaded.append(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as exc:
+            raise DataError(f"cannot read JSON: {exc}", path=path) from exc
+    errors = compare_joints(*loaded)
+    total = summary(errors)
+    if as_json:
+        click.echo(json.dumps({"joints": errors, "summary": total}, indent=2))
+        return
+    table = list(rows(errors))
+    width = max([len(row[0]) for row in table] + [5])
+    click.echo(f"{'joint':<{width}}  side    frame            axis (deg)  line (mm)")
+    for label, side, frame, axis_deg, line_mm in table:
+        axis = "-" if axis_deg is None else f"{axis_deg:.4f}"
+        click.echo(f"{label:<{width}}  {side:<6}  {frame:<15}  {axis:>10}  {line_mm:>9.4f}")
+    if total["entries"] == 0:
+        click.echo("no gauge-free entries in common (different frames or joint names?)")
+        return
+    axis_text = (
+        ""
+        if total["max_axis_deg"] is None
+        else f"axis error max {total['max_axis_deg']:.4f}° mean {total['mean_axis_deg']:.4f}°, "
+    )
+    click.echo(
+        f"{total['entries']} entries: {axis_text}line error max {total['max_line_mm']:.4f}"
+        f" mm mean {total['mean_line_mm']:.4f} mm"
+    )
