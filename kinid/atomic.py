@@ -1,14 +1,36 @@
-"""Atomic file output: write to a temporary file in the same directory, then rename."""
+"""Atomic file output: every file kinid writes goes to a temporary file first, then is renamed.
+
+:func:`atomic_write` is the one implementation: a temporary file in the target's directory is
+filled, flushed and fsynced, then renamed over the target (and the directory fsynced), so a
+reader, a crash or a kill sees either the old file or the whole new one; on any error, or
+Ctrl-C, the temporary file is removed. :func:`atomic_write_bytes`, :func:`atomic_write_text`,
+:func:`atomic_write_xml` and :func:`atomic_write_path` (for writers that want a path) are built
+on it; :func:`replace_dir_atomically` does the same for a whole directory.
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from kinid.errors import KinidError
 
-__all__ = ["OutputExistsError", "atomic_write_text", "atomic_write_xml", "check_output_file"]
+__all__ = [
+    "OutputExistsError",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_path",
+    "atomic_write_text",
+    "atomic_write_xml",
+    "check_output_file",
+    "fsync_dir",
+    "fsync_file",
+    "replace_dir_atomically",
+]
 
 
 class OutputExistsError(KinidError):
@@ -28,18 +50,72 @@ def check_output_file(path: str | Path, force: bool) -> None:
         raise OutputExistsError(f"{path}: exists; pass --force to overwrite")
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see either the old file or the whole new one."""
+def fsync_file(path: str | Path) -> None:
+    """Flush a written file's content to the disk."""
+    with open(path, "rb") as handle:
+        os.fsync(handle.fileno())
+
+
+def fsync_dir(directory: str | Path) -> None:
+    """Flush a directory's entries (a rename in it) to the disk, where the system allows it."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # not supported here (Windows): the rename is still atomic
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
+    """Write ``path`` through ``write(temporary path)``, so that it is never half-written.
+
+    ``write`` creates the file at the temporary path it is given (a hidden ``.NAME.*.tmp`` next
+    to ``path``, with ``path``'s suffix); it is fsynced and renamed over ``path``. Parent
+    directories are created. On any error, or Ctrl-C, the temporary file is removed and ``path``
+    is left as it was; a kill leaves at most the temporary file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=f"{path.suffix}.tmp", dir=path.parent
+    )
+    os.close(fd)
+    tmp = Path(name)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        write(tmp)
+        fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    fsync_dir(path.parent)
+
+
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> None:
+    """Write ``path`` through ``write(handle)`` (a binary file), so that it is never half-written.
+
+    See :func:`atomic_write_path`; here the temporary file is opened for ``write``.
+    """
+
+    def fill(tmp: Path) -> None:
+        with open(tmp, "wb") as handle:
+            write(handle)
+
+    atomic_write_path(path, fill)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    atomic_write(path, lambda handle: handle.write(data))
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def atomic_write_xml(root, path: str | Path) -> None:
@@ -48,4 +124,32 @@ def atomic_write_xml(root, path: str | Path) -> None:
 
     etree.indent(root, space="  ")
     text = etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
-    atomic_write_text(path, text.decode("utf-8"))
+    atomic_write_bytes(path, text)
+
+
+def replace_dir_atomically(out_dir: str | Path, fill: Callable[[Path], None]) -> None:
+    """Fill a staging directory with ``fill(staging)``, then rename it to ``out_dir``.
+
+    The staging directory is hidden next to ``out_dir``; its files are fsynced before the
+    rename. An existing ``out_dir`` is replaced as a whole (the caller checked ``--force``); on
+    any error, or Ctrl-C, the staging directory is removed and ``out_dir`` is left as it was.
+    """
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
+    try:
+        fill(staging)
+        for path in staging.rglob("*"):
+            if path.is_file():
+                fsync_file(path)
+        old = None
+        if out_dir.exists():
+            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
+            os.replace(out_dir, old)
+        os.replace(staging, out_dir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    fsync_dir(out_dir.parent)

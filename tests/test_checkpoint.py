@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -19,23 +20,16 @@ import torch
 from click.testing import CliRunner
 
 import kinid
+from kinid.atomic import atomic_write
 from kinid.cli.main import cli
+from kinid.identify.config import IdentifyConfig
 from kinid.identify.regularizer import Regularizer
-from kinid.identify.run import (
-    DEFAULT_STAGES,
-    AutoencoderStage,
-    IdentifyConfig,
-    InitialGuessStage,
-    identify,
-)
+from kinid.identify.run import DEFAULT_STAGES, identify
+from kinid.identify.stages.autoencoder import AutoencoderStage
+from kinid.identify.stages.initial_guess import InitialGuessStage
 from kinid.identify.training import Trainer, TrainSettings
-from kinid.runs.checkpoint import (
-    CHECKPOINT_FILE,
-    INPUTS_FILE,
-    Checkpointer,
-    CheckpointError,
-    atomic_save,
-)
+from kinid.runs.checkpoint import Checkpointer, CheckpointError
+from kinid.runs.layout import CHECKPOINT_FILE, INPUTS_FILE
 from kinid.runs.outputs import OUTPUT_FILES
 from kinid.tools.simulate import simulate
 
@@ -140,28 +134,29 @@ def _reference(recording, reg, encoder):
 
 def test_a_failed_save_before_the_rename_keeps_the_old_checkpoint(tmp_path, monkeypatch):
     path = tmp_path / CHECKPOINT_FILE
-    atomic_save(lambda handle: torch.save({"epoch": 1, "x": torch.arange(3)}, handle), path)
+    atomic_write(path, lambda handle: torch.save({"epoch": 1, "x": torch.arange(3)}, handle))
 
     def crash(*args):
         raise OSError("disk gone")
 
     monkeypatch.setattr(os, "replace", crash)
     with pytest.raises(OSError, match="disk gone"):
-        atomic_save(lambda handle: torch.save({"epoch": 2, "x": torch.zeros(3)}, handle), path)
+        atomic_write(path, lambda handle: torch.save({"epoch": 2, "x": torch.zeros(3)}, handle))
     monkeypatch.undo()
     state = torch.load(path, weights_only=True)
     assert state["epoch"] == 1 and torch.equal(state["x"], torch.arange(3))
     assert sorted(p.name for p in tmp_path.iterdir()) == [CHECKPOINT_FILE]  # no temp left
 
 
+@pytest.mark.slow  # a subprocess that dies
 def test_a_process_killed_between_write_and_rename_leaves_the_old_checkpoint(tmp_path):
     path = tmp_path / CHECKPOINT_FILE
-    atomic_save(lambda handle: torch.save({"epoch": 1}, handle), path)
+    atomic_write(path, lambda handle: torch.save({"epoch": 1}, handle))
     code = (
         "import os, sys, torch\n"
-        "from kinid.runs.checkpoint import atomic_save\n"
+        "from kinid.atomic import atomic_write\n"
         "os.replace = lambda *a: os._exit(3)  # the process dies right before the rename\n"
-        "atomic_save(lambda h: torch.save({'epoch': 2}, h), sys.argv[1])\n"
+        "atomic_write(sys.argv[1], lambda h: torch.save({'epoch': 2}, h))\n"
     )
     done = subprocess.run([sys.executable, "-c", code, str(path)], check=False)
     assert done.returncode == 3
@@ -216,12 +211,14 @@ def test_a_run_stopped_in_a_late_stage_resumes_with_every_result_and_attribute(r
 
     class Widen:
         name = "widen"
+        rerun_on_resume = False
 
         def run(self, run):  # a plain (non-tensor) attribute, as the gauge stage changes
             run.model.joint("knee_flexion").range = (-1.0, 2.5)
 
     class StopOnce:
         name = "stop once"
+        rerun_on_resume = False
 
         def run(self, run):  # Ctrl-C in a checkpointed run, not once it is resumed
             if run.checkpoint is not None and not run.checkpoint.resuming:
@@ -330,7 +327,7 @@ class _NanAt(Regularizer):
         super().__init__(1.0)
         self.at, self.calls = step, 0
 
-    def penalty(self, latent, mask):
+    def penalty(self, latent, context):
         self.calls += 1
         return latent.mean.sum() * (math.nan if self.calls == self.at else 0.0)
 
@@ -370,8 +367,7 @@ def test_resuming_with_another_configuration_is_refused(recording, tmp_path, mon
             checkpoint=Checkpointer(out),
         )
     monkeypatch.undo()
-    other = _config("ae", "mlp")
-    other.seed = 9
+    other = dataclasses.replace(_config("ae", "mlp"), seed=9)
     with pytest.raises(CheckpointError, match=r"run: the configuration differs .*seed: 3 → 9"):
         identify(kinid.load_robot(ROBOT), recording, other, checkpoint=Checkpointer.open(out))
 
@@ -418,6 +414,7 @@ def _label(out: Path) -> str | None:
         return None
 
 
+@pytest.mark.slow  # a subprocess killed mid-run
 def test_sigkill_mid_epoch_then_resume_gives_the_uninterrupted_outputs(
     sim, reference_dir, tmp_path
 ):

@@ -10,11 +10,13 @@ import torch
 
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+from kinid.identify.joint_geometry import joint_geometry
 from kinid.identify.run import DEFAULT_STAGES, IdentifyConfig, identify
 from kinid.identify.training import TrainSettings
 from kinid.tools.simulate import simulate
 
 from .conftest import REPO
+from .conftest import tilted_knee as _tilted_knee
 
 
 def _axis_error_deg(truth: dict, report: dict, joint: str, side: str) -> float:
@@ -31,20 +33,6 @@ def _line_distance_mm(truth: dict, report: dict, joint: str, side: str) -> float
     return 1e3 * float(np.linalg.norm(d - (d @ axis) * axis))
 
 
-def _tilted_knee(degrees: float) -> kinid.KinematicModel:
-    """The 1-DOF knee with its axis tilted by ``degrees`` and its pivot moved 1 cm."""
-    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    joint = model.joint("knee_flexion")
-    with torch.no_grad():
-        axis = joint.axis.numpy()
-        normal = np.cross(axis, [1.0, 0.0, 0.0])
-        normal /= np.linalg.norm(normal)
-        rot = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
-        joint.axis_raw.copy_(torch.tensor(rot @ axis))
-        joint.point.add_(torch.tensor([0.01, 0.0, 0.0]))
-    return model
-
-
 @pytest.fixture(scope="module")
 def knee_recording():
     true = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
@@ -52,6 +40,7 @@ def knee_recording():
     return recording, truth
 
 
+@pytest.mark.slow  # fast counterpart: test_regularizer_runs.py
 @pytest.mark.parametrize("reg", ["ae", "ica", "vae"])
 def test_knee_axis_recovered_within_one_degree(knee_recording, reg):
     """The acceptance case: 5000 frames, 0.5 mm / 0.2° noise, start axis 8° off."""
@@ -60,7 +49,7 @@ def test_knee_axis_recovered_within_one_degree(knee_recording, reg):
     assert (
         _axis_error_deg(
             truth,
-            {"joints": kinid.identify.joint_geometry.joint_geometry(start, {"femur": "femur", "tibia": "tibia"})},
+            {"joints": joint_geometry(start, {"femur": "femur", "tibia": "tibia"})},
             "knee_flexion",
             "parent",
         )
@@ -82,6 +71,7 @@ def test_knee_axis_recovered_within_one_degree(knee_recording, reg):
     assert run.report["config"]["reg"] == reg
 
 
+@pytest.mark.slow  # fast counterpart: test_encoders.py
 def test_direct_encoder_recovers_the_axis(knee_recording):
     recording, truth = knee_recording
     config = IdentifyConfig(encoder="direct", seed=0, train=TrainSettings(epochs=40))
@@ -123,6 +113,7 @@ def test_pipeline_stages_are_replaceable(knee_recording):
 
     class Marker:
         name = "marker"
+        rerun_on_resume = False
 
         def run(self, run):
             seen.append(run.chain.anchor_name)
@@ -170,7 +161,7 @@ def test_config_validation():
 
 def test_unknown_plugin_names_list_the_available(knee_recording):
     recording, _ = knee_recording
-    with pytest.raises(kinid.UnknownNameError, match="available: ae, ica, vae"):
+    with pytest.raises(kinid.UnknownNameError, match="available: ae, ica, smooth, vae"):
         identify(_tilted_knee(0.0), recording, IdentifyConfig(reg="nope"))
     with pytest.raises(kinid.UnknownNameError, match="direct, mlp"):
         identify(_tilted_knee(0.0), recording, IdentifyConfig(encoder="nope"))

@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 import kinid
+from kinid.identify.joint_geometry import joint_geometry
 from kinid.identify.refine import refine
 from kinid.identify.run import IdentifyConfig, identify
 from kinid.identify.training import TrainSettings, encode_frames
@@ -19,7 +20,7 @@ from .conftest import REPO
 
 def _start_and_data(noise_mm=0.5, noise_deg=0.2):
     true = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, truth, q = kinid.tools.simulate(
+    recording, truth, q = kinid.simulate(
         true, 1500, noise_mm=noise_mm, noise_deg=noise_deg, seed=3, tracker_offsets=True
     )
     return perturb(true, 3.0, 3.0, seed=1), recording, truth, q
@@ -37,7 +38,7 @@ def test_noise_free_data_is_reproduced_exactly_from_a_perturbed_start():
     pred = run.chain(q, batch.anchor)
     assert torch.allclose(pred, batch.world, atol=1e-8)
     tracked = dict(zip(run.chain.bodies, run.chain.trackers, strict=True))
-    report = {"joints": kinid.identify.joint_geometry.joint_geometry(run.model, tracked)}
+    report = {"joints": joint_geometry(run.model, tracked)}
     total = summary(compare_joints(report, truth))
     assert total["max_axis_deg"] < 1e-6 and total["max_line_mm"] < 1e-6
 
@@ -65,7 +66,7 @@ def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
     true = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
     z_axis, z_line = [], []
     for seed in range(6):
-        recording, truth, _ = kinid.tools.simulate(
+        recording, truth, _ = kinid.simulate(
             true, 800, noise_mm=0.5, noise_deg=0.2, seed=100 + seed, tracker_offsets=True
         )
         config = IdentifyConfig(
@@ -87,11 +88,11 @@ def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
 
 def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     """The 2-DOF knee with its rotation held (nearly) still: that axis is not identifiable."""
-    from kinid.identify.run import _identifiability
+    from kinid.identify.diagnostics import identifiability
 
     true = kinid.load_robot(REPO / "models" / "knee_2dof.xml")
     true.joint("knee_rotation").range = (-0.0005, 0.0005)  # simulate keeps inside the range
-    recording, _, _ = kinid.tools.simulate(true, 800, seed=2, track=["femur", "tibia"])
+    recording, _, _ = kinid.simulate(true, 800, seed=2, track=["femur", "tibia"])
     config = IdentifyConfig(refine=True, warmup_epochs=3, train=TrainSettings(epochs=2))
     run = identify(kinid.load_robot(REPO / "models" / "knee_2dof.xml"), recording, config)
     joints = run.report["joints"]
@@ -100,7 +101,7 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     assert "moves only" in joints["knee_rotation"]["identifiability"]
     assert joints["knee_rotation"]["range_of_motion_deg"] < 5.0  # encoded angles, so not 0
     assert joints["knee_flexion"]["nearest_axis"]["joint"] == "knee_rotation"
-    assert _identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
+    assert identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
         "well determined"
     )
 
@@ -140,7 +141,7 @@ def test_near_parallel_axes_are_reported_as_such():
             second.range = (-0.3, 0.3)
         return model
 
-    recording, _, _ = kinid.tools.simulate(parallel_knee(), 800, seed=4, track=["femur", "tibia"])
+    recording, _, _ = kinid.simulate(parallel_knee(), 800, seed=4, track=["femur", "tibia"])
     config = IdentifyConfig(warmup_epochs=3, train=TrainSettings(epochs=2))
     run = identify(parallel_knee(), recording, config)
     verdicts = [j["identifiability"] for j in run.report["joints"].values()]
@@ -154,7 +155,7 @@ def test_an_arm_tracked_only_at_base_and_flange_is_not_determined():
     the report must say the opposite.
     """
     true = kinid.load_robot(REPO / "models" / "arm_6dof.urdf")
-    recording, _, _ = kinid.tools.simulate(true, 400, seed=1, track=["base_link", "flange"])
+    recording, _, _ = kinid.simulate(true, 400, seed=1, track=["base_link", "flange"])
     config = IdentifyConfig(warmup_epochs=2, train=TrainSettings(epochs=2), refine_iterations=15)
     run = identify(perturb(true, 3.0, 3.0, seed=2), recording, config)
     verdicts = {n: j["identifiability"] for n, j in run.report["joints"].items()}

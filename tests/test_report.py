@@ -6,7 +6,8 @@ import numpy as np
 import torch
 
 import kinid
-from kinid.identify.joint_geometry import joint_geometry, versions
+from kinid.identify.joint_geometry import joint_geometry
+from kinid.version import versions
 
 from .conftest import REPO
 

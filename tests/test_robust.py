@@ -22,7 +22,7 @@ CONFIG = dict(warmup_epochs=5, train=TrainSettings(epochs=10))
 
 def _knee(frames=1500, dropout=0.0, seed=3):
     true = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, truth, _ = kinid.tools.simulate(
+    recording, truth, _ = kinid.simulate(
         true, frames, seed=seed, tracker_offsets=True, dropout=dropout
     )
     return recording, truth
@@ -81,7 +81,7 @@ def test_without_the_robust_refinement_the_same_frames_spoil_the_axis(clean, mon
     assert plain["max_axis_deg"] > 5.0 * clean_errors["max_axis_deg"]
     assert plain["max_line_mm"] > 5.0 * clean_errors["max_line_mm"]
     assert run.report["refinement"]["outlier_frames"]["count"] == 0
-    monkeypatch.setattr(sys.modules["kinid.identify.run"], "REJECT_OUTLIERS", 0.0)
+    monkeypatch.setattr(sys.modules["kinid.identify.stages.refine"], "REJECT_OUTLIERS", 0.0)
     huber, _ = _errors(corrupted, truth)
     assert rejected["max_axis_deg"] < huber["max_axis_deg"] < plain["max_axis_deg"]
 

@@ -91,6 +91,8 @@ class RefineOutcome:
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""
+    frames: object = None
+    """``(m,)`` numpy indices of the frames refined (set by the run's refine stage), or None."""
 
 
 SETTLED_STEPS = 3

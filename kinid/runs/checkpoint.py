@@ -2,29 +2,28 @@
 
 A :class:`Checkpointer` given to :func:`kinid.identify.run.identify` saves the run's state into the
 output directory at every stage boundary and, inside the autoencoder stage, at the end of an
-epoch once ``every`` seconds have passed since the last save (``every=0``: every epoch). A saved
-state holds everything the rest of the run depends on: the chain's parameters (model geometry,
-trackers, registration), the encoder's and the regularizer's parameters and buffers, every random
-generator (torch's global one, CUDA's, the run's ``torch.Generator``, numpy's and Python's global
-ones), the results of the finished stages (warm-up and training outcomes with their history,
-start metrics, initial guess, refinement, angles, report) and, inside the autoencoder stage, the
-training loop (Adam's state, epoch and step, the learning-rate back-off, the best and the last
-good states). Modules are saved by ``state_dict`` plus their public plain attributes (numbers,
-strings, containers of those, tensors), so a plugin must keep its state there; the recording and
-the dataset are treated as read-only. Resuming rebuilds the run's structure by running the
-``prepare`` stage again (it is deterministic), loads that state and continues, so a resumed run
-ends bit-identical to an uninterrupted one on the same machine (same library versions, same
-number of CPU threads). A stage other than the autoencoder is atomic: a run killed inside it
-repeats it from the previous boundary.
+epoch once ``every`` seconds have passed since the last save (``every=0``: every epoch). What is
+saved is declared on :class:`kinid.identify.run.IdentifyRun` (:mod:`kinid.runs.state`): the
+chain's, the encoder's and the regularizer's ``state_dict`` (so a plugin keeps its state in
+parameters, buffers or ``get_extra_state``, not in plain attributes), the joints' limits, the
+results of the finished stages, the run's ``torch.Generator`` and the global random generators;
+inside the autoencoder stage also the training loop (Adam's state, epoch and step, the
+learning-rate back-off, the best and the last good states). The recording and the dataset are
+treated as read-only. Resuming rebuilds the run's structure by running the ``prepare`` stage
+again (it is deterministic), loads that state and continues, so a resumed run ends bit-identical
+to an uninterrupted one on the same machine (same library versions, same number of CPU threads).
+A stage other than the autoencoder is atomic: a run killed inside it repeats it from the
+previous boundary.
 
-Files in the output directory while the run is not finished:
+Files in the output directory while the run is not finished (:mod:`kinid.runs.layout`):
 
-- ``checkpoint.pt``: the state, replaced atomically (written to a temporary file in the same
-  directory, flushed and fsynced, then renamed over the old one), so a kill at any moment leaves
-  the previous checkpoint valid. It is read with ``torch.load(weights_only=True)``: plain
-  tensors, numbers, strings and containers, no pickled code.
+- ``checkpoint.pt``: the state, replaced atomically (:func:`kinid.atomic.atomic_write`), so a
+  kill at any moment leaves the previous checkpoint valid. It is read with
+  ``torch.load(weights_only=True)``: plain tensors, numbers, strings and containers, no pickled
+  code.
 - ``run.json``: what started the run (the command's inputs and options, the configuration, the
-  stages, the SHA-256 of the model and data files), written once, before the first checkpoint.
+  stages, the SHA-256 of the model and data files; :mod:`kinid.runs.inputs`), written once, before
+  the first checkpoint.
 
 :func:`kinid.runs.outputs.write_run` replaces both with the run's output files when it finishes
 (``report.json`` last: a directory with a ``report.json`` is a finished run). The directory is
@@ -44,341 +43,35 @@ bit for bit). Wall-clock fields (``timing``, ``history.csv``'s ``time_s``) alway
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import importlib
 import json
-import os
-import random
-import shlex
 import shutil
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, get_type_hints
 
-import numpy as np
 import torch
 
-from kinid.errors import KinidError
+from kinid.atomic import atomic_write, atomic_write_text, fsync_dir, replace_dir_atomically
+from kinid.identify.config import IdentifyConfig
+from kinid.identify.run import IdentifyRun
+from kinid.runs.layout import (
+    CHECKPOINT_FILE,
+    INPUTS_FILE,
+    CheckpointError,
+    check_output_dir,
+    read_unfinished_run,
+    resume_command,
+)
+from kinid.runs.state import load_run_state, run_state
+from kinid.version import versions
 
-if TYPE_CHECKING:
-    from kinid.identify.run import IdentifyConfig, IdentifyRun
-    from kinid.model.kinematic_model import KinematicModel
-    from kinid.recording.recording import Recording
+__all__ = ["DEFAULT_EVERY", "FORMAT", "CheckpointError", "Checkpointer"]
 
-__all__ = [
-    "CHECKPOINT_FILE",
-    "INPUTS_FILE",
-    "DEFAULT_EVERY",
-    "CheckpointError",
-    "Checkpointer",
-    "atomic_save",
-    "config_from_dict",
-    "file_digest",
-    "read_inputs",
-    "resume_command",
-]
-
-CHECKPOINT_FILE = "checkpoint.pt"
-"""The saved state, in the output directory."""
-INPUTS_FILE = "run.json"
-"""What started the run, in the output directory."""
 DEFAULT_EVERY = 30.0
 """Seconds of wall time between checkpoints inside the autoencoder stage."""
-FORMAT = 1
-"""Version of the checkpoint layout."""
-
-_STRUCTURE = frozenset(
-    {
-        "model",
-        "recording",
-        "config",
-        "chain",
-        "dataset",
-        "encoder",
-        "regularizer",
-        "geometry",
-        "progress",
-        "refine_progress",
-        "generator",
-        "initial",
-        "checkpoint",
-    }
-)
-"""Fields of :class:`kinid.identify.run.IdentifyRun` that ``prepare`` rebuilds or the caller gives;
-every other field is saved."""
-_MODULES = ("chain", "encoder", "regularizer")
-_NDARRAY = "__kinid_ndarray__"
-_DATACLASS = "__kinid_dataclass__"
-
-
-class CheckpointError(KinidError):
-    """A run directory cannot be resumed (or a checkpoint cannot be written).
-
-    Attributes:
-        path: The run directory (or file) at fault.
-        reason: What is wrong, without the path.
-    """
-
-    def __init__(self, reason: str, *, path: str | Path) -> None:
-        self.path = Path(path)
-        self.reason = reason
-        super().__init__(f"{path}: {reason}")
-
-
-def resume_command(directory: str | Path) -> str:
-    """The shell command that continues the run in ``directory``."""
-    return f"kinid identify --resume {shlex.quote(str(directory))}"
-
-
-def file_digest(path: str | Path) -> str:
-    """SHA-256 of a file's bytes, as hex."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # not supported here (Windows): the rename is still atomic
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_save(write: Callable[[object], None], path: str | Path) -> None:
-    """Write ``path`` so that it always holds either its old content or the whole new one.
-
-    ``write(handle)`` fills a temporary file (binary) in the same directory, which is flushed,
-    fsynced and renamed over ``path``; on any error, or Ctrl-C, the temporary file is removed
-    and ``path`` is left as it was. A kill leaves at most a hidden ``.NAME.*.tmp`` file.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-# --- values to plain tensors and containers, and back ------------------------------------------
-
-
-def _pack(value, where: str):
-    """``value`` as tensors, numbers, strings, lists, tuples and dicts (``weights_only``-safe)."""
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    if isinstance(value, torch.Tensor):
-        return value.detach()
-    if isinstance(value, np.ndarray):
-        return {_NDARRAY: torch.from_numpy(np.array(value, copy=True))}
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {k: _pack(v, f"{where}[{k!r}]") for k, v in value.items()}
-    if isinstance(value, list):
-        return [_pack(v, where) for v in value]
-    if isinstance(value, tuple):
-        return tuple(_pack(v, where) for v in value)
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        cls = type(value)
-        names = [f.name for f in dataclasses.fields(value)]
-        names += [k for k in getattr(value, "__dict__", {}) if k not in names]  # set later
-        fields = {name: _pack(getattr(value, name), f"{where}.{name}") for name in names}
-        return {_DATACLASS: f"{cls.__module__}:{cls.__qualname__}", "fields": fields}
-    raise TypeError(f"{where}: cannot checkpoint a {type(value).__name__}")
-
-
-_PLAIN = (type(None), bool, int, float, str)
-
-
-def _is_plain(value) -> bool:
-    if isinstance(value, _PLAIN):
-        return True
-    if isinstance(value, (tuple, list)):
-        return all(_is_plain(v) for v in value)
-    if isinstance(value, dict):
-        return all(isinstance(k, str) and _is_plain(v) for k, v in value.items())
-    return False
-
-
-def _attributes(module: torch.nn.Module) -> dict[str, dict]:
-    """Public plain attributes (numbers, strings, their containers, tensors) of every submodule.
-
-    What ``state_dict`` misses: a joint's ``range`` changed by a stage, a plugin's counter.
-    """
-    out = {}
-    for name, sub in module.named_modules():
-        attrs = {
-            key: value.detach() if isinstance(value, torch.Tensor) else value
-            for key, value in vars(sub).items()
-            if not key.startswith("_") and (_is_plain(value) or isinstance(value, torch.Tensor))
-        }
-        if attrs:
-            out[name] = attrs
-    return out
-
-
-def _set_attributes(module: torch.nn.Module, saved: dict[str, dict]) -> None:
-    subs = dict(module.named_modules())
-    for name, attrs in saved.items():
-        sub = subs.get(name)
-        if sub is None:
-            continue
-        for key, value in attrs.items():
-            current = getattr(sub, key, None)
-            if isinstance(value, torch.Tensor) and isinstance(current, torch.Tensor):
-                value = value.to(current.device)
-            setattr(sub, key, value)
-
-
-def _unpack(value, device: torch.device):
-    if isinstance(value, torch.Tensor):
-        return value.to(device)
-    if isinstance(value, list):
-        return [_unpack(v, device) for v in value]
-    if isinstance(value, tuple):
-        return tuple(_unpack(v, device) for v in value)
-    if not isinstance(value, dict):
-        return value
-    if _NDARRAY in value:
-        return value[_NDARRAY].numpy()
-    if _DATACLASS in value:
-        module, _, name = value[_DATACLASS].partition(":")
-        if module.split(".")[0] not in ("kinid", "kinid_plugins"):
-            raise TypeError(f"refusing to rebuild {value[_DATACLASS]} from a checkpoint")
-        cls = importlib.import_module(module)
-        for part in name.split("."):
-            cls = getattr(cls, part)
-        fields = {k: _unpack(v, device) for k, v in value["fields"].items()}
-        init = {f.name for f in dataclasses.fields(cls) if f.init}
-        obj = cls(**{k: v for k, v in fields.items() if k in init})
-        for key, item in fields.items():
-            if key not in init:
-                setattr(obj, key, item)
-        return obj
-    return {k: _unpack(v, device) for k, v in value.items()}
-
-
-def _rng_state() -> dict:
-    numpy_state = np.random.get_state()
-    state = {
-        "torch": torch.get_rng_state(),
-        "numpy": (
-            numpy_state[0],
-            torch.from_numpy(numpy_state[1].astype(np.int64)),
-            *numpy_state[2:],
-        ),
-        "python": random.getstate(),
-        "cuda": None,
-    }
-    if torch.cuda.is_available() and torch.cuda.is_initialized():
-        state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
-
-
-def _set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    name, keys, *rest = state["numpy"]
-    np.random.set_state((name, keys.numpy().astype(np.uint32), *rest))
-    random.setstate(_as_tuples(state["python"]))
-    if state["cuda"] is not None and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
-
-
-def _as_tuples(value):
-    if isinstance(value, (list, tuple)):
-        return tuple(_as_tuples(v) for v in value)
-    return value
-
-
-def config_from_dict(data: dict) -> IdentifyConfig:
-    """Rebuild an :class:`kinid.identify.run.IdentifyConfig` from its ``as_dict()``."""
-    from kinid.identify.run import IdentifyConfig
-
-    return _dataclass_from_dict(IdentifyConfig, data)
-
-
-def _dataclass_from_dict(cls, data: dict):
-    try:
-        hints = get_type_hints(cls)
-    except Exception:  # an annotation that does not resolve here: use its text
-        hints = {f.name: f.type for f in dataclasses.fields(cls)}
-    defaults = cls()
-    values = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            continue
-        value = data[f.name]
-        current = getattr(defaults, f.name)
-        if dataclasses.is_dataclass(current) and isinstance(value, dict):
-            value = _dataclass_from_dict(type(current), value)
-        elif isinstance(value, list) and "tuple" in str(hints.get(f.name, "")):
-            value = tuple(value)
-        values[f.name] = value
-    return cls(**values)
-
-
-# --- the inputs of a CLI run ------------------------------------------------------------------
-
-
-def read_inputs(inputs: dict, *, check: bool = True) -> tuple[KinematicModel, Recording]:
-    """Load the model and read the recording that ``inputs`` (``run.json``'s) name.
-
-    Args:
-        inputs: ``robot``, ``data`` (paths as given and ``*_abs``), ``format``,
-            ``allow_pickle``, ``units``, ``mapping`` and, with ``check``, ``digests``.
-        check: Refuse files whose SHA-256 differs from ``inputs["digests"]``.
-
-    Raises:
-        CheckpointError: A file changed since the run started.
-        KinidError: The file cannot be read (as for a new run).
-    """
-    from kinid.model.load import load_robot
-    from kinid.recording.io import read_recording
-
-    paths = {}
-    for key in ("robot", "data"):
-        given = Path(inputs[key])
-        absolute = Path(inputs.get(f"{key}_abs", given))
-        paths[key] = given if given.resolve() == absolute else absolute
-    model = load_robot(paths["robot"])
-    recording = read_recording(
-        paths["data"],
-        format=inputs.get("format"),
-        allow_pickle=bool(inputs.get("allow_pickle", False)),
-        units=inputs.get("units"),
-        mapping=inputs.get("mapping") or None,
-    )
-    if check:
-        for key, path in paths.items():
-            expected = inputs.get("digests", {}).get(key)
-            if expected is not None and file_digest(path) != expected:
-                raise CheckpointError(
-                    f"the {'model' if key == 'robot' else 'data'} file {path} changed since the "
-                    "run started (its SHA-256 differs); a resumed run would not match. Start a "
-                    "new run",
-                    path=inputs.get("directory", path),
-                )
-    return model, recording
-
-
-# --- the checkpointer --------------------------------------------------------------------------
+FORMAT = 2
+"""Version of the checkpoint layout (2: the state :class:`~kinid.identify.run.IdentifyRun`
+declares)."""
 
 
 class Checkpointer:
@@ -404,6 +97,7 @@ class Checkpointer:
         saved: Description of the last checkpoint written or loaded (``after initial guess``,
             ``autoencoder epoch 12``), or None.
         warnings: Reasons why a resumed run may differ from an uninterrupted one.
+        completed: The stages finished so far.
     """
 
     def __init__(
@@ -444,33 +138,7 @@ class Checkpointer:
                 one.
         """
         directory = Path(directory)
-        if not directory.is_dir():
-            raise CheckpointError("no such run directory to resume", path=directory)
-        if (directory / "report.json").exists():
-            raise CheckpointError(
-                "the run is finished (report.json is written); nothing to resume", path=directory
-            )
-        checkpoint, inputs = directory / CHECKPOINT_FILE, directory / INPUTS_FILE
-        if not checkpoint.is_file() or not inputs.is_file():
-            missing = CHECKPOINT_FILE if not checkpoint.is_file() else INPUTS_FILE
-            raise CheckpointError(
-                f"no {missing}: not an interrupted kinid identify run (it is written after the "
-                "prepare stage), nothing to resume",
-                path=directory,
-            )
-        try:
-            meta = json.loads(inputs.read_text(encoding="utf-8"))
-            state = torch.load(checkpoint, map_location="cpu", weights_only=True)
-        except Exception as exc:  # corrupt or foreign files: say which, in one line
-            raise CheckpointError(
-                f"cannot read the checkpoint ({CHECKPOINT_FILE} or {INPUTS_FILE}: "
-                f"{type(exc).__name__}); it is damaged or was not written by kinid",
-                path=directory,
-            ) from exc
-        if not isinstance(state, dict) or state.get("format") != FORMAT:
-            raise CheckpointError(
-                f"{CHECKPOINT_FILE} is not a kinid checkpoint of format {FORMAT}", path=directory
-            )
+        meta, state = read_unfinished_run(directory, FORMAT)
         self = cls(
             directory,
             inputs=meta.get("inputs", {}),
@@ -480,8 +148,6 @@ class Checkpointer:
         self.state = state
         self.saved = state.get("label")
         self.inputs["directory"] = str(directory)
-        from kinid.version import versions
-
         now, then = versions(), state.get("versions", {})
         for library in ("kinid", "torch", "numpy"):
             if then.get(library) != now.get(library):
@@ -497,10 +163,15 @@ class Checkpointer:
         return self.state is not None
 
     def config(self) -> IdentifyConfig:
-        """The configuration the run was started with."""
+        """The configuration the run was started with.
+
+        Raises:
+            CheckpointError: ``run.json`` has none.
+            ConfigError: It is not a valid configuration.
+        """
         if "config" not in self._meta:
             raise CheckpointError(f"{INPUTS_FILE} has no configuration", path=self.directory)
-        return config_from_dict(self._meta["config"])
+        return IdentifyConfig.from_options(self._meta["config"])
 
     def begin(self, run: IdentifyRun, stages: Sequence[str]) -> set[str]:
         """Start (or resume) checkpointing ``run``; the names of the stages already done.
@@ -540,20 +211,8 @@ class Checkpointer:
 
     def restore(self, run: IdentifyRun) -> None:
         """Load the checkpoint into ``run`` (its structure rebuilt by ``prepare``)."""
-        state = self.state
-        assert state is not None
-        for name in _MODULES:
-            module = getattr(run, name)
-            if module is not None and state["modules"].get(name) is not None:
-                module.load_state_dict(state["modules"][name])
-                _set_attributes(module, state["attributes"][name])
-        device = torch.device(run.config.device)
-        for name, value in state["run"].items():
-            if hasattr(run, name):
-                setattr(run, name, _unpack(value, device))
-        if run.generator is not None and state["generator"] is not None:
-            run.generator.set_state(state["generator"])
-        _set_rng_state(state["rng"])
+        assert self.state is not None
+        load_run_state(run, self.state["run"])
 
     def stage_state(self, stage: str) -> dict | None:
         """The state saved inside ``stage`` (the training loop's), to continue it; else None.
@@ -576,7 +235,7 @@ class Checkpointer:
         self._save(run, list(self.completed), None, f"after the {stage} stage")
 
     def training_hook(self, run: IdentifyRun, stage: str) -> Callable[[Callable[[], dict]], None]:
-        """A :meth:`kinid.identify.training.Trainer.run` ``checkpoint`` callback inside ``stage``."""
+        """A ``checkpoint`` callback of :meth:`kinid.identify.training.Trainer.run` in ``stage``."""
 
         def hook(state: Callable[[], dict]) -> None:
             if time.monotonic() - self._last < self.every:
@@ -589,56 +248,33 @@ class Checkpointer:
 
     def _save(self, run: IdentifyRun, completed: list[str], current, label: str) -> None:
         if self._versions is None:
-            from kinid.version import versions
-
             self._versions = versions()
-        modules, attributes = {}, {}
-        for name in _MODULES:
-            module = getattr(run, name)
-            modules[name] = None if module is None else module.state_dict()
-            attributes[name] = None if module is None else _attributes(module)
-        fields = {}
-        for f in dataclasses.fields(run):
-            value = getattr(run, f.name)
-            if f.name in _STRUCTURE or (callable(value) and not dataclasses.is_dataclass(value)):
-                continue  # rebuilt by prepare, given by the caller, or a callback
-            fields[f.name] = _pack(value, f"run.{f.name}")
         state = {
             "format": FORMAT,
             "label": label,
             "stages": self._meta["stages"],
             "completed": completed,
             "current": current,
-            "modules": modules,
-            "attributes": attributes,
-            "generator": None if run.generator is None else run.generator.get_state(),
-            "rng": _rng_state(),
-            "run": fields,
+            "run": run_state(run),
             "versions": self._versions,
         }
         if not self._created and self.state is None:
             self._create(state)
         else:
-            atomic_save(lambda handle: torch.save(state, handle), self.directory / CHECKPOINT_FILE)
+            atomic_write(self.directory / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
         self._last = time.monotonic()
         self.saved = label
 
     def _create(self, state: dict) -> None:
         """Make the run directory, with ``run.json`` and the first checkpoint, atomically."""
-        from kinid.runs.outputs import check_output_dir, replace_dir_atomically
-
         check_output_dir(self.directory, self.force)
         text = json.dumps(self._meta, indent=2, allow_nan=False) + "\n"
 
         def fill(staging: Path) -> None:
-            (staging / INPUTS_FILE).write_text(text, encoding="utf-8")
-            with open(staging / CHECKPOINT_FILE, "wb") as handle:
-                torch.save(state, handle)
-                handle.flush()
-                os.fsync(handle.fileno())
+            atomic_write_text(staging / INPUTS_FILE, text)
+            atomic_write(staging / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
 
         replace_dir_atomically(self.directory, fill)
-        _fsync_dir(self.directory.resolve().parent)
         self._created = True
 
     # -- ending
@@ -664,7 +300,7 @@ class Checkpointer:
                     shutil.rmtree(path, ignore_errors=True)
                 else:
                     path.unlink(missing_ok=True)
-        _fsync_dir(self.directory)
+        fsync_dir(self.directory)
 
     def discard(self) -> None:
         """Remove the directory if this checkpointer created it (the run failed on bad input)."""

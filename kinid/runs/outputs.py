@@ -23,20 +23,22 @@ from pathlib import Path
 
 import numpy as np
 
-from kinid.atomic import OutputExistsError
+from kinid.atomic import (
+    OutputExistsError,
+    atomic_write_text,
+    fsync_dir,
+    fsync_file,
+    replace_dir_atomically,
+)
 from kinid.errors import ExportError
 from kinid.identify.run import IdentifyRun
+from kinid.runs.layout import REPORT_FILE, check_output_dir
+from kinid.tools.plotting import plot_axes_3d, plot_training
 
-__all__ = [
-    "check_output_dir",
-    "write_run",
-    "next_run_dir",
-    "replace_dir_atomically",
-    "OUTPUT_FILES",
-]
+__all__ = ["OUTPUT_FILES", "angles_csv", "history_csv", "next_run_dir", "write_run"]
 
 OUTPUT_FILES = (
-    "report.json",
+    REPORT_FILE,
     "identified.urdf",
     "identified.xml",
     "angles.csv",
@@ -44,6 +46,7 @@ OUTPUT_FILES = (
     "training.png",
     "axes.png",
 )
+"""The files :func:`write_run` writes."""
 
 
 def next_run_dir(data_path: str | Path, root: str | Path = "kinid-runs") -> Path:
@@ -55,30 +58,6 @@ def next_run_dir(data_path: str | Path, root: str | Path = "kinid-runs") -> Path
         if not candidate.exists():
             return candidate
     raise OutputExistsError(f"{root}: no free run directory name for {stem!r}")
-
-
-def check_output_dir(path: str | Path, force: bool) -> None:
-    """Refuse an output path that is a file, or a non-empty directory unless ``force``.
-
-    Raises:
-        OutputExistsError: The path is unusable (an interrupted run in it: the message says how
-            to resume it).
-    """
-    from kinid.runs.checkpoint import CHECKPOINT_FILE, resume_command
-
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise OutputExistsError(f"--out {path}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        if (path / CHECKPOINT_FILE).is_file() and not (path / "report.json").exists():
-            raise OutputExistsError(
-                f"--out {path}: holds an interrupted run; continue it with "
-                f"`{resume_command(path)}`, or pass --force to start over"
-            )
-        raise OutputExistsError(f"--out {path}: directory exists and is not empty; pass --force")
-    parent = path.resolve().parent
-    if parent.exists() and not os.access(parent, os.W_OK):
-        raise OutputExistsError(f"--out {path}: cannot write in {parent}")
 
 
 def _json_safe(value):
@@ -141,10 +120,8 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
     Raises:
         OutputExistsError: ``out_dir`` is a file, or a non-empty directory without ``force``.
     """
-    from kinid.tools.plotting import plot_axes_3d, plot_training
-
     out_dir = Path(out_dir)
-    checkpoint = getattr(run, "checkpoint", None)
+    checkpoint = run.checkpoint
     in_place = checkpoint is not None and checkpoint.owns(out_dir)
     if not in_place:
         check_output_dir(out_dir, force)
@@ -162,13 +139,13 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
                 exports[name] = f"not written: {exc}"
                 warnings.append(f"{name} not written: {exc}")
         report["exports"] = exports
-        (staging / "angles.csv").write_text(angles_csv(run), encoding="utf-8")
-        (staging / "history.csv").write_text(history_csv(run), encoding="utf-8")
+        atomic_write_text(staging / "angles.csv", angles_csv(run))
+        atomic_write_text(staging / "history.csv", history_csv(run))
         plot_training(run, staging / "training.png")
         if run.initial is not None:
             plot_axes_3d(run.initial, run.model, staging / "axes.png")
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
-        (staging / "report.json").write_text(text + "\n", encoding="utf-8")
+        atomic_write_text(staging / REPORT_FILE, text + "\n")
 
     if in_place:
         _finish_in_place(out_dir, write)
@@ -189,33 +166,10 @@ def _finish_in_place(out_dir: Path, fill) -> None:
         fill(staging)
         names = sorted(p.name for p in staging.iterdir())
         for name in names:
-            with open(staging / name, "rb") as handle:
-                os.fsync(handle.fileno())
-        names.sort(key=lambda name: name == "report.json")
+            fsync_file(staging / name)
+        names.sort(key=lambda name: name == REPORT_FILE)
         for name in names:
             os.replace(staging / name, out_dir / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-
-
-def replace_dir_atomically(out_dir: str | Path, fill) -> None:
-    """Fill a staging directory with ``fill(staging)``, then rename it to ``out_dir``.
-
-    An existing ``out_dir`` is replaced as a whole (the caller checked ``--force``); on any
-    error, or Ctrl-C, the staging directory is removed and ``out_dir`` is left as it was.
-    """
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
-    try:
-        fill(staging)
-        old = None
-        if out_dir.exists():
-            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
-            os.replace(out_dir, old)
-        os.replace(staging, out_dir)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+    fsync_dir(out_dir)

@@ -1,0 +1,102 @@
+"""Why a joint is, or is not, determined by the data: range of motion, nearby axes, verdicts.
+
+The report stage adds to each joint of ``report.json`` its range of motion in the encoded angles
+and the nearest other axis between the same tracked bodies (:func:`diagnose`), and, from the
+refinement's standard errors, a one-line verdict (:func:`identifiability`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from kinid.model.kinematic_model import KinematicModel
+
+__all__ = [
+    "NEAR_PARALLEL_DEG",
+    "POORLY_DETERMINED_DEG",
+    "POORLY_DETERMINED_MM",
+    "SMALL_MOTION_DEG",
+    "diagnose",
+    "identifiability",
+]
+
+POORLY_DETERMINED_DEG = 2.0
+"""Axis standard error above which a joint is reported as poorly determined by the data."""
+POORLY_DETERMINED_MM = 5.0
+"""Line standard error above which a joint is reported as poorly determined by the data."""
+SMALL_MOTION_DEG = 10.0
+"""Range of motion below which a poorly determined hinge is said to move too little."""
+NEAR_PARALLEL_DEG = 10.0
+"""Angle below which two axes between the same tracked bodies count as near-parallel."""
+
+
+def diagnose(model: KinematicModel, angles: np.ndarray | None, joints: dict) -> None:
+    """Add each joint's range of motion and its nearest other axis on the same path.
+
+    Args:
+        model: The identified model.
+        angles: ``(m, n_dof)`` encoded angles of every frame (NaN where not encodable), or None.
+        joints: The report's joint entries (:func:`kinid.identify.joint_geometry.joint_geometry`),
+            updated in place with ``range_of_motion_deg`` and ``nearest_axis``.
+    """
+    for name, entry in joints.items():
+        module = model.joint(name)
+        columns = model.joint_columns(name)
+        if angles is not None and len(columns) == 1 and module.angular:
+            values = angles[:, columns[0]]
+            values = values[np.isfinite(values)]
+            if values.size:
+                entry["range_of_motion_deg"] = float(np.degrees(values.max() - values.min()))
+        nearest = None
+        for other, candidate in joints.items():
+            same_path = (candidate["parent_frame"], candidate["child_frame"]) == (
+                entry["parent_frame"],
+                entry["child_frame"],
+            )
+            if other == name or not same_path or candidate["axis_in_parent"] is None:
+                continue
+            if entry["axis_in_parent"] is None:
+                continue
+            cos = abs(float(np.dot(entry["axis_in_parent"], candidate["axis_in_parent"])))
+            angle = float(np.degrees(np.arccos(min(1.0, cos))))
+            if nearest is None or angle < nearest["angle_deg"]:
+                nearest = {"joint": other, "angle_deg": angle}
+        if nearest is not None:
+            entry["nearest_axis"] = nearest
+
+
+def identifiability(std: dict, entry: dict | None = None) -> str:
+    """``well determined`` or a short reason why the data does not pin the joint down.
+
+    Args:
+        std: The joint's standard errors.
+        entry: Its report entry, with ``range_of_motion_deg`` and ``nearest_axis`` when known,
+            which name the likely cause.
+    """
+    reasons = []
+    axis = [v for k, v in std.items() if k.startswith("axis") and v is not None]
+    line = [v for k, v in std.items() if k.startswith("point") and v is not None]
+    if (axis and math.isinf(min(axis))) or (line and math.isinf(min(line))):
+        return (
+            "not determined by the data: the fit is the same along a direction that moves it "
+            "(a redundant joint, or more joints than the tracked poses can separate)"
+        )
+    if axis and min(axis) > POORLY_DETERMINED_DEG:
+        reasons.append(f"axis std {min(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
+    if line and min(line) > POORLY_DETERMINED_MM:
+        reasons.append(f"line std {min(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
+    if not reasons:
+        return "well determined"
+    entry = entry or {}
+    causes = []
+    motion = entry.get("range_of_motion_deg")
+    if motion is not None and motion < SMALL_MOTION_DEG:
+        causes.append(f"it moves only {motion:.2g}° in the data")
+    nearest = entry.get("nearest_axis")
+    if nearest is not None and nearest["angle_deg"] < NEAR_PARALLEL_DEG:
+        causes.append(f"its axis is {nearest['angle_deg']:.2g}° from {nearest['joint']}'s")
+    if not causes:
+        causes.append("too little motion, or redundant with another joint")
+    return "poorly determined: " + ", ".join(reasons) + " (" + "; ".join(causes) + ")"

@@ -1,0 +1,223 @@
+"""The analytic start of an identification run: functional joint lines and tracker offsets.
+
+:func:`functional_start` is the ``initial guess`` stage's choice of the starting geometry
+(:class:`kinid.identify.config.IdentifyConfig` ``init``): hinges between tracked bodies are put on
+the functional axes and pivots of the data (:mod:`kinid.identify.functional`), tracker offsets
+are set from a reference frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from kinid.errors import ConfigError, DataError
+from kinid.identify.functional import (
+    hinge_axis,
+    pivot_point,
+    relative_poses,
+    rotation_between,
+    rotation_vectors,
+)
+from kinid.model.joint_type import ROTATION, JointLine
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["DOMINANT_PLANARITY", "functional_start"]
+
+DOMINANT_PLANARITY = 0.8
+"""Share of the relative rotation one hinge of several must carry to start on the data's axis."""
+
+
+def functional_start(run: IdentifyRun) -> dict:
+    """An analytic start from the data: functional joint lines and tracker offsets.
+
+    Tracked bodies are visited parent first. For each tracked body below a tracked parent:
+
+    - when every DOF between them turns about a line of its joint (hinges, the axes of a
+      universal joint: :meth:`kinid.JointType.lines`) and there is one such line, or one carries
+      most of their relative rotation (planarity ≥ :data:`DOMINANT_PLANARITY`, a knee's
+      flexion), that line is put on the functional axis and pivot of their relative motion
+      (:mod:`kinid.identify.functional`). Below the anchor this is done by choosing the anchor's
+      tracker offset (a gauge of the whole chain), further down by setting the line itself
+      (:meth:`kinid.JointType.set_line`);
+    - the body's tracker offset is set so that the model reproduces the data at a reference
+      frame (the frame of median angle for a hinge, else the most central relative pose) with the
+      model's reference coordinates; for a hinge, at the angle that puts the middle of the
+      observed motion on the middle of the joint's range (:func:`_reference_angle`).
+
+    Other joints keep the model file's geometry. With ``init="auto"`` this
+    runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
+    trackers.
+
+    Returns:
+        ``{"method": "file"}``, or ``{"method": "functional", "pairs": {...}}`` with the
+        diagnostics of each pair (joint placed, axis planarity, pivot RMS).
+
+    Raises:
+        ConfigError: ``--init functional`` on a chain without a tracked root segment.
+    """
+    config, chain = run.config, run.chain
+    if config.init == "file" or (config.init == "auto" and chain.anchor is None):
+        return {"method": "file"}
+    if chain.anchor is None:
+        raise ConfigError(
+            "--init functional needs a tracked root segment to start from; tracked: "
+            + ", ".join(chain.bodies)
+        )
+    parents = chain.tracked_parents()
+    order, pending = [chain.anchor], [chain.anchor]
+    while pending:
+        top = pending.pop(0)
+        below = [i for i, p in enumerate(parents) if p == top]
+        order.extend(below)
+        pending.extend(below)
+    pairs = {}
+    for child in order[1:]:
+        pairs[chain.bodies[child]] = _start_pair(run, parents[child], child)
+    return {"method": "functional", "pairs": pairs}
+
+
+def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
+    """Functional start of one tracked pair (see :func:`functional_start`)."""
+    chain, model = run.chain, run.model
+    parent_name, child_name = chain.bodies[parent], chain.bodies[child]
+    frames = run.dataset.train_frames
+    relative = relative_poses(
+        run.recording.poses[parent_name][frames], run.recording.poses[child_name][frames]
+    )
+    path, frame = [], child_name
+    while frame is not None and frame != parent_name:
+        path.append(frame)
+        frame = model.parent(frame)
+    path.reverse()  # frames below the parent, down to the child
+    moving = [(f, j) for f in path for j in model.frame_joint_names(f) if model.joint(j).ndof]
+    index = {n: i for i, n in enumerate(model.frame_names)}
+    info: dict = {"parent": parent_name}
+    usable = np.isfinite(relative).all(axis=(1, 2))
+    rel = relative[usable]
+    if len(rel) < 10:
+        info["note"] = "fewer than 10 frames with both bodies measured: file geometry"
+        return info
+    axis_a = None
+    hinges = [(f, j, k) for f, j in moving for k in _turning_lines(model.joint(j))]
+    if hinges and len(hinges) == sum(model.joint(j).ndof for _, j in moving):
+        try:
+            axis_a, _, planarity = hinge_axis(relative)
+            pivot_a, _, pivot_rms = pivot_point(relative)
+        except DataError as exc:
+            info["note"] = f"no functional axis ({exc}): file geometry"
+        else:
+            if len(hinges) > 1 and planarity < DOMINANT_PLANARITY:
+                info["note"] = (
+                    f"{len(hinges)} hinge lines and no dominant one (planarity {planarity:.2f}): "
+                    "file geometry"
+                )
+                axis_a = None
+            else:  # one hinge, or one that carries most of the motion (a knee's flexion)
+                chosen = _closest_hinge(model, parent_name, hinges, axis_a)
+                info.update(joint=chosen[1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
+    with torch.no_grad():
+        q0 = model.qpos0()
+        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
+        if axis_a is not None:
+            owner, joint, k = chosen
+            module = model.joint(joint)
+            line = module.lines()[k]
+            if module.ndof > 1:
+                info["dof"] = line.dof  # which of the joint's coordinates reference_angle_deg sets
+            at_zero = model(zeros, frames=[parent_name])[parent_name].cpu().double().numpy()
+            joint_pose = model.joint_frame_poses(zeros)[joint].cpu().double().numpy()
+            in_parent = np.linalg.inv(at_zero) @ joint_pose  # joint frame in the parent body
+            axis_m = in_parent[:3, :3] @ line.axis
+            point_m = in_parent[:3, :3] @ line.point + in_parent[:3, 3]
+            if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense
+                axis_a = -axis_a
+            tracker_p = model.frame_transforms[index[chain.trackers[parent]]]
+            if parent == chain.anchor:  # move the whole chain: the anchor's offset is a gauge
+                rotation = rotation_between(axis_m, axis_a)
+                measured_from_body = np.eye(4)
+                measured_from_body[:3, :3] = rotation
+                measured_from_body[:3, 3] = pivot_a - rotation @ point_m
+                tracker_p.set_matrix(np.linalg.inv(measured_from_body))
+            else:  # put the hinge itself on the line, given the parent's tracker
+                offset = tracker_p.matrix()  # tracker in the parent body
+                axis_p = offset[:3, :3] @ axis_a
+                pivot_p = offset[:3, :3] @ pivot_a + offset[:3, 3]
+                to_joint = np.linalg.inv(in_parent)
+                axis_new = to_joint[:3, :3] @ axis_p
+                point_new = to_joint[:3, :3] @ pivot_p + to_joint[:3, 3]
+                module.set_line(k, axis_new, point_new)
+            reference, q_reference = _reference_angle(rel, axis_a, model, joint, line.dof)
+            q0 = q0.clone()
+            q0[model.joint_columns(joint)[line.dof]] = q_reference
+            info["reference_angle_deg"] = math.degrees(q_reference)
+        else:
+            reference = _central_frame(rel)
+        body_names = [parent_name, child_name]
+        at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
+        parent_offset = model.frame_transforms[index[chain.trackers[parent]]].matrix()
+        child_offset = (
+            np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name] @ parent_offset @ rel[reference]
+        )
+        model.frame_transforms[index[chain.trackers[child]]].set_matrix(child_offset)
+    return info
+
+
+def _turning_lines(joint) -> list[int]:
+    """Indices of the lines of ``joint`` that one of its DOF turns about (hinge lines)."""
+    return [k for k, line in enumerate(joint.lines()) if _turns(line)]
+
+
+def _turns(line: JointLine) -> bool:
+    return line.axis is not None and line.kind == ROTATION and line.dof is not None
+
+
+def _closest_hinge(model, parent: str, hinges: list[tuple[str, str, int]], axis: np.ndarray):
+    """The hinge line whose axis (in the parent body, at zero angles) is closest to ``axis``."""
+    with torch.no_grad():
+        zeros = torch.zeros(model.n_dof, dtype=torch.float64)
+        at_zero = model(zeros, frames=[parent])[parent].cpu().double().numpy()
+        poses = model.joint_frame_poses(zeros)
+    best, best_cos = hinges[0], -1.0
+    for owner, joint, k in hinges:
+        rot = np.linalg.inv(at_zero)[:3, :3] @ poses[joint].cpu().double().numpy()[:3, :3]
+        cos = abs(float(axis @ (rot @ model.joint(joint).lines()[k].axis)))
+        if cos > best_cos:
+            best, best_cos = (owner, joint, k), cos
+    return best
+
+
+def _reference_angle(
+    rel: np.ndarray, axis: np.ndarray, model, joint: str, dof: int
+) -> tuple[int, float]:
+    """The frame of median angle about ``axis``, and the angle to give the joint's DOF ``dof``.
+
+    The data's angles are known up to an offset. It is chosen so that the middle of the observed
+    range of motion falls on the middle of the DOF's range in the model (its reference
+    position when unlimited): a knee that flexes 0-110° in the data starts as one that flexes
+    within the model's 0-120°, not shifted by half its range. With several joints between the
+    two bodies that offset is not a gauge: the other joints' axes sit at the model's angles.
+    """
+    reference = rel[len(rel) // 2, :3, :3]
+    angle = rotation_vectors(rel[:, :3, :3] @ reference.T) @ axis
+    median = int(np.argsort(angle)[len(angle) // 2])
+    relative = angle - angle[median]  # angles with the median frame at 0
+    column = model.joint_columns(joint)[dof]
+    centre = float(model.qpos0()[column])
+    limits = model.joint(joint).dof_limits()[dof]
+    if limits is not None and all(math.isfinite(v) for v in limits):
+        centre = 0.5 * (limits[0] + limits[1])
+    observed_centre = 0.5 * (float(relative.max()) + float(relative.min()))
+    return median, centre - observed_centre
+
+
+def _central_frame(rel: np.ndarray) -> int:
+    """Index of the relative pose closest (in rotation) to the mean of all of them."""
+    reference = rel[len(rel) // 2, :3, :3]
+    vectors = rotation_vectors(rel[:, :3, :3] @ reference.T)
+    return int(np.argmin(np.linalg.norm(vectors - vectors.mean(0), axis=1)))

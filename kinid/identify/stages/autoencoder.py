@@ -1,0 +1,46 @@
+"""The ``autoencoder`` stage: encoder and geometry trained together."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from kinid.identify.stages.base import forward_progress
+from kinid.identify.training import Trainer
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["AutoencoderStage"]
+
+
+class AutoencoderStage:
+    """Train encoder and geometry together (:class:`kinid.identify.training.Trainer`).
+
+    With a checkpoint the loop saves its state at epoch ends and a resumed run continues it at
+    the saved epoch.
+    """
+
+    name = "autoencoder"
+    rerun_on_resume = False
+
+    def run(self, run: IdentifyRun) -> None:
+        """Set the run's ``outcome`` (the encoder and the geometry are trained in place)."""
+        trainer = Trainer(
+            run.chain,
+            run.encoder,
+            run.regularizer,
+            run.dataset,
+            run.geometry,
+            run.config.train,
+            run.generator,
+        )
+        hook = resume = None
+        if run.checkpoint is not None:
+            hook = run.checkpoint.training_hook(run, self.name)
+            resume = run.checkpoint.stage_state(self.name)
+        run.outcome = trainer.run(
+            forward_progress(run, "autoencoder"),
+            checkpoint=hook,
+            resume=resume,
+            stop_on_interrupt=run.checkpoint is None,
+        )

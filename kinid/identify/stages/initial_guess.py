@@ -1,0 +1,52 @@
+"""The ``initial guess`` stage: the starting geometry, the encoder fitted to it."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import torch
+
+from kinid.identify.functional_start import functional_start
+from kinid.identify.run_metrics import run_metrics
+from kinid.identify.stages.base import fit_encoder
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["InitialGuessStage"]
+
+
+class InitialGuessStage:
+    """The starting geometry, the encoder fitted to it, and the starting errors.
+
+    The geometry is the model file's or the functional start
+    (:func:`kinid.identify.functional_start.functional_start`); the encoder is fitted to it while
+    the geometry is frozen.
+    """
+
+    name = "initial guess"
+    rerun_on_resume = False
+
+    def run(self, run: IdentifyRun) -> None:
+        """Set the run's ``initial_guess``, ``warmup`` and ``start_metrics``."""
+        config = run.config
+        run.initial_guess = functional_start(run)
+        device = run.model.frame_transforms[0].pos.device
+        # the encoder starts at the angles the functional start gave its reference frames
+        offset = torch.zeros(run.model.n_dof, dtype=torch.float64)
+        for pair in run.initial_guess.get("pairs", {}).values():
+            if "reference_angle_deg" in pair:
+                column = run.model.joint_columns(pair["joint"])[pair.get("dof", 0)]
+                offset[column] = math.radians(pair["reference_angle_deg"]) - float(
+                    run.model.qpos0()[column]
+                )
+        if bool(offset.any()):
+            dtype = run.model.frame_transforms[0].pos.dtype
+            run.encoder.reparametrize(
+                torch.ones_like(offset).to(device, dtype), offset.to(device, dtype)
+            )
+        train = run.dataset.batch(run.dataset.train_frames, device)
+        if not run.encoder.warm_start(run.chain, train) and config.warmup_epochs:
+            run.warmup = fit_encoder(run, "warm-up", final_lr_fraction=1.0)
+        run.start_metrics = run_metrics(run)

@@ -1,0 +1,114 @@
+"""The ``prepare`` stage: the model bound to the data, the plugins built."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from kinid.errors import ConfigError, DataError
+from kinid.identify.chain import REGISTRATION, TrackedChain
+from kinid.identify.dataset import PoseDataset
+from kinid.identify.encoder import EncoderContext
+from kinid.model.kinematic_model import BODY_TRANSFORMS
+from kinid.plugins.manager import encoders, regularizers
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["UNIT_MISMATCH_RATIO", "PrepareStage"]
+
+UNIT_MISMATCH_RATIO = 100.0
+"""Data-to-model size ratio beyond which the recording's length unit is taken to be wrong."""
+
+
+class PrepareStage:
+    """Bind the model to the data and build the plugins.
+
+    Trackers on the recorded bodies, the train/validation split, the encoder and the regularizer
+    from their plugins, the geometry to learn. It is deterministic, and a resumed run runs it
+    again to rebuild the run's structure before loading the checkpoint.
+    """
+
+    name = "prepare"
+    rerun_on_resume = True
+
+    def run(self, run: IdentifyRun) -> None:
+        """Set the run's chain, dataset, generator, geometry, encoder and regularizer."""
+        config = run.config
+        reg_cls = regularizers().get(config.reg, context="--reg")
+        enc_cls = encoders().get(config.encoder, context="--encoder")
+        if reg_cls.variational and not enc_cls.supports_variational:
+            raise ConfigError(
+                f"--reg {config.reg} needs a variational encoder; --encoder {config.encoder} "
+                "cannot output a variance"
+            )
+        torch.manual_seed(config.seed)
+        run.generator = torch.Generator().manual_seed(config.seed)
+        device = torch.device(config.device)
+        run.chain = TrackedChain(run.model, run.recording.bodies)
+        run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
+        check_units(run)
+        run.chain.to(device)
+        learn = config.learn
+        if learn is None:
+            groups = [g for g in run.model.parameter_groups() if g != BODY_TRANSFORMS]
+            learn = (*groups, REGISTRATION)
+        run.geometry = run.chain.geometry_parameters(learn)
+        context = EncoderContext(
+            joint_names=list(run.model.joint_names),
+            q_center=run.model.qpos0(),
+            q_range=run.model.joint_ranges(),
+            n_bodies=run.dataset.n_bodies,
+            anchored=run.chain.anchor is not None,
+            n_train=len(run.dataset.train_frames),
+            train=run.dataset.batch(run.dataset.train_frames),
+            variational=reg_cls.variational,
+            tracked_parents=run.chain.tracked_parents(),
+            dof_bodies=run.chain.dof_bodies(),
+        )
+        run.encoder = enc_cls(context, **config.encoder_options).to(device)
+        run.regularizer = reg_cls(config.reg_weight, **config.reg_options).to(device)
+
+
+def check_units(run: IdentifyRun) -> None:
+    """Refuse a recording whose bodies are ~1000× (or 1/1000×) farther apart than the model's.
+
+    Compares the median distance of every tracked body from the first tracked body in the data
+    with the same distances in the model at its file pose (tracker offsets of a few centimetres
+    cannot explain a factor of 100).
+
+    Raises:
+        DataError: The sizes disagree by more than :data:`UNIT_MISMATCH_RATIO`, with the likely
+            unit.
+    """
+    bodies = run.chain.bodies
+    if len(bodies) < 2:
+        return
+    with torch.no_grad():
+        model_poses = run.model(run.model.qpos0(), frames=bodies)
+    data, model = [], []
+    reference = run.recording.poses[bodies[0]][:, :3, 3]
+    for name in bodies[1:]:
+        distance = np.linalg.norm(run.recording.poses[name][:, :3, 3] - reference, axis=1)
+        distance = distance[np.isfinite(distance)]
+        gap = model_poses[name][:3, 3] - model_poses[bodies[0]][:3, 3]
+        if distance.size and float(gap.norm()) > 0.01:
+            data.append(float(np.median(distance)))
+            model.append(float(gap.norm()))
+    if not data:
+        return
+    ratio = float(np.median(np.asarray(data) / np.asarray(model)))
+    if ratio > UNIT_MISMATCH_RATIO or ratio < 1.0 / UNIT_MISMATCH_RATIO:
+        guess = (
+            "millimetres: pass --units mm"
+            if ratio > 1.0
+            else "kilometres, or the model is not in metres"
+        )
+        raise DataError(
+            f"the tracked bodies are {ratio:.3g}× farther apart than in the model "
+            f"({np.median(data):.4g} vs {np.median(model):.4g} in metres); the data look like "
+            f"{guess}",
+            path=run.recording.source,
+        )

@@ -1,0 +1,97 @@
+"""The ``refine`` stage: Levenberg-Marquardt on geometry and angles, and its report section."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from kinid.identify.refine import RefineSettings, refine
+from kinid.identify.stages.base import world_from_model
+from kinid.identify.training import encode_frames
+from kinid.identify.uncertainty import joint_std
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["REJECT_OUTLIERS", "RefineStage", "refinement_report"]
+
+REJECT_OUTLIERS = 10.0
+"""Residual norm, in medians, above which the refinement leaves a (frame, body) pair out."""
+
+
+class RefineStage:
+    """Levenberg-Marquardt on geometry and the training frames' angles.
+
+    See :mod:`kinid.identify.refine`.
+
+    At most :attr:`kinid.identify.config.IdentifyConfig.refine_frames` training frames (evenly
+    spaced in time) take part; the standard errors of the reported joints are computed at the
+    optimum. Skipped with ``refine=False`` or nothing to learn.
+    """
+
+    name = "refine"
+    rerun_on_resume = False
+
+    def run(self, run: IdentifyRun) -> None:
+        """Set the run's ``refinement`` and ``joint_std`` (the geometry is refined in place)."""
+        if not run.config.refine or not run.geometry:
+            return
+        dataset, chain, train = run.dataset, run.chain, run.config.train
+        device = run.model.frame_transforms[0].pos.device
+        frames = dataset.train_frames
+        if len(frames) > run.config.refine_frames:
+            pick = np.linspace(0, len(frames) - 1, run.config.refine_frames).round().astype(int)
+            frames = frames[np.unique(pick)]
+        batch = dataset.batch(frames, device)
+        start, _ = encode_frames(run.encoder, chain, dataset, frames)
+        settings = RefineSettings(
+            huber=RefineSettings.huber if run.config.robust else 0.0,
+            reject=REJECT_OUTLIERS if run.config.robust else 0.0,
+            pos_scale=train.pos_scale,
+            rot_scale=train.rot_scale,
+            max_iterations=run.config.refine_iterations,
+            progress=run.refine_progress,
+        )
+        _, run.refinement = refine(chain, run.geometry, batch, start, settings)
+        run.refinement.frames = frames
+        tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
+        run.joint_std = joint_std(
+            run.model,
+            run.geometry,
+            run.refinement.covariance,
+            tracked,
+            world_from_model(chain),
+            null_space=run.refinement.null_space,
+        )
+
+
+def refinement_report(run: IdentifyRun) -> dict | None:
+    """``report.json``'s ``refinement``: what the Levenberg-Marquardt stage did, or None."""
+    outcome = run.refinement
+    if outcome is None:
+        return None
+    out = {
+        "iterations": outcome.iterations,
+        "converged": outcome.converged,
+        "cost_start": outcome.cost_start,
+        "cost_end": outcome.cost_end,
+        "frames": int(len(outcome.frames)),
+        "downweighted_pairs": outcome.downweighted,
+    }
+    if outcome.weights is not None:
+        weights = outcome.weights.detach().cpu().numpy()
+        measured = run.dataset.mask[torch.as_tensor(outcome.frames)].cpu().numpy()
+        if run.dataset.anchor is not None:
+            measured[:, run.dataset.anchor] = False
+        low = (weights <= 0.0) & measured
+        bodies = run.dataset.bodies
+        out["outlier_frames"] = {
+            "rule": f"left out: residual norm over {REJECT_OUTLIERS:g}x the median of all "
+            "(frame, body) pairs",
+            "count": int(low.any(axis=1).sum()),
+            "per_body": {bodies[b]: int(low[:, b].sum()) for b in range(len(bodies))},
+            "frames": [int(f) for f in np.asarray(outcome.frames)[low.any(axis=1)][:200]],
+        }
+    return out

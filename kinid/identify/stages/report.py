@@ -1,0 +1,150 @@
+"""The ``report`` stage: angles of every frame and ``report.json``, one function per section."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinid.identify.diagnostics import diagnose, identifiability
+from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.run_metrics import ik_metrics, run_metrics
+from kinid.identify.stages.base import world_from_model
+from kinid.identify.stages.refine import refinement_report
+from kinid.identify.training import encode_frames
+from kinid.version import versions
+
+if TYPE_CHECKING:
+    from kinid.identify.encoder import Encoder
+    from kinid.identify.run import IdentifyRun
+    from kinid.model.kinematic_model import KinematicModel
+
+__all__ = ["METRIC_DEFINITIONS", "TRAINING_LOSS", "ReportStage"]
+
+TRAINING_LOSS = (
+    "mean over measured (frame, body) pairs of |Δp|²/pos_scale² + ‖ΔR‖²_F/(2·rot_scale²)"
+)
+"""What the ``ae`` and ``ica`` reconstruction loss is, as written in report.json."""
+VARIATIONAL_LOSS = "Gaussian NLL of the scaled residual (learnable std) + weight·KL"
+"""What a variational regularizer's loss is, as written in report.json."""
+METRIC_DEFINITIONS = {
+    "mse": "mean squared error over all 16 entries of the 4x4 pose matrices of every "
+    "measured (frame, tracked body) pair, metres (the reference paper's Table I)",
+    "pos_rmse_mm": "RMS position error of the tracked bodies (anchor excluded), mm",
+    "val_ik_*": "the same on the validation frames with each frame's angles solved by "
+    "inverse kinematics instead of encoded: the identified model's own fit",
+    "rot_rmse_deg": "RMS rotation angle error of the tracked bodies (anchor excluded), degrees",
+}
+"""``report.json``'s ``metric_definitions``."""
+
+
+class ReportStage:
+    """Angles of every frame, metrics and the joint geometry in the measured frames."""
+
+    name = "report"
+    rerun_on_resume = False
+
+    def run(self, run: IdentifyRun) -> None:
+        """Set the run's ``angles`` and ``report``."""
+        run.angles = _angles(run)
+        metrics = run_metrics(run)
+        registration = world_from_model(run.chain)
+        tracked = dict(zip(run.chain.bodies, run.chain.trackers, strict=True))
+        run.report = {
+            "joints": _joints(run, tracked, registration),
+            "metrics": {**metrics["summary"], **ik_metrics(run), "per_body": metrics["per_body"]},
+            "start_metrics": run.start_metrics.get("summary", {}),
+            "initial_guess": run.initial_guess,
+            "refinement": refinement_report(run),
+            "gauge": None if run.gauge is None else run.gauge.as_dict(),
+            "training_loss": VARIATIONAL_LOSS if run.regularizer.variational else TRAINING_LOSS,
+            "loss_scales": {
+                "pos_scale_m": run.config.train.pos_scale,
+                "rot_scale_rad": run.config.train.rot_scale,
+            },
+            "metric_definitions": dict(METRIC_DEFINITIONS),
+            "data": _data(run),
+            "model": _model(run.model),
+            "tracker_offsets": _tracker_offsets(run.model, tracked),
+            "registration": None if registration is None else registration.tolist(),
+            "training": _training(run),
+            "regularizer": {"name": run.config.reg, "weight": run.regularizer.weight},
+            "encoder": {"name": run.config.encoder, "options": _encoder_options(run.encoder)},
+            "config": run.config.as_dict(),
+            "versions": versions(),
+            "timing": {},
+        }
+
+
+def _angles(run: IdentifyRun) -> np.ndarray:
+    """``(m, n_dof)`` encoded angles of every frame, NaN where a frame is not usable."""
+    dataset = run.dataset
+    usable = np.flatnonzero(dataset.usable)
+    q, _ = encode_frames(run.encoder, run.chain, dataset, usable)
+    angles = np.full((run.recording.n_frames, run.model.n_dof), np.nan)
+    angles[usable] = q.cpu().double().numpy()
+    return angles
+
+
+def _joints(run: IdentifyRun, tracked: dict[str, str], registration: np.ndarray | None) -> dict:
+    """``joints``: geometry in the measured frames, diagnostics, standard errors, verdicts."""
+    joints = joint_geometry(run.model, tracked, registration)
+    diagnose(run.model, run.angles, joints)
+    for name, std in (run.joint_std or {}).items():
+        if name in joints:
+            joints[name]["std"] = std
+            joints[name]["identifiability"] = identifiability(std, joints[name])
+    return joints
+
+
+def _data(run: IdentifyRun) -> dict:
+    """``data``: the recording and its split."""
+    rec, dataset = run.recording, run.dataset
+    return {
+        "source": rec.source,
+        "frames": rec.n_frames,
+        "bodies": rec.bodies,
+        "rate_hz": rec.rate(),
+        "missing_fraction": rec.missing_fraction(),
+        "anchor": run.chain.anchor_name,
+        "train_frames": int(len(dataset.train_frames)),
+        "val_frames": int(len(dataset.val_frames)),
+        "unusable_frames": int((~dataset.usable).sum()),
+    }
+
+
+def _model(model: KinematicModel) -> dict:
+    """``model``: what was identified."""
+    return {
+        "name": model.name,
+        "source": model.source,
+        "dof": model.n_dof,
+        "joint_names": list(model.joint_names),
+    }
+
+
+def _tracker_offsets(model: KinematicModel, tracked: dict[str, str]) -> dict:
+    """``tracker_offsets``: each tracker's pose in its body (``pos``, ``quat``)."""
+    offsets = {}
+    for body, tracker in tracked.items():
+        transform = model.frame_transforms[model.frame_names.index(tracker)]
+        pos, quat = transform.numpy()
+        offsets[body] = {"pos": pos.tolist(), "quat": quat.tolist()}
+    return offsets
+
+
+def _training(run: IdentifyRun) -> dict:
+    """``training``: what the autoencoder stage and the warm-up did."""
+    outcome, warmup = run.outcome, run.warmup
+    return {
+        "epochs": len(outcome.history) and outcome.history[-1].epoch,
+        "best_epoch": outcome.best_epoch,
+        "stop_reason": outcome.stop_reason,
+        "nonfinite_backoffs": outcome.backoffs,
+        "warmup_epochs": len(warmup.history) and warmup.history[-1].epoch,
+    }
+
+
+def _encoder_options(encoder: Encoder) -> dict:
+    """``encoder.options``: the encoder's parsed options, JSON-ready."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in encoder.options.items()}
