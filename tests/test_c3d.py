@@ -13,8 +13,9 @@ import pytest
 
 import kinid
 from kinid.errors import DataError
-from kinid.recording.formats.c3d import COLLINEAR_TOLERANCE, fit_cluster_poses, read_c3d
-from kinid.recording.io import RECORDING_FORMATS
+from kinid.plugins.manager import recording_formats
+from kinid.recording.formats.c3d import read_c3d
+from kinid.recording.formats.c3d_clusters import COLLINEAR_TOLERANCE, fit_cluster_poses
 
 DATA = Path(__file__).resolve().parent / "data"
 TINY = DATA / "tiny.c3d"
@@ -86,9 +87,9 @@ def _assert_first_frame_convention(pose: np.ndarray, truth_mm: np.ndarray, name:
 
 
 def test_c3d_is_a_registered_format():
-    fmt = RECORDING_FORMATS["c3d"]
+    fmt = recording_formats().get("c3d")
     assert fmt.suffixes == (".c3d",)
-    assert fmt.writer is None
+    assert not fmt.can_write()
 
 
 def test_shipped_file_is_what_the_generator_writes(ezc3d):

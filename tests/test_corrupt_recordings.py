@@ -16,7 +16,8 @@ import pytest
 
 from kinid.errors import DataError
 from kinid.geometry import np_matrix_to_quat
-from kinid.recording.io import CSV_COMPONENTS, read_recording, write_recording
+from kinid.recording.formats.kinid_csv import CSV_COMPONENTS
+from kinid.recording.io import read_recording, write_recording
 from kinid.recording.recording import SAMPLING_TOLERANCE, Recording
 
 from .conftest import SHARED_DATA

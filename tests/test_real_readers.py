@@ -10,9 +10,12 @@ import pytest
 
 from kinid.errors import DataError
 from kinid.geometry import np_axis_angle_quat
-from kinid.recording.formats.motive import quaternion_poses, read_motive, sniff_motive
+from kinid.plugins.manager import recording_formats
+from kinid.recording.format import RecordingFormat
+from kinid.recording.formats.motive import read_motive, sniff_motive
+from kinid.recording.formats.table_csv import quaternion_poses
 from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
-from kinid.recording.io import RECORDING_FORMATS, read_recording, write_recording
+from kinid.recording.io import read_recording, write_recording
 from kinid.recording.recording import Recording
 
 from .conftest import SHARED_DATA
@@ -247,8 +250,9 @@ def test_testbench_bad_content(tmp_path: Path) -> None:
 
 def test_sniffing_picks_the_reader(tmp_path: Path) -> None:
     for name in ("motive", "testbench"):
-        fmt = RECORDING_FORMATS[name]
-        assert fmt.suffixes == (".csv",) and fmt.sniff is not None and fmt.writer is None
+        fmt = recording_formats().get(name)
+        assert fmt.suffixes == (".csv",) and fmt.sniff is not RecordingFormat.sniff
+        assert not fmt.can_write()
     motive = write(tmp_path, "a.csv", motive_text())
     bench = write(tmp_path, "b.csv", bench_text())
     wide = tmp_path / "c.csv"
@@ -402,7 +406,8 @@ def test_real_knee_file(name: str) -> None:
 @needs_knee
 def test_real_knee_quaternion_order_is_physical() -> None:
     # Read scalar first, a point of the tool stays within a few mm of a fixed point of the base
-    # (the knee); read scalar last the same fit leaves 60-80 mm (see kinid.recording.formats.testbench_csv).
+    # (the knee); read scalar last the same fit leaves 60-80 mm
+    # (see kinid.recording.formats.testbench_csv).
     recording = read_recording(KNEE_DIR / "pros_th_2.csv")
     assert _pivot_rms(recording) < 3e-3
     raw = np.loadtxt(KNEE_DIR / "pros_th_2.csv", delimiter=",", skiprows=4, usecols=range(14))

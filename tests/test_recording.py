@@ -13,16 +13,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kinid.errors import DataError, DuplicateNameError
+import kinid
+from kinid.errors import DataError, PluginError
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
-from kinid.recording.io import (
-    CSV_COMPONENTS,
-    RECORDING_FORMATS,
-    RecordingFormat,
-    read_recording,
-    register_recording_format,
-    write_recording,
-)
+from kinid.plugins.manager import recording_formats
+from kinid.recording.format import RecordingFormat
+from kinid.recording.formats.kinid_csv import CSV_COMPONENTS
+from kinid.recording.io import read_recording, write_recording
 from kinid.recording.recording import Recording
 
 from .conftest import SHARED_DATA
@@ -671,30 +668,38 @@ def test_mapping(tmp_path: Path) -> None:
         read_recording(path, mapping={"ZF": "x"})
 
 
-def test_registering_a_format(tmp_path: Path) -> None:
-    calls = []
+class _FakeFormat(RecordingFormat):
+    name = "fake"
+    suffixes = (".csv", ".fake")
+    description = "test format"
+    calls: list[tuple[str, bool, str | None]] = []
 
-    def read_fake(path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
-        calls.append((path.name, allow_pickle, units))
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        self.calls.append((path.name, allow_pickle, units))
         return Recording.from_arrays({"a": rigid_poses(2)}, source=path, units=units or "m")
 
-    def sniff(path: Path) -> bool:
+    def sniff(self, path: Path) -> bool:
         return path.read_text().startswith("FAKE")
 
-    fake = RecordingFormat("fake", (".csv", ".fake"), read_fake, "test format", sniff=sniff)
-    register_recording_format(fake)
-    try:
-        with pytest.raises(DuplicateNameError):
-            register_recording_format(fake)
-        recording = read_recording(write(tmp_path, "t.fake", "x"), units="mm")
-        assert recording.meta["format"] == "fake"
-        assert calls == [("t.fake", False, "mm")]
-        assert read_recording(write(tmp_path, "t.csv", "FAKE")).meta["format"] == "fake"
-        plain = write(tmp_path, "p.csv", csv_text(["0,1,2,3,1,0,0,0"]))
-        assert read_recording(plain).meta["format"] == "csv"
-    finally:
-        del RECORDING_FORMATS["fake"]
-    assert "fake" not in RECORDING_FORMATS and {"npz", "npy", "csv"} <= set(RECORDING_FORMATS)
+
+class _FakeFormatPlugin:
+    @kinid.hookimpl
+    def register_recording_formats(self, register):
+        register(_FakeFormat)
+
+
+def test_registering_a_format(tmp_path: Path, register_plugin) -> None:
+    _FakeFormat.calls.clear()
+    register_plugin(_FakeFormatPlugin(), name="fake-format")
+    assert recording_formats().get("fake") is _FakeFormat
+    with pytest.raises(PluginError, match="recording format 'fake' is already registered"):
+        register_plugin(_FakeFormatPlugin(), name="fake-format-again")
+    recording = read_recording(write(tmp_path, "t.fake", "x"), units="mm")
+    assert recording.meta["format"] == "fake"
+    assert _FakeFormat.calls == [("t.fake", False, "mm")]
+    assert read_recording(write(tmp_path, "t.csv", "FAKE")).meta["format"] == "fake"
+    plain = write(tmp_path, "p.csv", csv_text(["0,1,2,3,1,0,0,0"]))
+    assert read_recording(plain).meta["format"] == "csv"
 
 
 # --- real data ------------------------------------------------------------------------------------

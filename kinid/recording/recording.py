@@ -23,18 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
+from kinid.recording.units import UNIT_SCALES, check_unit
 
 __all__ = [
     "Recording",
     "Sampling",
-    "UNIT_SCALES",
     "ORTHONORMAL_TOLERANCE",
     "SAMPLING_TOLERANCE",
-    "resolve_unit",
 ]
-
-UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
-"""Length units a recording may be given in, as their size in metres."""
 
 ORTHONORMAL_TOLERANCE = 1e-3
 """Largest ``|RᵀR - I|`` entry accepted for a measured rotation (float32 exports reach ~1e-6)."""
@@ -69,48 +65,6 @@ class Sampling:
     def step_ratio(self) -> float:
         """The largest step over the smallest."""
         return self.max_step / self.min_step
-
-
-def resolve_unit(
-    explicit: str | None,
-    found: str | None,
-    names: Mapping[str, str],
-    field: str,
-    path: str | Path | None,
-) -> str:
-    """The length unit of a file: the caller's ``explicit`` one, else the file's ``found`` name.
-
-    Args:
-        explicit: ``m``, ``cm`` or ``mm`` given by the user (``units=``, ``--units``), or None.
-        found: The unit as the file writes it (``Millimeters``, ``mm``), or None when it has none.
-        names: The file format's unit names (matched case-insensitively) → ``m``, ``cm``, ``mm``.
-        field: Where the file keeps its unit (``'Length Units'``, ``POINT:UNITS``), for messages.
-        path: The file, for messages.
-
-    Raises:
-        DataError: An unknown ``explicit`` unit, no unit in the file, or one the format's names
-            do not know; each says how to pass the unit explicitly.
-    """
-    if explicit is not None:
-        if explicit not in UNIT_SCALES:
-            raise DataError(
-                f"unknown length unit {explicit!r}; valid: {', '.join(UNIT_SCALES)}", path=path
-            )
-        return explicit
-    if found is None:
-        raise DataError(
-            f"the file has no {field}; pass the unit of its positions explicitly "
-            f"(units=, --units: {', '.join(UNIT_SCALES)})",
-            path=path,
-        )
-    unit = {name.lower(): value for name, value in names.items()}.get(found.strip().lower())
-    if unit is None:
-        valid = ", ".join(f"{name} ({value})" for name, value in names.items())
-        raise DataError(
-            f"unsupported {field} {found!r}; valid: {valid}; or pass units= explicitly",
-            path=path,
-        )
-    return unit
 
 
 @dataclass
@@ -162,10 +116,7 @@ class Recording:
                 different poses (these name the first such frame, counted from 0 in the input).
         """
         where = {"path": source}
-        if units not in UNIT_SCALES:
-            raise DataError(
-                f"unknown length unit {units!r}; valid: {', '.join(UNIT_SCALES)}", **where
-            )
+        check_unit(units, source)
         if not poses:
             raise DataError("no tracked bodies in the recording", **where)
         scale = UNIT_SCALES[units]

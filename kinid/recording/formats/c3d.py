@@ -13,8 +13,9 @@ Which markers form which segment comes from, in this order:
 
 1. the ``clusters`` argument of :func:`read_c3d` (a dict or the path of a JSON file);
 2. a *sidecar* JSON file next to the C3D file: for ``walk.c3d`` either ``walk.clusters.json`` or
-   ``walk_clusters.json`` (both existing is an error; :data:`SIDECAR_SUFFIXES`). This is the
-   only way to give a definition through :func:`kinid.read_recording` and the CLI;
+   ``walk_clusters.json`` (both existing is an error;
+   :data:`~kinid.recording.formats.c3d_clusters.SIDECAR_SUFFIXES`). This is the only way to
+   give a definition through :func:`kinid.read_recording` and the CLI;
 3. else the marker labels: every label of the form ``SEGMENT:MARKER`` (split at its *last*
    colon, as Vicon and Motive prefix marker names) puts the marker in segment ``SEGMENT``;
    labels without a colon are ignored. Underscores are *not* split (``L_ASIS`` is one name).
@@ -49,8 +50,9 @@ Poses per frame
   (how several exporters write gaps).
 - The pose is fitted on the visible markers of the segment. With fewer than three visible, or
   with the visible ones (nearly) collinear in the reference (their spread across the best line
-  below :data:`COLLINEAR_TOLERANCE` times their spread along it), the segment is missing (NaN)
-  in that frame. A best fit that would be a reflection is corrected to the best proper rotation.
+  below :data:`~kinid.recording.formats.c3d_clusters.COLLINEAR_TOLERANCE` times their spread
+  along it), the segment is missing (NaN) in that frame. A best fit that would be a reflection
+  is corrected to the best proper rotation.
   A segment never reconstructed is left out and listed in ``meta["untracked_bodies"]``.
 - Time stamps are ``frame index / POINT:RATE`` (seconds, 0 at the file's first frame).
 - Length unit: ``POINT:UNITS`` (``mm``, ``cm``, ``m``; also spelled out); ``units=`` overrides
@@ -70,17 +72,14 @@ markers, collinear reference markers, invalid JSON or a definition of the wrong 
 
 ezc3d trusts the file's header and parameter section, and several kinds of damage there crash it
 (a segmentation fault, not an exception). So before ezc3d sees a file, its header and every
-parameter record are checked (records inside the section, known data types, at most 7
-dimensions, unique groups, the counts ezc3d reads being numbers, the data section after the
-parameters, the frames the header claims fitting the file's size); a file that fails is refused
-as damaged, naming the record and its byte offset.
+parameter record are checked (:func:`kinid.recording.formats.c3d_header.check_c3d_layout`); a
+file that fails is refused as damaged, naming the record and its byte offset. The cluster
+definitions and the rigid fit are in :mod:`kinid.recording.formats.c3d_clusters`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import struct
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -88,489 +87,25 @@ from typing import Any
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.recording.io import RecordingFormat, register_recording_format
-from kinid.recording.recording import UNIT_SCALES, Recording, resolve_unit
-
-__all__ = [
-    "C3D_LENGTH_UNITS",
-    "COLLINEAR_TOLERANCE",
-    "SIDECAR_SUFFIXES",
-    "fit_cluster_poses",
-    "read_c3d",
-]
-
-C3D_LENGTH_UNITS: dict[str, str] = {
-    "mm": "mm",
-    "millimeter": "mm",
-    "millimeters": "mm",
-    "millimetre": "mm",
-    "millimetres": "mm",
-    "cm": "cm",
-    "centimeter": "cm",
-    "centimeters": "cm",
-    "centimetre": "cm",
-    "centimetres": "cm",
-    "m": "m",
-    "meter": "m",
-    "meters": "m",
-    "metre": "m",
-    "metres": "m",
-}
-"""``POINT:UNITS`` values (lower case, stripped) → kinid unit names."""
-
-COLLINEAR_TOLERANCE = 1e-2
-"""Visible markers whose RMS spread across their best-fit line is below this fraction of their
-RMS spread along it are collinear: the rotation about that line is undetermined."""
-
-SIDECAR_SUFFIXES = (".clusters.json", "_clusters.json")
-"""Endings that, appended to a C3D file's stem, name its cluster-definition sidecar."""
-
-_DEFINITION_KEYS = ("segments", "reference")
-_MAX_LISTED = 60
-_PARAMETER_TYPES = (-1, 1, 2, 4)  # char, byte, 16-bit integer, float
-_MAX_DIMENSIONS = 7  # the C3D specification's limit
-_PROCESSORS = (84, 85, 86)  # Intel, DEC, MIPS
-_NUMERIC_PARAMETERS = frozenset(
-    {
-        "POINT:USED",
-        "POINT:SCALE",
-        "POINT:RATE",
-        "POINT:DATA_START",
-        "POINT:FRAMES",
-        "ANALOG:USED",
-        "ANALOG:GEN_SCALE",
-        "ANALOG:RATE",
-        "FORCE_PLATFORM:USED",
-        "ROTATION:USED",
-        "ROTATION:DATA_START",
-        "ROTATION:RATE",
-        "ROTATION:RATIO",
-    }
+from kinid.recording.formats.c3d_clusters import (
+    check_not_collinear,
+    clusters_from_labels,
+    find_sidecar,
+    fit_cluster_poses,
+    load_definition_file,
+    marker_listing,
+    parse_definition,
 )
-"""Parameters ezc3d reads as a number: text or an empty array in one crashes it."""
+from kinid.recording.formats.c3d_header import check_c3d_layout
+from kinid.recording.recording import Recording
+from kinid.recording.units import UNIT_SCALES, resolve_unit
 
-ClusterSpec = dict[str, tuple[list[str], np.ndarray | None]]
-"""Segment → (marker labels, ``(n, 3)`` reference coordinates or None)."""
-
-
-# --- pose fitting -----------------------------------------------------------------------------
-
-
-def fit_cluster_poses(
-    reference: np.ndarray, points: np.ndarray, visible: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares rigid poses of one marker cluster in every frame (Kabsch, no scaling).
-
-    Args:
-        reference: ``(n, 3)`` marker coordinates in the segment frame.
-        points: ``(m, n, 3)`` measured marker positions (world frame), same unit.
-        visible: ``(m, n)`` bool, the markers to use per frame; by default those with finite
-            coordinates.
-
-    Returns:
-        ``(m, 4, 4)`` poses with ``points ≈ R reference + t`` (NaN where fewer than three
-        markers are visible or they are collinear in the reference) and ``(m,)`` RMS residuals
-        over the visible markers (NaN where the pose is).
-    """
-    reference = np.asarray(reference, dtype=np.float64)
-    points = np.asarray(points, dtype=np.float64)
-    if visible is None:
-        visible = np.isfinite(points).all(axis=2)
-    visible = np.asarray(visible, dtype=bool) & np.isfinite(points).all(axis=2)
-    weight = visible.astype(np.float64)  # (m, n)
-    count = weight.sum(axis=1)  # (m,)
-    safe = np.maximum(count, 1.0)[:, None]
-    measured = np.where(visible[..., None], points, 0.0)  # (m, n, 3)
-    p_mean = (weight[..., None] * measured).sum(axis=1) / safe  # (m, 3)
-    q_mean = weight @ reference / safe  # (m, 3)
-    dq = (reference[None] - q_mean[:, None]) * weight[..., None]  # (m, n, 3)
-    dp = (measured - p_mean[:, None]) * weight[..., None]
-    # Degeneracy from the known reference geometry of the visible subset.
-    spread = np.linalg.eigvalsh(np.einsum("fni,fnj->fij", dq, dq))  # (m, 3) ascending
-    ok = (count >= 3) & (spread[:, 2] > 0) & (spread[:, 1] > COLLINEAR_TOLERANCE**2 * spread[:, 2])
-    cross = np.einsum("fni,fnj->fij", dq, dp)  # (m, 3, 3) = Σ (q - q̄)(p - p̄)ᵀ
-    u, _, vt = np.linalg.svd(cross)
-    v = np.swapaxes(vt, 1, 2)
-    ut = np.swapaxes(u, 1, 2)
-    sign = np.where(np.linalg.det(v) * np.linalg.det(u) < 0, -1.0, 1.0)  # det(V Uᵀ)
-    v[:, :, 2] *= sign[:, None]
-    rotation = v @ ut  # (m, 3, 3)
-    translation = p_mean - np.einsum("fij,fj->fi", rotation, q_mean)
-    fitted = np.einsum("fij,nj->fni", rotation, reference) + translation[:, None]
-    error = ((fitted - measured) ** 2).sum(axis=2) * weight
-    rms = np.sqrt(error.sum(axis=1) / safe[:, 0])
-    poses = np.zeros((len(points), 4, 4))
-    poses[:, :3, :3] = rotation
-    poses[:, :3, 3] = translation
-    poses[:, 3, 3] = 1.0
-    poses[~ok] = np.nan
-    rms[~ok] = np.nan
-    return poses, rms
-
-
-# --- cluster definitions ----------------------------------------------------------------------
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _parse_definition(data: object, where: Path) -> ClusterSpec:
-    """Validate a ``{"segments": ..., "reference": ...}`` definition; ``where`` names it."""
-    shape = '{"segments": {"<segment>": ["<marker>", ...]}, "reference": {...}}'
-    if not isinstance(data, Mapping):
-        raise DataError(
-            f"the cluster definition must be a JSON object {shape}; got {type(data).__name__}",
-            path=where,
-        )
-    unknown = [str(key) for key in data if key not in _DEFINITION_KEYS]
-    if unknown:
-        raise DataError(
-            f"unknown cluster-definition key(s) {', '.join(map(repr, unknown))}; valid keys: "
-            + ", ".join(_DEFINITION_KEYS),
-            path=where,
-        )
-    segments = data.get("segments")
-    if not isinstance(segments, Mapping) or not segments:
-        raise DataError(
-            f"the cluster definition needs a non-empty 'segments' object: {shape}", path=where
-        )
-    spec: ClusterSpec = {}
-    owner: dict[str, str] = {}
-    for name, markers in segments.items():
-        name = str(name)
-        if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):
-            raise DataError(
-                "a segment's markers must be a list of marker labels (strings)",
-                path=where,
-                body=name,
-            )
-        labels = [m.strip() for m in markers]
-        if len(set(labels)) != len(labels):
-            twice = sorted({m for m in labels if labels.count(m) > 1})
-            raise DataError(f"marker(s) listed twice: {', '.join(twice)}", path=where, body=name)
-        if len(labels) < 3:
-            raise DataError(
-                f"the segment has {len(labels)} marker(s) ({', '.join(labels) or 'none'}); a "
-                "rigid-body pose needs at least 3 non-collinear markers",
-                path=where,
-                body=name,
-            )
-        for label in labels:
-            if label in owner:
-                raise DataError(
-                    f"marker {label!r} is also in segment {owner[label]!r}; a marker belongs to "
-                    "one segment",
-                    path=where,
-                    body=name,
-                )
-            owner[label] = name
-        spec[name] = (labels, None)
-    references = data.get("reference", {})
-    if not isinstance(references, Mapping):
-        raise DataError("'reference' must be an object: segment → {marker: [x, y, z]}", path=where)
-    for name, coordinates in references.items():
-        name = str(name)
-        if name not in spec:
-            raise DataError(
-                f"'reference' names segment {name!r}, which 'segments' lacks; segments: "
-                + ", ".join(spec),
-                path=where,
-            )
-        labels = spec[name][0]
-        if not isinstance(coordinates, Mapping):
-            raise DataError(
-                "a segment's reference must be an object {marker: [x, y, z]}",
-                path=where,
-                body=name,
-            )
-        keys = [str(k).strip() for k in coordinates]
-        lacking = [m for m in labels if m not in keys]
-        extra = [k for k in keys if k not in labels]
-        if lacking or extra:
-            raise DataError(
-                "the reference must give exactly the segment's markers "
-                f"({', '.join(labels)}); "
-                + "; ".join(
-                    part
-                    for part in (
-                        f"lacking {', '.join(lacking)}" if lacking else "",
-                        f"not in the segment: {', '.join(extra)}" if extra else "",
-                    )
-                    if part
-                ),
-                path=where,
-                body=name,
-            )
-        by_label = {str(k).strip(): v for k, v in coordinates.items()}
-        rows = []
-        for label in labels:
-            xyz = by_label[label]
-            if (
-                not isinstance(xyz, list)
-                or len(xyz) != 3
-                or not all(_is_number(c) and math.isfinite(c) for c in xyz)
-            ):
-                raise DataError(
-                    f"the reference of marker {label!r} must be [x, y, z], three finite "
-                    f"numbers; got {json.dumps(xyz)[:60]}",
-                    path=where,
-                    body=name,
-                )
-            rows.append([float(c) for c in xyz])
-        reference = np.array(rows)
-        _check_not_collinear(reference, where, name, "the reference markers")
-        spec[name] = (labels, reference)
-    return spec
-
-
-def _check_not_collinear(reference: np.ndarray, where: Path, segment: str, what: str) -> None:
-    centred = reference - reference.mean(axis=0)
-    spread = np.linalg.eigvalsh(centred.T @ centred)
-    if not (spread[2] > 0 and spread[1] > COLLINEAR_TOLERANCE**2 * spread[2]):
-        raise DataError(
-            f"{what} are collinear (or coincide); a rigid-body pose needs at least 3 "
-            "non-collinear markers",
-            path=where,
-            body=segment,
-        )
-
-
-def _load_definition_file(path: Path) -> object:
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError:
-        raise DataError("no such cluster-definition file", path=path) from None
-    except IsADirectoryError:
-        raise DataError(
-            "is a directory, expected a cluster-definition JSON file", path=path
-        ) from None
-    except OSError as exc:
-        raise DataError(f"cannot read the file: {exc.strerror or exc}", path=path) from exc
-    except UnicodeDecodeError as exc:
-        raise DataError(f"is not UTF-8 text (byte {exc.start})", path=path) from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DataError(
-            f"line {exc.lineno} column {exc.colno}: not valid JSON ({exc.msg})", path=path
-        ) from None
-
-
-def _sidecar(path: Path) -> Path | None:
-    found = [path.with_name(path.stem + s) for s in SIDECAR_SUFFIXES]
-    found = [p for p in found if p.is_file()]
-    if len(found) > 1:
-        raise DataError(
-            f"two cluster-definition sidecars: {found[0].name} and {found[1].name}; keep one",
-            path=path,
-        )
-    return found[0] if found else None
-
-
-def _listing(labels: list[str]) -> str:
-    shown = ", ".join(repr(label) for label in labels[:_MAX_LISTED]) or "(none)"
-    more = len(labels) - _MAX_LISTED
-    return shown + (f", ... ({more} more)" if more > 0 else "")
-
-
-def _from_labels(labels: list[str], path: Path) -> ClusterSpec:
-    groups: dict[str, list[str]] = {}
-    for label in labels:
-        segment, colon, marker = label.rpartition(":")
-        if colon and segment.strip() and marker.strip():
-            groups.setdefault(segment.strip(), []).append(label)
-    if not groups:
-        raise DataError(
-            "no cluster definition: no sidecar ("
-            + " or ".join(path.stem + s for s in SIDECAR_SUFFIXES)
-            + ") next to the file and no marker label of the form SEGMENT:MARKER; write a "
-            'sidecar {"segments": {"<segment>": ["<marker>", ...]}}; markers in the file: '
-            + _listing(labels),
-            path=path,
-        )
-    for segment, members in groups.items():
-        if len(members) < 3:
-            raise DataError(
-                f"the segment (from the marker labels SEGMENT:MARKER) has {len(members)} "
-                f"marker(s) ({', '.join(members)}); a rigid-body pose needs at least 3; give a "
-                "cluster definition (sidecar JSON) instead",
-                path=path,
-                body=segment,
-            )
-    return {segment: (members, None) for segment, members in groups.items()}
-
-
-# --- the C3D file -----------------------------------------------------------------------------
+__all__ = ["read_c3d"]
 
 
 def _value(parameters: Mapping[str, Any], name: str) -> Any:
     entry = parameters.get(name)
     return None if entry is None else entry.get("value")
-
-
-def _check_parameters(section: bytes, base: int, big_endian: bool, path: Path) -> int:
-    """Walk the parameter records of a C3D file and refuse a damaged layout; where they end.
-
-    ezc3d trusts these records (a dimension count above 127, text without dimensions, a
-    description running into the next record, two groups of one number or an empty
-    ``ROTATION:RATIO`` crash it), so every record must lie inside the parameter section, with a
-    known data type, at most :data:`_MAX_DIMENSIONS` dimensions (text at least one) and its
-    data and description ending before the next record; group numbers and names must be
-    unique, every parameter's group must exist, a parameter name must be unique in its group
-    (ezc3d refuses these last three itself), and the parameters ezc3d reads as numbers
-    (:data:`_NUMERIC_PARAMETERS`) must hold at least one number.
-
-    Returns:
-        The offset in ``section`` just past the last record.
-    """
-    word = ">h" if big_endian else "<h"
-    groups: dict[int, str] = {}
-    parameters: dict[tuple[int, str], tuple[int, int, str]] = {}  # → (type, values, where)
-    position, index, end = 4, 0, 4
-    while True:
-        if position + 2 > len(section):
-            break
-        length = abs(struct.unpack_from("b", section, position)[0])
-        if length == 0:
-            break  # the end marker
-        index += 1
-        group = struct.unpack_from("b", section, position + 1)[0]
-        offset_at = position + 2 + length
-        if offset_at + 3 > len(section):
-            raise _overrun(section, path)
-        name = section[position + 2 : offset_at].decode("ascii", errors="replace").upper()
-        where = f"parameter record {index} ({name!r}, byte {base + position})"
-        step = struct.unpack_from(word, section, offset_at)[0]
-        end = offset_at + 2
-        if group == 0:
-            raise DataError(f"{where}: group number 0; a damaged file", path=path)
-        if group > 0:  # a parameter of group `group`
-            if end + 2 > len(section):
-                raise _overrun(section, path)
-            kind, dims = struct.unpack_from("b", section, end)[0], section[end + 1]
-            if kind not in _PARAMETER_TYPES:
-                raise DataError(
-                    f"{where}: unknown data type {kind} (valid: -1, 1, 2, 4); a damaged file",
-                    path=path,
-                )
-            if dims > _MAX_DIMENSIONS or (kind == -1 and dims == 0):
-                raise DataError(
-                    f"{where}: {dims} dimensions (at most {_MAX_DIMENSIONS}, at least 1 for "
-                    "text); a damaged file",
-                    path=path,
-                )
-            end += 2 + dims
-            if end > len(section):
-                raise _overrun(section, path)
-            values = math.prod(section[end - dims : end])
-            end += abs(kind) * values
-            if (group, name) in parameters:
-                raise DataError(f"{where}: a second parameter {name!r} in its group", path=path)
-            parameters[(group, name)] = (kind, values, where)
-        else:
-            if -group in groups or name in groups.values():
-                raise DataError(
-                    f"{where}: a second group numbered {-group} or named {name!r}; a damaged file",
-                    path=path,
-                )
-            groups[-group] = name
-        if end >= len(section):
-            raise _overrun(section, path)
-        end += 1 + section[end]  # the description
-        if end > len(section):
-            raise _overrun(section, path)
-        if step == 0:
-            break  # the last record
-        if offset_at + step < end:
-            raise DataError(
-                f"{where}: the next record starts at byte {base + offset_at + step}, inside this "
-                f"one (which ends at byte {base + end}); a damaged file",
-                path=path,
-            )
-        position = offset_at + step
-    for (group, name), (kind, values, where) in parameters.items():
-        if group not in groups:
-            raise DataError(f"{where}: its group {group} is not defined; a damaged file", path=path)
-        qualified = f"{groups[group]}:{name}"
-        if qualified in _NUMERIC_PARAMETERS and (kind == -1 or values == 0):
-            raise DataError(
-                f"{where}: {qualified} must hold a number; got "
-                + ("text" if kind == -1 else "no value")
-                + "; a damaged file",
-                path=path,
-            )
-    return end
-
-
-def _overrun(section: bytes, path: Path) -> DataError:
-    return DataError(
-        f"the parameter records run past the end of the parameter section ({len(section)} "
-        "bytes); a damaged or truncated file",
-        path=path,
-    )
-
-
-def _check_layout(path: Path) -> tuple[int, int]:
-    """Check the header and parameter section before ezc3d reads them; the header frame range.
-
-    Raises:
-        DataError: Not C3D (no signature, no parameter section), a damaged parameter section,
-            a data section that starts inside the parameters, or a frame count the file's size
-            cannot hold.
-    """
-    size = path.stat().st_size
-    with path.open("rb") as handle:
-        head = handle.read(512)
-        section = b""
-        if len(head) == 512 and head[0] >= 2:
-            handle.seek((head[0] - 1) * 512)
-            section = handle.read(4)
-            if len(section) == 4 and section[2] > 0:
-                handle.seek((head[0] - 1) * 512)
-                section = handle.read(section[2] * 512)
-    if len(head) < 512 or head[1] != 0x50 or len(section) < 4:
-        raise DataError(
-            "is not a C3D file (its 512-byte header lacks the C3D signature 0x50 in byte 2, or "
-            "its parameter section is missing)",
-            path=path,
-        )
-    processor = section[3]
-    if processor not in _PROCESSORS:
-        raise DataError(
-            f"unknown processor type {processor} in the parameter section (valid: 84 Intel, "
-            "85 DEC, 86 MIPS); a damaged file",
-            path=path,
-        )
-    big_endian = processor == 86
-    if section[2] == 0:
-        raise DataError("the parameter section is empty (0 blocks); a damaged file", path=path)
-    records_end = _check_parameters(section, (head[0] - 1) * 512, big_endian, path)
-    # The frame range as the file's header says (ezc3d adapts its own copy to what it read).
-    points, analogs, first, last = struct.unpack_from(">HHHH" if big_endian else "<HHHH", head, 2)
-    data_block = struct.unpack_from(">H" if big_endian else "<H", head, 16)[0]
-    records_end += (head[0] - 1) * 512  # a byte offset in the file
-    if (data_block - 1) * 512 < records_end:
-        raise DataError(
-            f"the header puts the data section at block {data_block} (byte "
-            f"{max(0, data_block - 1) * 512}), inside the header or the parameters (which end at "
-            f"byte {records_end}); a damaged file",
-            path=path,
-        )
-    # Bytes per frame, at least: 16-bit integers unless the scale factor is negative (floats).
-    sign_byte = {84: 3, 85: 1, 86: 0}[processor]
-    value_size = 4 if head[12 + sign_byte] & 0x80 else 2
-    frame_bytes = (4 * points + analogs) * value_size
-    if last < 0xFFFF and last >= first and frame_bytes:
-        held = max(0, size - (data_block - 1) * 512) // frame_bytes
-        expected = last - first + 1
-        if held < expected:
-            raise DataError(
-                f"the header says {expected} frames but the file holds only {held} (a "
-                "truncated file?)",
-                path=path,
-            )
-    return first, last
 
 
 def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | None]:
@@ -582,7 +117,7 @@ def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | No
             "reading C3D files needs the ezc3d package, which is not installed: pip install ezc3d",
             path=path,
         ) from exc
-    first, last = _check_layout(path)
+    first, last = check_c3d_layout(path)
     try:
         c3d = ezc3d.c3d(str(path))
         point = c3d["parameters"]["POINT"]
@@ -629,7 +164,7 @@ def _load_c3d(path: Path) -> tuple[list[str], np.ndarray, float | None, str | No
 
 
 def _file_units(found: str | None, units: str | None, path: Path) -> str:
-    return resolve_unit(units, found or None, C3D_LENGTH_UNITS, "POINT:UNITS", path)
+    return resolve_unit(units, found or None, "POINT:UNITS", path)
 
 
 def read_c3d(
@@ -660,17 +195,17 @@ def read_c3d(
     labels, points, rate, found_unit = _load_c3d(path)
     unit = _file_units(found_unit, units, path)
     if clusters is None:
-        sidecar = _sidecar(path)
+        sidecar = find_sidecar(path)
         if sidecar is None:
-            spec, source = _from_labels(labels, path), "labels"
+            spec, source = clusters_from_labels(labels, path), "labels"
         else:
-            spec = _parse_definition(_load_definition_file(sidecar), sidecar)
+            spec = parse_definition(load_definition_file(sidecar), sidecar)
             source = str(sidecar)
     elif isinstance(clusters, Mapping):
-        spec, source = _parse_definition(clusters, path), "argument"
+        spec, source = parse_definition(clusters, path), "argument"
     else:
         definition = Path(clusters)
-        spec = _parse_definition(_load_definition_file(definition), definition)
+        spec = parse_definition(load_definition_file(definition), definition)
         source = str(definition)
     index: dict[str, int] = {}
     twice: set[str] = set()
@@ -696,7 +231,7 @@ def read_c3d(
         if absent:
             raise DataError(
                 f"cluster marker(s) {', '.join(map(repr, absent))} are not in the file; its "
-                f"markers: {_listing(labels)}",
+                f"markers: {marker_listing(labels)}",
                 path=path,
                 body=name,
             )
@@ -722,7 +257,7 @@ def read_c3d(
                 )
             frame = int(complete[0])
             reference = track[frame] - track[frame].mean(axis=0)
-            _check_not_collinear(reference, path, name, f"frame {frame}: the markers")
+            check_not_collinear(reference, path, name, f"frame {frame}: the markers")
         pose, rms = fit_cluster_poses(reference, track, visible)
         good = ~np.isnan(rms)
         meta["reference_frames"][name] = frame
@@ -744,19 +279,3 @@ def read_c3d(
         meta["untracked_bodies"] = untracked
     time = None if rate is None else np.arange(points.shape[0]) / rate
     return Recording.from_arrays(poses, time, source=path, units=unit, meta=meta)
-
-
-def _read(path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
-    """The registry's reader: :func:`read_c3d` with the sidecar or label clusters."""
-    return read_c3d(path, units=units)
-
-
-register_recording_format(
-    RecordingFormat(
-        "c3d",
-        (".c3d",),
-        _read,
-        "C3D marker file (needs ezc3d): segment poses fitted to marker clusters defined in a "
-        "<stem>.clusters.json sidecar or by SEGMENT:MARKER labels",
-    )
-)

@@ -33,8 +33,9 @@ A Motive CSV export (format version 1.2x, e.g. 1.23) looks like this::
 - Errors name the line: a row with a different cell count (a truncated file), fewer or more data
   rows than ``Total Exported Frames``, a cell that is not a finite number (``inf`` is refused, an
   empty cell means "not tracked"), a quaternion whose norm is off 1 by more than
-  :data:`kinid.recording.io.QUATERNION_NORM_TOLERANCE`, a rigid body lacking one of its seven
-  columns. Time stamps must increase (see :meth:`kinid.recording.recording.Recording.from_arrays`).
+  :data:`kinid.recording.formats.table_csv.QUATERNION_NORM_TOLERANCE`, a rigid body lacking one
+  of its seven columns. Time stamps must increase (see
+  :meth:`kinid.recording.recording.Recording.from_arrays`).
 """
 
 from __future__ import annotations
@@ -49,23 +50,15 @@ from typing import Protocol
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.recording.io import (
-    QUATERNION_NORM_TOLERANCE,
-    RecordingFormat,
-    register_recording_format,
-)
-from kinid.recording.recording import Recording, resolve_unit
+from kinid.recording.formats.table_csv import first_row, read_utf8, table_cell, table_poses
+from kinid.recording.recording import Recording
+from kinid.recording.units import resolve_unit
 
-__all__ = [
-    "MOTIVE_LENGTH_UNITS",
-    "quaternion_poses",
-    "table_poses",
-    "read_motive",
-    "sniff_motive",
-]
+__all__ = ["MOTIVE_LENGTH_UNITS", "read_motive", "sniff_motive"]
 
-MOTIVE_LENGTH_UNITS: dict[str, str] = {"millimeters": "mm", "centimeters": "cm", "meters": "m"}
-"""Motive's ``Length Units`` values (lower case) → kinid unit names."""
+MOTIVE_LENGTH_UNITS = ("Millimeters", "Centimeters", "Meters")
+"""How Motive writes ``Length Units`` (any spelling in
+:data:`kinid.recording.units.UNIT_ALIASES` is read)."""
 
 _SIGNATURE = "Format Version"
 _COMPONENTS = (  # (kind, axis) of a rigid body's seven columns, in the order they are stored
@@ -77,105 +70,11 @@ _COMPONENTS = (  # (kind, axis) of a rigid body's seven columns, in the order th
     ("rotation", "Y"),
     ("rotation", "Z"),
 )
-_SNIFF_BYTES = 4096
-
-
-def table_poses(
-    table: np.ndarray, bodies: list[str], *, path: Path, lines: np.ndarray, order: str
-) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Poses of every body from an ``(m, n_bodies, 7)`` table of position and ``(w, x, y, z)``.
-
-    Returns:
-        ``(poses, untracked)``: body → ``(m, 4, 4)`` poses for the bodies tracked in some frame,
-        and the names of those never tracked (a recording cannot hold them).
-
-    Raises:
-        DataError: As :func:`quaternion_poses`.
-    """
-    poses: dict[str, np.ndarray] = {}
-    untracked: list[str] = []
-    for b, name in enumerate(bodies):
-        pose = quaternion_poses(
-            table[:, b, :3], table[:, b, 3:], path=path, body=name, lines=lines, order=order
-        )
-        if np.isnan(pose[:, 0, 0]).all():
-            untracked.append(name)
-        else:
-            poses[name] = pose
-    return poses, untracked
-
-
-def quaternion_poses(
-    positions: np.ndarray,
-    quaternions: np.ndarray,
-    *,
-    path: Path,
-    body: str,
-    lines: np.ndarray,
-    order: str,
-) -> np.ndarray:
-    """Homogeneous poses from per-frame positions and scalar-first quaternions.
-
-    Args:
-        positions: ``(m, 3)`` positions in the file's unit; NaN where not tracked.
-        quaternions: ``(m, 4)`` quaternions ``(w, x, y, z)``; NaN where not tracked.
-        path: The file, for error messages.
-        body: The body, for error messages.
-        lines: ``(m,)`` the file line of each frame, for error messages.
-        order: How the file writes the quaternion (``"(qx, qy, qz, qw)"``), for error messages.
-
-    Returns:
-        ``(m, 4, 4)`` float64 poses, a NaN matrix in every frame with any NaN among the seven
-        values; quaternions are normalised.
-
-    Raises:
-        DataError: A tracked quaternion's norm is off 1 by more than the tolerance.
-    """
-    frames = positions.shape[0]
-    tracked = ~(np.isnan(positions).any(axis=1) | np.isnan(quaternions).any(axis=1))
-    with np.errstate(over="ignore", invalid="ignore"):  # huge cells give an inf norm
-        norms = np.linalg.norm(quaternions, axis=1)
-    bad = tracked & ~(np.abs(norms - 1.0) <= QUATERNION_NORM_TOLERANCE)
-    if bad.any():
-        frame = int(np.argmax(bad))
-        raise DataError(
-            f"line {int(lines[frame])}: the quaternion {order} has norm {norms[frame]:.6g}; "
-            f"expected a unit quaternion (within {QUATERNION_NORM_TOLERANCE})",
-            path=path,
-            body=body,
-        )
-    poses = np.full((frames, 4, 4), np.nan)
-    w, x, y, z = (quaternions[tracked] / norms[tracked, None]).T
-    poses[tracked, :3, :3] = np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
-    poses[tracked, :3, 3] = positions[tracked]
-    poses[tracked, 3] = (0.0, 0.0, 0.0, 1.0)
-    return poses
-
-
-def _first_line(path: Path) -> str:
-    """The start of the file's first line (at most a few KiB), BOM removed; '' if unreadable."""
-    try:
-        with path.open("rb") as handle:
-            head = handle.read(_SNIFF_BYTES)
-    except OSError:
-        return ""
-    text = head.decode("utf-8-sig", errors="replace")
-    return text.splitlines()[0] if text else ""
 
 
 def sniff_motive(path: Path) -> bool:
     """Whether ``path`` starts like a Motive CSV export (first cell ``Format Version``)."""
-    try:
-        cells = next(csv.reader([_first_line(path)]), [])
-    except csv.Error:
-        return False
+    cells = first_row(path)
     return bool(cells) and cells[0].strip() == _SIGNATURE
 
 
@@ -195,8 +94,7 @@ def _metadata(cells: list[str]) -> dict[str, str]:
 
 def _units(info: dict[str, str], units: str | None, path: Path) -> str:
     found = info.get("Length Units")
-    names = {name.capitalize(): unit for name, unit in MOTIVE_LENGTH_UNITS.items()}
-    return resolve_unit(units, found, names, "'Length Units'", path)
+    return resolve_unit(units, found, "'Length Units'", path, shown=MOTIVE_LENGTH_UNITS)
 
 
 def _meta(info: dict[str, str]) -> dict:
@@ -321,32 +219,6 @@ def _rigid_body_columns(
     return bodies
 
 
-def table_cell(text: str, path: Path, line: int, body: str | None, column: str) -> float:
-    """One number of a CSV table: empty (or ``nan``) is NaN; text or infinity is refused.
-
-    Raises:
-        DataError: Naming the file, line, column and body.
-    """
-    text = text.strip()
-    if not text:
-        return math.nan
-    try:
-        value = float(text)
-    except ValueError:
-        raise DataError(
-            f"line {line}: column {column!r}: cannot read {text[:40]!r} as a number",
-            path=path,
-            body=body,
-        ) from None
-    if math.isinf(value):  # inf, 1e999
-        raise DataError(
-            f"line {line}: column {column!r}: {text[:40]!r} is not a finite number",
-            path=path,
-            body=body,
-        )
-    return value
-
-
 def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = None) -> Recording:
     """Read a Motive CSV export's rigid bodies (see the module docstring).
 
@@ -364,11 +236,7 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
         DataError: Not a Motive export, a rotation type other than Quaternion, an unknown or
             missing length unit, a damaged or truncated file, or no usable rigid body.
     """
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(f"is not UTF-8 text (byte {exc.start})", path=path) from None
-    reader = csv.reader(io.StringIO(text, newline=""))
+    reader = csv.reader(io.StringIO(read_utf8(path), newline=""))
     rows = _numbered(reader)
     try:
         first = next(rows, (0, []))[1]
@@ -443,15 +311,3 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
     if untracked:
         meta["untracked_bodies"] = untracked
     return Recording.from_arrays(poses, np.array(stamps), source=path, units=file_units, meta=meta)
-
-
-register_recording_format(
-    RecordingFormat(
-        "motive",
-        (".csv",),
-        read_motive,
-        "OptiTrack Motive CSV export: rigid bodies, quaternion rotations (file starts "
-        "'Format Version')",
-        sniff=sniff_motive,
-    )
-)

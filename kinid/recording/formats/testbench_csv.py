@@ -50,8 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.recording.formats.motive import table_cell, table_poses
-from kinid.recording.io import RecordingFormat, register_recording_format
+from kinid.recording.formats.table_csv import first_row, read_utf8, table_cell, table_poses
 from kinid.recording.recording import Recording
 
 __all__ = ["TESTBENCH_COLUMNS", "read_testbench", "sniff_testbench"]
@@ -59,7 +58,6 @@ __all__ = ["TESTBENCH_COLUMNS", "read_testbench", "sniff_testbench"]
 TESTBENCH_COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 """The seven columns of each body, in file order (quaternion scalar first)."""
 
-_SNIFF_BYTES = 4096
 _LAYOUT = (
     "expected a header naming each body over the first of its seven columns (x, y, z, qw, qx, "
     'qy, qz) and then "time", such as "base",,,,,,,"tool",,,,,,,"time"'
@@ -92,19 +90,7 @@ def _layout(cells: list[str]) -> list[str] | str:
 
 def sniff_testbench(path: Path) -> bool:
     """Whether ``path``'s first row has the testbench layout (``"base",,,,,,,"tool",...``)."""
-    try:
-        with path.open("rb") as handle:
-            head = handle.read(_SNIFF_BYTES)
-    except OSError:
-        return False
-    text = head.decode("utf-8-sig", errors="replace")
-    if not text:
-        return False
-    try:
-        cells = next(csv.reader([text.splitlines()[0]]), [])
-    except csv.Error:
-        return False
-    return isinstance(_layout(cells), list)
+    return isinstance(_layout(first_row(path)), list)
 
 
 def read_testbench(
@@ -127,11 +113,7 @@ def read_testbench(
             quaternion that is not of unit norm, no data rows, no body tracked in any frame, or
             time stamps out of order.
     """
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(f"is not UTF-8 text (byte {exc.start})", path=path) from None
-    reader = csv.reader(io.StringIO(text, newline=""))
+    reader = csv.reader(io.StringIO(read_utf8(path), newline=""))
     bodies: list[str] | None = None
     stamps: list[float] = []
     values: list[list[float]] = []
@@ -192,15 +174,3 @@ def read_testbench(
     return Recording.from_arrays(
         poses, np.array(stamps), source=path, units=units or "m", meta=meta
     )
-
-
-register_recording_format(
-    RecordingFormat(
-        "testbench",
-        (".csv",),
-        read_testbench,
-        'knee-testbench tracking CSV: "base",,,,,,,"tool",,,,,,,"time"; x, y, z, qw, qx, qy, '
-        "qz per body, metres",
-        sniff=sniff_testbench,
-    )
-)

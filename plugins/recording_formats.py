@@ -1,0 +1,141 @@
+"""The built-in recording formats: npz, npy, csv (kinid wide CSV), motive, testbench and c3d.
+
+Each is a :class:`kinid.RecordingFormat` subclass registered through the
+``register_recording_formats`` hook, exactly as a third-party plugin would; the readers and
+writers they wrap are the public functions of :mod:`kinid.recording.formats` (one module per
+format, documented there). Blocking this plugin (``KINID_DISABLE_PLUGINS=
+kinid_plugins.recording_formats``) leaves kinid without these formats.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import kinid
+from kinid.recording.format import RecordingFormat
+from kinid.recording.formats.c3d import read_c3d
+from kinid.recording.formats.kinid_csv import read_kinid_csv, write_kinid_csv
+from kinid.recording.formats.motive import read_motive, sniff_motive
+from kinid.recording.formats.npy import read_npy
+from kinid.recording.formats.npz import read_npz, write_npz
+from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
+from kinid.recording.recording import Recording
+
+__all__ = [
+    "NpzFormat",
+    "NpyFormat",
+    "KinidCsvFormat",
+    "MotiveFormat",
+    "TestbenchFormat",
+    "C3dFormat",
+]
+
+
+class NpzFormat(RecordingFormat):
+    """NumPy archive of pose arrays (:mod:`kinid.recording.formats.npz`)."""
+
+    name = "npz"
+    suffixes = (".npz",)
+    description = "NumPy archive: one (frames, 4, 4) array per body, optional 'time' and 'units'"
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.npz.read_npz` (never unpickles)."""
+        return read_npz(path, units=units)
+
+    def write(self, recording: Recording, path: Path) -> None:
+        """Write with :func:`kinid.recording.formats.npz.write_npz`."""
+        write_npz(recording, path)
+
+
+class NpyFormat(RecordingFormat):
+    """Pickled dict of pose arrays, read only with ``allow_pickle`` (:mod:`...formats.npy`)."""
+
+    name = "npy"
+    suffixes = (".npy",)
+    description = "pickled dict of (frames, 4, 4) arrays (np.save); needs allow_pickle"
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.npy.read_npy`."""
+        return read_npy(path, allow_pickle=allow_pickle, units=units)
+
+
+class KinidCsvFormat(RecordingFormat):
+    """The kinid wide CSV (:mod:`kinid.recording.formats.kinid_csv`).
+
+    It claims no file by content (``sniff`` cannot tell), so a ``.csv`` that Motive's or the
+    testbench's sniff recognises goes to those, any other ``.csv`` here.
+    """
+
+    name = "csv"
+    suffixes = (".csv",)
+    description = "kinid wide CSV: time, then <body>.x,y,z,qw,qx,qy,qz per body"
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.kinid_csv.read_kinid_csv`."""
+        return read_kinid_csv(path, units=units)
+
+    def write(self, recording: Recording, path: Path) -> None:
+        """Write with :func:`kinid.recording.formats.kinid_csv.write_kinid_csv`."""
+        write_kinid_csv(recording, path)
+
+
+class MotiveFormat(RecordingFormat):
+    """OptiTrack Motive CSV exports (:mod:`kinid.recording.formats.motive`)."""
+
+    name = "motive"
+    suffixes = (".csv",)
+    description = (
+        "OptiTrack Motive CSV export: rigid bodies, quaternion rotations (file starts "
+        "'Format Version')"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.motive.read_motive`."""
+        return read_motive(path, units=units)
+
+    def sniff(self, path: Path) -> bool:
+        """Whether the file's first cell is ``Format Version``."""
+        return sniff_motive(path)
+
+
+class TestbenchFormat(RecordingFormat):
+    """Knee-testbench tracking CSVs (:mod:`kinid.recording.formats.testbench_csv`)."""
+
+    __test__ = False  # not a pytest test class, whatever its name says
+
+    name = "testbench"
+    suffixes = (".csv",)
+    description = (
+        'knee-testbench tracking CSV: "base",,,,,,,"tool",,,,,,,"time"; x, y, z, qw, qx, qy, '
+        "qz per body, metres"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.testbench_csv.read_testbench`."""
+        return read_testbench(path, units=units)
+
+    def sniff(self, path: Path) -> bool:
+        """Whether the file's first row has the testbench layout."""
+        return sniff_testbench(path)
+
+
+class C3dFormat(RecordingFormat):
+    """C3D marker files, clusters fitted as rigid bodies (:mod:`kinid.recording.formats.c3d`)."""
+
+    name = "c3d"
+    suffixes = (".c3d",)
+    description = (
+        "C3D marker file (needs ezc3d): segment poses fitted to marker clusters defined in a "
+        "<stem>.clusters.json sidecar or by SEGMENT:MARKER labels"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.c3d.read_c3d` (sidecar or label clusters)."""
+        return read_c3d(path, units=units)
+
+
+@kinid.hookimpl
+def register_recording_formats(register):
+    """Register npz, npy, csv, motive, testbench and c3d (suffix ties go to the first)."""
+    for fmt in (NpzFormat, NpyFormat, KinidCsvFormat, MotiveFormat, TestbenchFormat, C3dFormat):
+        register(fmt)
