@@ -18,6 +18,9 @@ __all__ = [
     "DuplicateNameError",
     "ExportError",
     "PluginError",
+    "PluginImportError",
+    "PluginRegistrationError",
+    "PluginsUnavailableError",
     "DataError",
     "ConfigError",
 ]
@@ -107,7 +110,68 @@ class ExportError(KinidError):
 
 
 class PluginError(KinidError):
-    """A plugin is broken: a bad registration, a misspelled hook, a failing import."""
+    """A plugin is broken: a bad registration, a misspelled hook, a failing import.
+
+    The message is one line that names the plugin (and, for an installed one, its distribution)
+    and what is wrong: ``plugin 'screw' (distribution kinid-screw 0.1): joint type 'screw' does
+    not implement to_mjcf, to_urdf``.
+
+    Attributes:
+        plugin: Name of the plugin at fault (what ``KINID_DISABLE_PLUGINS`` takes), if any.
+        distribution: ``"NAME VERSION"`` of the distribution that provides it, if known.
+        reason: What is wrong, without the plugin prefix.
+    """
+
+    def __init__(
+        self, reason: str, *, plugin: str | None = None, distribution: str | None = None
+    ) -> None:
+        self.plugin = plugin
+        self.distribution = distribution
+        self.reason = reason
+        if plugin is None:
+            super().__init__(reason)
+            return
+        where = f"plugin {plugin!r}" + (f" (distribution {distribution})" if distribution else "")
+        super().__init__(f"{where}: {reason}")
+
+
+class PluginImportError(PluginError):
+    """A plugin module (built-in or entry point) raised while it was imported."""
+
+
+class PluginRegistrationError(PluginError):
+    """A plugin was refused when it registered.
+
+    It implements a hook that does not exist, registers a class that is incomplete, unnamed or of
+    the wrong base class, or a name another plugin already registers.
+    """
+
+
+class PluginsUnavailableError(PluginError):
+    """One or more plugins failed to load, so the registries are not trustworthy.
+
+    The message has one line per failure, then the ``KINID_DISABLE_PLUGINS=...`` setting that
+    skips the plugins at fault.
+
+    Attributes:
+        failures: The individual errors, in loading order.
+        disable: The ``KINID_DISABLE_PLUGINS`` value that skips every failed plugin (keeping the
+            ones already disabled), or None when no failure is a plugin's own.
+    """
+
+    def __init__(self, failures: list[PluginError], disable: str | None) -> None:
+        self.failures = list(failures)
+        self.disable = disable
+        lines = [str(failure) for failure in self.failures]
+        if disable is not None:
+            broken = sum(failure.plugin is not None for failure in self.failures)
+            lines.append(self.skip_line(disable, broken))
+        super().__init__("\n".join(lines))
+
+    @staticmethod
+    def skip_line(disable: str, broken: int) -> str:
+        """The line that tells how to skip ``broken`` failed plugins."""
+        return f"to skip {'it' if broken == 1 else 'them'}, set KINID_DISABLE_PLUGINS={disable}"
 
 
 class DataError(KinidError):

@@ -16,13 +16,13 @@ import torch
 
 import kinid
 from kinid import hookspecs
-from kinid.errors import DuplicateNameError, PluginError, UnknownNameError
+from kinid.errors import PluginError, PluginRegistrationError, UnknownNameError
+from kinid.plugins.listing import plugin_listing
 from kinid.plugins.manager import (
     BUILTIN_PLUGINS,
     encoders,
     get_plugin_manager,
     joint_types,
-    list_plugins,
     regularizers,
     reset_plugin_manager,
 )
@@ -56,7 +56,7 @@ def test_builtin_joint_types_come_from_plugins():
     assert registry.names() == ["ball", "fixed", "free", "prismatic", "revolute"]
     assert registry.origin("hinge") == "kinid_plugins.revolute"
     assert registry.get("continuous") is registry.get("revolute")
-    names = {info.name for info in list_plugins(include_builtin=True)}
+    names = {entry.name for entry in plugin_listing(include_builtin=True).plugins}
     assert set(BUILTIN_PLUGINS) <= names
 
 
@@ -71,8 +71,10 @@ def test_unknown_name_lists_available(register_plugin):
     register_plugin(_Plugin(), name="throwaway")
     with pytest.raises(UnknownNameError) as info:
         regularizers().get("vae2")
-    assert str(info.value) == "unknown regularizer 'vae2'; available: ae, ica, throwaway-reg, vae"
-    assert info.value.available == ["ae", "ica", "throwaway-reg", "vae"]
+    assert str(info.value) == (
+        "unknown regularizer 'vae2'; available: ae, ica, smooth, throwaway-reg, vae"
+    )
+    assert info.value.available == ["ae", "ica", "smooth", "throwaway-reg", "vae"]
 
 
 @pytest.mark.parametrize(
@@ -93,13 +95,13 @@ def test_registry_rejects_a_class_of_the_wrong_base(register_plugin, hook, build
         register(Plain)
 
     setattr(Bad, hook, staticmethod(kinid.hookimpl(register_plain)))
-    register_plugin(Bad(), name="wrong-base")
     with pytest.raises(
-        PluginError,
-        match=f"plugin 'wrong-base' registered {kind} 'not-a-subclass', which is not a subclass "
-        f"of {base}",
+        PluginRegistrationError,
+        match=f"^plugin 'wrong-base': {kind} 'not-a-subclass' \\(.*Plain\\) is not a subclass "
+        f"of kinid.{base}$",
     ):
-        build()
+        register_plugin(Bad(), name="wrong-base")
+    assert "not-a-subclass" not in build()
 
 
 def test_duplicate_names_are_rejected(register_plugin):
@@ -110,9 +112,13 @@ def test_duplicate_names_are_rejected(register_plugin):
         def register_joint_types(self, register):
             register(revolute)
 
-    register_plugin(Again(), name="again")
-    with pytest.raises(DuplicateNameError, match="duplicate joint type name 'revolute'"):
-        joint_types()
+    with pytest.raises(
+        PluginRegistrationError,
+        match="^plugin 'again': joint type 'revolute' is already registered by built-in plugin "
+        "kinid_plugins.revolute",
+    ):
+        register_plugin(Again(), name="again")
+    assert joint_types().origin("revolute") == "kinid_plugins.revolute"
 
 
 def test_registering_a_non_joint_type_fails(register_plugin):
@@ -124,11 +130,8 @@ def test_registering_a_non_joint_type_fails(register_plugin):
 
             register(NotAJoint)
 
-    register_plugin(Bad(), name="bad")
-    with pytest.raises(
-        PluginError, match="plugin 'bad' registered joint type 'nope', which is not"
-    ):
-        joint_types()
+    with pytest.raises(PluginError, match="^plugin 'bad': joint type 'nope' .* is not a subclass"):
+        register_plugin(Bad(), name="bad")
 
 
 def _fake_distribution(root: Path, name: str, module_source: str) -> None:
@@ -167,8 +170,9 @@ def register_encoders(register):
 def test_entry_point_plugins_load_and_can_be_filtered(fresh_manager, monkeypatch):
     _fake_distribution(fresh_manager, "kinid_fake", GOOD)
     assert "fake-encoder" in encoders()
-    info = {i.name: i for i in list_plugins()}["kinid_fake"]
+    info = {entry.name: entry for entry in plugin_listing().plugins}["kinid_fake"]
     assert info.version == "1.2.3" and info.hooks == ("register_encoders",) and not info.builtin
+    assert info.distribution == "kinid_fake"
 
     monkeypatch.setenv("KINID_LOAD_PLUGINS", "")
     reset_plugin_manager()
@@ -198,13 +202,17 @@ def test_misspelled_hook_is_caught(fresh_manager):
             pass
         """,
     )
-    with pytest.raises(PluginError, match="register_joint_typez"):
+    with pytest.raises(PluginError, match="'register_joint_typez', which does not exist"):
         get_plugin_manager()
 
 
 def test_broken_plugin_import_names_the_plugin(fresh_manager):
     _fake_distribution(fresh_manager, "kinid_broken", "raise RuntimeError('boom')\n")
-    with pytest.raises(PluginError, match="plugin 'kinid_broken' failed to load: boom"):
+    with pytest.raises(
+        PluginError,
+        match=r"^plugin 'kinid_broken' \(distribution kinid_broken 1.2.3\): failed to import "
+        "'kinid_broken': RuntimeError: boom\nto skip it, set KINID_DISABLE_PLUGINS=kinid_broken$",
+    ):
         get_plugin_manager()
 
 
@@ -251,6 +259,7 @@ def _kinid(args, env, cwd):
     )
 
 
+@pytest.mark.slow  # pip install, fresh interpreters
 def test_out_of_tree_package_installs_and_registers_through_its_entry_point(
     installed_plugin, tmp_path
 ):
@@ -274,6 +283,10 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(
     assert "screw" in listing.stdout and "0.3.1" in listing.stdout
     assert "register_joint_types" in listing.stdout
     assert "register_regularizers" in listing.stdout
+    lines = [" ".join(line.split()) for line in listing.stdout.splitlines()]
+    assert "screw 0.3.1 (distribution kinid-screw-joint)" in lines
+    assert "joint screw (alias helical) (no description)" in lines
+    assert any(line.startswith("regularizer l2q AE + mean_f") for line in lines)
     shown = _kinid(["show", str(model)], env, tmp_path)
     assert shown.returncode == 0, shown.stderr
     assert "turn: screw" in shown.stdout
@@ -282,6 +295,7 @@ def test_out_of_tree_package_installs_and_registers_through_its_entry_point(
     assert "unknown joint type 'screw'" in blocked.stderr and "Traceback" not in blocked.stderr
 
 
+@pytest.mark.slow  # pip install, fresh interpreters
 def test_out_of_tree_regularizer_drives_identify(installed_plugin, tmp_path):
     """``--reg l2q`` from the installed package trains; an unknown ``--reg`` lists it."""
     from click.testing import CliRunner
@@ -309,7 +323,8 @@ def test_out_of_tree_regularizer_drives_identify(installed_plugin, tmp_path):
     )
     assert unknown.returncode != 0
     assert "Traceback" not in unknown.stderr
-    assert "unknown regularizer 'nonexistent'; available: ae, ica, l2q, vae" in unknown.stderr
+    expected = "unknown regularizer 'nonexistent'; available: ae, ica, l2q, smooth, vae"
+    assert expected in unknown.stderr
     assert not missing.exists()
 
 
@@ -321,9 +336,10 @@ def test_l2q_penalty_is_the_spread_of_the_measured_frames(screw_plugin):
     assert reg.weight == reg_cls.default_weight > 0
     q = torch.tensor([[0.0, 1.0], [2.0, 1.0], [100.0, -50.0]], dtype=torch.float64)
     mask = torch.tensor([[True, True], [False, True], [False, False]])  # frame 2 unmeasured
-    penalty = reg.penalty(kinid.Latent(mean=q), mask)
+    context = kinid.RegularizerContext(mask=mask)
+    penalty = reg.penalty(kinid.Latent(mean=q), context)
     assert float(penalty) == pytest.approx(1.0)  # mean (1, 1): deviations ±1 in column 0
-    total, parts = reg.loss(torch.zeros(3, 2, 12, dtype=torch.float64), kinid.Latent(q), mask)
+    total, parts = reg.loss(torch.zeros(3, 2, 12, dtype=torch.float64), kinid.Latent(q), context)
     assert parts == {"reconstruction": 0.0, "penalty": pytest.approx(1.0)}
     assert float(total) == pytest.approx(reg_cls.default_weight)
 
@@ -334,7 +350,14 @@ def test_every_hook_is_documented_and_tested():
         for name, fn in inspect.getmembers(hookspecs, inspect.isfunction)
         if hasattr(fn, f"{hookspecs.PROJECT_NAME}_spec")
     ]
-    assert set(specs) >= {"register_joint_types", "register_encoders", "register_regularizers"}
+    assert set(specs) >= {
+        "register_joint_types",
+        "register_encoders",
+        "register_regularizers",
+        "register_recording_formats",
+        "register_model_formats",
+        "register_commands",
+    }
     tests_text = "".join(p.read_text() for p in (REPO / "tests").rglob("*.py"))
     for name in specs:
         assert inspect.getdoc(getattr(hookspecs, name)), f"hook {name} has no docstring"

@@ -1,11 +1,17 @@
-"""Name → class registries filled by plugins; duplicates are refused, unknown names list others."""
+"""Name → class registries filled by plugins; unknown names list the valid ones.
+
+A :class:`Registry` only stores and looks up: the plugin manager checks every class (complete,
+named, of the right base, not a duplicate) before it adds it, and removes a plugin's classes
+when the plugin is unregistered.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from typing import Generic, TypeVar
 
-from kinid.errors import DuplicateNameError, PluginError, UnknownNameError
+from kinid.errors import UnknownNameError
+from kinid.plugins.kinds import Kind
 
 __all__ = ["Registry"]
 
@@ -13,53 +19,44 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """A registry of plugin-provided classes of one kind.
+    """The registered classes of one kind, by name, with the plugin each came from.
 
     Args:
-        kind: What is registered, for messages (``"joint type"``, ``"regularizer"``).
-        key_attr: Class attribute holding the registration name.
-        base: When given, registered classes must subclass it.
+        kind: The kind of class held (its key attribute, base class, messages).
     """
 
-    def __init__(self, kind: str, key_attr: str = "name", base: type | None = None) -> None:
+    def __init__(self, kind: Kind) -> None:
         self.kind = kind
-        self.key_attr = key_attr
-        self.base = base
         self._items: dict[str, T] = {}
         self._aliases: dict[str, str] = {}
         self._origin: dict[str, str] = {}
-        self.current_plugin: str = "?"
 
-    def register(self, cls: T) -> None:
-        """Add ``cls`` under its name and aliases.
+    def keys_of(self, cls: T) -> tuple[str, ...]:
+        """The names ``cls`` would be registered under: its key, then its aliases."""
+        key = self.kind.key_of(cls)
+        return () if key is None else (key, *self.kind.aliases_of(cls))
 
-        Raises:
-            PluginError: ``cls`` lacks a name or has the wrong base class.
-            DuplicateNameError: The name or an alias is taken.
+    def owner(self, name: str) -> str | None:
+        """The plugin that registered ``name`` (a name or an alias), or None when it is free."""
+        return self._origin.get(self._aliases.get(name, name))
+
+    def add(self, cls: T, plugin: str) -> None:
+        """Add a checked class under its name and aliases, as registered by ``plugin``.
+
+        The caller (the plugin manager) has checked that ``cls`` is valid and its names free.
         """
-        name = getattr(cls, self.key_attr, None)
-        if not isinstance(name, str) or not name:
-            raise PluginError(
-                f"plugin {self.current_plugin!r} registered a {self.kind} without a "
-                f"{self.key_attr!r} string attribute: {cls!r}"
-            )
-        if self.base is not None and not (isinstance(cls, type) and issubclass(cls, self.base)):
-            raise PluginError(
-                f"plugin {self.current_plugin!r} registered {self.kind} {name!r}, which is not "
-                f"a subclass of {self.base.__name__}"
-            )
-        for key in (name, *getattr(cls, "aliases", ())):
-            if key in self._items or key in self._aliases:
-                owner = self._origin.get(key) or self._origin.get(self._aliases.get(key, ""), "?")
-                raise DuplicateNameError(
-                    self.kind,
-                    key,
-                    context=f"plugin {self.current_plugin!r} (already from {owner!r})",
-                )
+        name, *aliases = self.keys_of(cls)
         self._items[name] = cls
-        self._origin[name] = self.current_plugin
-        for alias in getattr(cls, "aliases", ()):
+        self._origin[name] = plugin
+        for alias in aliases:
             self._aliases[alias] = name
+
+    def remove_plugin(self, plugin: str) -> None:
+        """Forget every class ``plugin`` registered."""
+        gone = {name for name, origin in self._origin.items() if origin == plugin}
+        for name in gone:
+            del self._items[name], self._origin[name]
+        self._aliases = {a: n for a, n in self._aliases.items() if n not in gone}
 
     def get(self, name: str, context: str = "") -> T:
         """Return the class registered as ``name`` (or an alias of it).
@@ -69,7 +66,7 @@ class Registry(Generic[T]):
         """
         key = self._aliases.get(name, name)
         if key not in self._items:
-            raise UnknownNameError(self.kind, name, self._items, context=context)
+            raise UnknownNameError(self.kind.kind, name, self._items, context=context)
         return self._items[key]
 
     def for_format(self, attr: str, value: str, context: str = "") -> T:
@@ -86,15 +83,37 @@ class Registry(Generic[T]):
             if value in values:
                 return cls
             known.extend(values)
-        raise UnknownNameError(self.kind, value, known, context=context)
+        raise UnknownNameError(self.kind.kind, value, known, context=context)
 
     def origin(self, name: str) -> str:
-        """Name of the plugin that registered ``name``."""
-        return self._origin[self._aliases.get(name, name)]
+        """Name of the plugin that registered ``name`` (a name or an alias).
+
+        Raises:
+            UnknownNameError: Nothing is registered under that name.
+        """
+        owner = self.owner(name)
+        if owner is None:
+            raise UnknownNameError(self.kind.kind, name, self._items)
+        return owner
+
+    def aliases(self, name: str) -> tuple[str, ...]:
+        """The aliases of the registered ``name``, sorted."""
+        return tuple(sorted(a for a, n in self._aliases.items() if n == name))
 
     def names(self) -> list[str]:
         """Registered names (aliases excluded), sorted."""
         return sorted(self._items)
+
+    def classes(self) -> list[T]:
+        """Registered classes, in the order of :meth:`names`."""
+        return [self._items[name] for name in self.names()]
+
+    def in_registration_order(self) -> list[T]:
+        """Registered classes in the order they were registered (built-in plugins load first).
+
+        Formats are chosen by suffix in this order where several match a file equally well.
+        """
+        return list(self._items.values())
 
     def __contains__(self, name: object) -> bool:
         return name in self._items or name in self._aliases
