@@ -14,10 +14,10 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.errors import ExportError
+from kinid.errors import ConfigError, ExportError
 from kinid.formatting import fmt_vec
 from kinid.geometry import so3_exp
-from kinid.model.joint_type import POSITIONS, JointType, MjcfJoint, UrdfStep
+from kinid.model.joint_type import POSITIONS, ROTATION, JointLine, JointType, MjcfJoint, UrdfStep
 from kinid.model.spec import JointSpec
 
 
@@ -25,6 +25,7 @@ class BallJoint(JointType):
     """Spherical joint parametrised by a rotation vector."""
 
     type_name = "ball"
+    description = "spherical joint: any rotation about a learnable centre (MJCF ball)"
     aliases = ("spherical",)
     mjcf_types = ("ball",)
     ndof = 3
@@ -36,6 +37,28 @@ class BallJoint(JointType):
         super().__init__(spec)
         self.point = torch.nn.Parameter(torch.tensor(spec.pos, dtype=torch.float64))  # (3,)
         self._axis = spec.axis
+
+    def dof_limits(self) -> list[tuple[float, float] | None]:
+        """Each component of ``r`` lies in ``±range[1]`` (MJCF limits the angle ``|r|``)."""
+        if self.range is None:
+            return [None] * 3
+        bound = float(self.range[1])
+        return [(-bound, bound)] * 3
+
+    def lines(self) -> list[JointLine]:
+        """The centre, without an axis (no DOF turns about a line of its own)."""
+        return [JointLine(None, self.point.detach().cpu().double().numpy(), ROTATION)]
+
+    def set_line(self, k: int, axis: np.ndarray | None, point: np.ndarray) -> None:
+        self._line(k)
+        if axis is not None:
+            raise ConfigError(f"joint {self.name!r} (ball): its centre has no axis to set")
+        with torch.no_grad():
+            self.point.copy_(torch.as_tensor(point).to(self.point))
+
+    def flip_sense(self, k: int) -> tuple[float, float]:
+        self._line(k)
+        raise ConfigError(f"joint {self.name!r} (ball): its centre has no axis to flip")
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         rot = so3_exp(q)  # (m, 3, 3)

@@ -19,6 +19,7 @@ class FixedJoint(JointType):
     """A named weld with no degrees of freedom."""
 
     type_name = "fixed"
+    description = "no motion: a rigid connection (URDF fixed)"
     aliases = ("weld",)
     urdf_types = ("fixed",)
     ndof = 0
@@ -27,6 +28,10 @@ class FixedJoint(JointType):
     def __init__(self, spec: JointSpec) -> None:
         super().__init__(spec)
         self._axis = spec.axis
+
+    def conjugate(self, motion: np.ndarray) -> bool:
+        """The identity stays the identity under any rigid move."""
+        return True
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         m = q.shape[0]

@@ -13,7 +13,7 @@ from torch import Tensor
 
 import kinid
 from kinid.geometry import so3_exp
-from kinid.model.joint_type import JointType, MjcfJoint, UrdfStep
+from kinid.model.joint_type import ROTATION, TRANSLATION, JointType, MjcfJoint, UrdfStep
 from kinid.model.spec import JointSpec
 
 
@@ -21,6 +21,7 @@ class FreeJoint(JointType):
     """Six-DOF floating base driven by measured poses."""
 
     type_name = "free"
+    description = "floating base driven by measured poses (MJCF free, URDF floating)"
     aliases = ("floating",)
     mjcf_types = ("free",)
     urdf_types = ("floating",)
@@ -31,6 +32,10 @@ class FreeJoint(JointType):
     def __init__(self, spec: JointSpec) -> None:
         super().__init__(spec)
         self._axis = spec.axis
+
+    def dof_kinds(self) -> tuple[str, ...]:
+        """Translation ``x, y, z`` (metres), then the rotation vector (radians)."""
+        return (TRANSLATION,) * 3 + (ROTATION,) * 3
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         return so3_exp(q[:, 3:6]), q[:, 0:3]

@@ -11,8 +11,17 @@ import torch
 from torch import Tensor
 
 import kinid
+from kinid.errors import ConfigError
 from kinid.geometry import normalize, translation
-from kinid.model.joint_type import AXES, JointType, MjcfJoint, UrdfStep, axis_joint_mjcf
+from kinid.model.joint_type import (
+    AXES,
+    TRANSLATION,
+    JointLine,
+    JointType,
+    MjcfJoint,
+    UrdfStep,
+    axis_joint_mjcf,
+)
 from kinid.model.spec import JointSpec
 
 
@@ -20,6 +29,7 @@ class PrismaticJoint(JointType):
     """One translational DOF along a learnable axis."""
 
     type_name = "prismatic"
+    description = "one translation along a learnable axis (URDF prismatic, MJCF slide)"
     aliases = ("slide",)
     mjcf_types = ("slide",)
     urdf_types = ("prismatic",)
@@ -36,6 +46,36 @@ class PrismaticJoint(JointType):
     def axis(self) -> Tensor:
         """Unit axis direction, shape ``(3,)``."""
         return normalize(self.axis_raw)
+
+    def lines(self) -> list[JointLine]:
+        """The axis, through the anchor (which the motion does not depend on)."""
+        axis = self.axis.detach().cpu().double().numpy()
+        anchor = self.anchor.detach().cpu().double().numpy()
+        return [JointLine(axis, anchor, TRANSLATION, dof=0)]
+
+    def set_line(self, k: int, axis: np.ndarray | None, point: np.ndarray) -> None:
+        self._line(k)
+        if axis is None:
+            raise ConfigError(f"joint {self.name!r} (prismatic): its line needs an axis")
+        with torch.no_grad():
+            if not np.array_equal(axis, self.lines()[0].axis):  # its own axis: kept as it is
+                self.axis_raw.copy_(torch.as_tensor(axis).to(self.axis_raw))
+            self.anchor.copy_(torch.as_tensor(point).to(self.anchor))
+
+    def flip_sense(self, k: int) -> tuple[float, float]:
+        """``(q - ref)·a = (2·ref - q - ref)·(-a)``: q maps to ``2·ref - q``, the range with it."""
+        self._line(k)
+        with torch.no_grad():
+            self.axis_raw.neg_()
+        if self.range is not None:
+            low, high = self.range
+            self.range = (2.0 * self.ref - high, 2.0 * self.ref - low)
+        return -1.0, 2.0 * self.ref
+
+    def conjugate(self, motion: np.ndarray) -> bool:
+        line = self.lines()[0]
+        self.set_line(0, motion[:3, :3] @ line.axis, motion[:3, :3] @ line.point + motion[:3, 3])
+        return True
 
     def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         axis = self.axis.unsqueeze(-1)  # (3, 1)

@@ -101,3 +101,24 @@ def test_evaluate_command_on_a_model_against_itself(tmp_path):
         ],
     )
     assert bad.exit_code == 1 and "cannot read JSON" in bad.output
+
+
+def test_every_line_of_a_two_axis_joint_counts_once_and_old_reports_still_read():
+    def two_lines(first, second):
+        entry = _entry(first, [0.0, 0.0, 0.0])
+        for side in ("parent", "child"):
+            entry[f"axes_in_{side}"] = [first, second]
+            entry[f"points_in_{side}"] = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        return entry
+
+    tilt = math.radians(4.0)
+    truth = {"joints": {"u": two_lines([1, 0, 0], [0, 1, 0])}}
+    found = {"joints": {"u": two_lines([1, 0, 0], [0, math.cos(tilt), math.sin(tilt)])}}
+    errors = compare_joints(found, truth)["u"]
+    assert [line["line"] for line in errors["parent"]["lines"]] == [0]  # the axis next to it
+    assert errors["parent"]["axis_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert [line["line"] for line in errors["child"]["lines"]] == [1]
+    assert errors["child"]["axis_deg"] == pytest.approx(4.0)
+    old = {"joints": {"j": _entry([0, 1, 0], [0.01, 0.0, 0.0])}}  # without axes_in_* lists
+    new = {"joints": {"j": {**_entry([0, 1, 0], [0.01, 0.0, 0.0]), "axes_in_parent": [[0, 1, 0]]}}}
+    assert summary(compare_joints(old, new))["entries"] == 2

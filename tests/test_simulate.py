@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import kinid
-from kinid.tools.simulate import default_tracked_bodies, simulate
+from kinid.tools.simulate import default_tracked_bodies, perturb, simulate
 
 from .conftest import REPO
 
@@ -92,15 +92,25 @@ def test_tracker_offsets_move_the_measured_frames_and_the_truth_with_them():
 
 
 def test_perturb_tilts_every_axis_by_the_given_angle():
-    from kinid.tools.simulate import perturb
-
     model = _model("arm_6dof.urdf")
     start = perturb(model, 10.0, 5.0, seed=1)
+    tilted = 0
     for name, joint in model.joints().items():
-        if not hasattr(joint, "axis_raw"):
-            continue
-        a = joint.axis.detach().numpy()
-        b = start.joint(name).axis.detach().numpy()
-        assert math.degrees(math.acos(min(1.0, float(a @ b)))) == pytest.approx(10.0, abs=1e-9)
-        moved = start.joint(name).point.detach().numpy() - joint.point.detach().numpy()
-        assert np.linalg.norm(moved) == pytest.approx(0.005, abs=1e-12)
+        for before, after in zip(joint.lines(), start.joint(name).lines(), strict=True):
+            a, b = before.axis, after.axis
+            assert math.degrees(math.acos(min(1.0, float(a @ b)))) == pytest.approx(10.0, abs=1e-9)
+            assert np.linalg.norm(after.point - before.point) == pytest.approx(0.005, abs=1e-12)
+            tilted += 1
+    assert tilted == 6
+
+
+def test_perturb_leaves_a_slide_s_anchor_and_moves_a_ball_s_centre():
+    model = kinid.load_robot(REPO / "tests" / "models" / "mjcf" / "radian_free.xml")
+    start = perturb(model, 5.0, 3.0, seed=2)
+    for name, joint in model.joints().items():
+        for before, after in zip(joint.lines(), start.joint(name).lines(), strict=True):
+            shift = 1e3 * np.linalg.norm(after.point - before.point)
+            assert shift == pytest.approx(0.0 if before.kind == "translation" else 3.0, abs=1e-9)
+            if before.axis is not None:
+                angle = math.degrees(math.acos(min(1.0, float(before.axis @ after.axis))))
+                assert angle == pytest.approx(5.0, abs=1e-9)

@@ -8,18 +8,24 @@ The geometry of a tracked chain has directions the measurements cannot see:
   rotating that body's tracker offset about the joint line (the cluster's orientation on its
   segment is unknown).
 
-:func:`canonicalize` fixes each of them by a rule, without changing any prediction:
+:func:`canonicalize` fixes each of them by a rule, without changing any prediction, through the
+joint contract of :class:`kinid.JointType` (it never looks at a joint's parameters):
 
-- the point is the point of the line closest to the origin of the joint's frame (the child
-  body's frame in both URDF and MJCF), which is also the point the report gives;
-- the axis keeps the sense it had in the start model;
-- the angle offset is chosen so that the child's tracker offset has no twist about the joint
-  axis relative to its starting rotation: ``q = 0`` means the cluster sits, about the joint
-  axis, where the start model put it (the body frame for ``--init file``).
+- the point of every line that may slide (:attr:`kinid.model.joint_type.JointLine.slides`: a
+  hinge's) is the point of the line closest to the origin of the joint's frame (the child
+  body's frame in both URDF and MJCF), which is also the point the report gives; a point the
+  motion fixes (the centre of intersecting axes, of a ball) stays where it is;
+- every axis keeps the sense it had in the start model (:meth:`kinid.JointType.flip_sense`);
+- the angle offset of a hinge (one DOF, a pure rotation about one line) is chosen so that the
+  child's tracker offset has no twist about the joint axis relative to its starting rotation:
+  ``q = 0`` means the cluster sits, about the joint axis, where the start model put it (the body
+  frame for ``--init file``). Joints below turn with the tracker
+  (:meth:`kinid.JointType.conjugate`); where one cannot, the offset is left alone.
 
 Angle offsets of joints further up a multi-joint path (e.g. a 6-DOF arm tracked only at base and
-flange) trade with the geometry of the joints below them, which the report does not give as
-gauge-free; they are left where the run put them.
+flange), and of multi-DOF joints, trade with the geometry of the joints below them, which the
+report does not give as gauge-free; they are left where the run put them. The sense of a mimic
+joint's axis is left as it is (its coordinate is its leader's).
 """
 
 from __future__ import annotations
@@ -31,9 +37,10 @@ import numpy as np
 import torch
 
 from kinid.geometry import homogeneous, np_matrix_to_quat
+from kinid.model.joint_type import JointLine, hinge_line
 from kinid.model.kinematic_model import TRACKER
 
-__all__ = ["GaugeFix", "canonicalize", "is_hinge", "twist_angle"]
+__all__ = ["GaugeFix", "canonicalize", "twist_angle"]
 
 
 @dataclass
@@ -43,8 +50,9 @@ class GaugeFix:
     Attributes:
         scale: ``(n_dof,)`` factor of each coordinate (``-1`` where an axis was flipped).
         offset: ``(n_dof,)`` added after scaling: ``q_new = scale · q_old + offset``.
-        slid_mm: Per hinge, how far its point moved along the axis (mm).
-        flipped: Hinges whose axis sense was restored.
+        slid_mm: Per line whose point may slide (a hinge's), how far it moved along the axis
+            (mm); keyed by joint name, ``name[k]`` for line ``k`` of a joint with several.
+        flipped: Lines whose axis sense was restored (named the same way).
         angle_offset_deg: Per hinge directly above a tracked body, the offset taken out of its
             angle (deg).
     """
@@ -90,14 +98,9 @@ def twist_angle(rotation: np.ndarray, axis: np.ndarray) -> float:
     return float(2.0 * math.atan2(along, quat[0])) if (along or quat[0]) else 0.0
 
 
-def is_hinge(module) -> bool:
-    """Whether ``module`` is a one-DOF rotation about a learnable line (axis and point)."""
-    return (
-        module.ndof == 1
-        and module.angular
-        and hasattr(module, "axis_raw")
-        and isinstance(getattr(module, "point", None), torch.nn.Parameter)
-    )
+def _label(name: str, k: int, lines: list[JointLine]) -> str:
+    """A joint's name for its only line, ``name[k]`` for line ``k`` of several."""
+    return name if len(lines) == 1 else f"{name}[{k}]"
 
 
 def _rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
@@ -113,7 +116,8 @@ def canonicalize(model, start, chain) -> GaugeFix:
         model: The identified :class:`kinid.KinematicModel` (with trackers).
         start: The start model (same joints; its axes give the sense, its tracker offsets the
             reference rotation; trackers it lacks count as the body frame).
-        chain: The :class:`kinid.identify.chain.TrackedChain` of the run (which trackers are learnable).
+        chain: The :class:`kinid.identify.chain.TrackedChain` of the run (which trackers are
+            learnable).
 
     Returns:
         What changed, including the map of the coordinates ``q_new = scale · q_old + offset``
@@ -124,22 +128,9 @@ def canonicalize(model, start, chain) -> GaugeFix:
     start_joints = start.joints()
     with torch.no_grad():
         for name, module in model.joints().items():
-            if not is_hinge(module):
-                continue
-            column = model.joint_columns(name)[0]
             reference = start_joints.get(name)
-            if reference is not None and float(module.axis @ reference.axis.to(module.axis)) < 0:
-                module.axis_raw.neg_()
-                fix.scale[column] = -1.0
-                fix.offset[column] = 2.0 * module.ref
-                if module.range is not None:
-                    low, high = module.range
-                    module.range = (2.0 * module.ref - high, 2.0 * module.ref - low)
-                fix.flipped.append(name)
-            axis = module.axis
-            along = float(module.point @ axis)
-            module.point.sub_(along * axis)
-            fix.slid_mm[name] = abs(along) * 1000.0
+            _restore_senses(model, name, module, reference, fix)
+            _slide_points(name, module, fix)
         for body, tracker in zip(chain.bodies, chain.trackers, strict=True):
             if chain.anchor is not None and body == chain.bodies[chain.anchor]:
                 continue
@@ -147,10 +138,42 @@ def canonicalize(model, start, chain) -> GaugeFix:
     return fix
 
 
-def _last_hinge_above(model, body: str) -> tuple[str, str, list[str]] | None:
-    """``(joint, frame owning it, frames from below it down to body)`` or None.
+def _restore_senses(model, name: str, module, reference, fix: GaugeFix) -> None:
+    """Flip each axis of ``module`` whose sense differs from the start model's."""
+    columns = model.joint_columns(name)
+    lines = module.lines()
+    start_lines = [] if reference is None else reference.lines()
+    if not columns or len(start_lines) != len(lines):
+        return  # a mimic joint (its coordinate is its leader's), or another type
+    for k, (line, before) in enumerate(zip(lines, start_lines, strict=True)):
+        if line.axis is None or before.axis is None or line.dof is None:
+            continue
+        if float(line.axis @ before.axis) >= 0:
+            continue
+        scale, offset = module.flip_sense(k)
+        column = columns[line.dof]
+        fix.scale[column] *= scale
+        fix.offset[column] = scale * fix.offset[column] + offset
+        fix.flipped.append(_label(name, k, lines))
 
-    The joint must be the last moving joint above ``body`` and a hinge.
+
+def _slide_points(name: str, module, fix: GaugeFix) -> None:
+    """Put the point of each sliding line at the line's point closest to the frame's origin."""
+    lines = module.lines()
+    for k, line in enumerate(lines):
+        if not line.slides or line.axis is None:
+            continue
+        axis = torch.as_tensor(line.axis)
+        along = float(torch.as_tensor(line.point) @ axis)
+        module.set_line(k, line.axis, (torch.as_tensor(line.point) - along * axis).numpy())
+        fix.slid_mm[_label(name, k, lines)] = abs(along) * 1000.0
+
+
+def _last_hinge_above(model, body: str) -> tuple[str, str, list[str], JointLine] | None:
+    """``(joint, frame owning it, frames from below it down to body, its line)`` or None.
+
+    The joint must be the last moving joint above ``body`` and a hinge turning purely about its
+    line (a screw's angle offset would also slide the tracker along the axis).
     """
     below: list[str] = []
     frame = body
@@ -159,9 +182,10 @@ def _last_hinge_above(model, body: str) -> tuple[str, str, list[str]] | None:
         moving = [j for j in joints if model.joint(j).ndof]
         if moving:
             joint = moving[-1]
-            if not is_hinge(model.joint(joint)) or joints[-1] != joint:
+            line = hinge_line(model.joint(joint))
+            if line is None or line.pitch != 0.0 or joints[-1] != joint:
                 return None  # not a hinge, or constant joints after it in its body
-            return joint, frame, list(reversed(below))
+            return joint, frame, list(reversed(below)), line
         below.append(frame)
         frame = model.parent(frame)
     return None
@@ -171,18 +195,16 @@ def _fix_angle_offset(model, start, body: str, tracker: str, fix: GaugeFix) -> N
     found = _last_hinge_above(model, body)
     if found is None:
         return
-    joint, owner, path = found
-    module = model.joint(joint)
+    joint, owner, path, line = found
     if model.mimic_of(joint) is not None:
         return
     index = {n: i for i, n in enumerate(model.frame_names)}
     tracker_transform = model.frame_transforms[index[tracker]]
     if not tracker_transform.quat_raw.requires_grad:
         return  # a fixed (known) tracker: the data fix the angle
-    # kinid applies a body's joints in order in its frame, so a hinge's (axis, point) is its line
-    # in the owner's frame after the joint (a rotation about a line leaves the line in place)
-    axis_o = module.axis.detach().cpu().double().numpy()
-    point_o = module.point.detach().cpu().double().numpy()
+    # kinid applies a body's joints in order in its frame, so a hinge's line is also its line in
+    # the owner's frame after the joint (a rotation about a line leaves the line in place)
+    axis_o, point_o = line.axis, line.point
     down = np.eye(4)  # the body's frame in the owner's
     for frame in path:
         down = down @ model.frame_transforms[index[frame]].matrix()
@@ -197,25 +219,24 @@ def _fix_angle_offset(model, start, body: str, tracker: str, fix: GaugeFix) -> N
         return
     # Rot(q) = Rot(q + τ)·Rot(-τ): the content of the owner after the joint turns by -τ
     turn = _rotation_about_line(axis_o, point_o, -tau)
-    changes = _carry(model, owner, turn, index)
-    if changes is None:
-        return  # a joint below cannot carry the turn with its coordinates unchanged
+    saved = {key: value.clone() for key, value in model.state_dict().items()}
     with torch.no_grad():
-        for apply in changes:
-            apply()
-    column = model.joint_columns(joint)[0]
+        if not _carry(model, owner, turn, index):
+            model.load_state_dict(saved)  # a joint below cannot carry the turn: undo
+            return
+    column = model.joint_columns(joint)[line.dof]
     fix.offset[column] += tau
     fix.angle_offset_deg[joint] = math.degrees(tau)
 
 
-def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list | None:
-    """The edits that carry ``turn`` (applied in ``frame`` after its joints) into its subtree.
+def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> bool:
+    """Carry ``turn`` (applied in ``frame`` after its joints) into its subtree, in place.
 
     A tracker below absorbs it (its offset is learnable); a body passes it on through its fixed
-    transform and its joints, whose lines turn with it (hinges and slides keep their
-    coordinates). Returns None when a joint below is of another kind.
+    transform and its joints, which move rigidly with it (:meth:`kinid.JointType.conjugate`:
+    their coordinates keep their meaning). Returns False when a joint below cannot; the caller
+    then restores the model.
     """
-    edits: list = []
     parent = index[frame]
     for child, parent_index in enumerate(model._parents):
         if parent_index != parent:
@@ -223,8 +244,7 @@ def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list |
         name = model.frame_names[child]
         transform = model.frame_transforms[child]
         if model.frame_kind(name) == TRACKER:
-            new = turn @ transform.matrix()
-            edits.append(lambda t=transform, m=new: t.set_matrix(m))
+            transform.set_matrix(turn @ transform.matrix())
             continue
         fixed = transform.matrix()
         inner = np.linalg.inv(fixed) @ turn @ fixed
@@ -237,17 +257,8 @@ def _carry(model, frame: str, turn: np.ndarray, index: dict[str, int]) -> list |
                 constant[:3, 3] = trans[0].detach().cpu().double().numpy()
                 inner = np.linalg.inv(constant) @ inner @ constant
                 continue
-            if not hasattr(joint, "axis_raw") or joint.ndof != 1:
-                return None
-            axis = inner[:3, :3] @ joint.axis.detach().cpu().double().numpy()
-            edits.append(
-                lambda j=joint, a=axis: j.axis_raw.copy_(torch.as_tensor(a).to(j.axis_raw))
-            )
-            if isinstance(getattr(joint, "point", None), torch.nn.Parameter):
-                point = inner[:3, :3] @ joint.point.detach().cpu().double().numpy() + inner[:3, 3]
-                edits.append(lambda j=joint, p=point: j.point.copy_(torch.as_tensor(p).to(j.point)))
-        below = _carry(model, name, inner, index)
-        if below is None:
-            return None
-        edits.extend(below)
-    return edits
+            if joint.floating or not joint.conjugate(inner):
+                return False
+        if not _carry(model, name, inner, index):
+            return False
+    return True

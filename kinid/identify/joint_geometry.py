@@ -1,11 +1,19 @@
 """Joint geometry in the measured frames: the gauge-free part of an identified model.
 
-For each joint, the axis (unit vector) and a point on its line are expressed in the measured
-frame of the nearest tracked body above it (``parent_frame``) and in that of the tracked body
-below it (``child_frame``: the only tracked body the subtree under the joint reaches first;
-None when there are several or none), with every joint at ``q = 0``. The reported point is the
-point of the line closest to the child frame's origin (the parent frame's when there is no
-child), so it does not depend on where along the axis the parametrisation keeps its point.
+For each joint, its lines (:meth:`kinid.JointType.lines`: an axis and a point per line, a
+centre without axis for a ball) are expressed in the measured frame of the nearest tracked body
+above it (``parent_frame``) and in that of the tracked body below it (``child_frame``: the only
+tracked body the subtree under the joint reaches first; None when there are several or none),
+with every joint at ``q = 0``. The reported point of a line whose point may slide (a hinge's) or
+that only gives a direction (a slide's) is the point of the line closest to the child frame's
+origin (the parent frame's when there is no child), so it does not depend on where along the
+axis the parametrisation keeps its point; a point the motion fixes (the centre of intersecting
+axes, of a ball) is reported as it is. A joint without lines reports the origin of the frame it
+acts in.
+
+``axes_in_<side>``/``points_in_<side>`` list every line, in the joint's order (the first acts
+nearest the parent); ``axis_in_<side>``/``point_in_<side>`` are the first line's, which is all a
+one-DOF joint has.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from kinid.model.joint_type import TRANSLATION
 from kinid.model.kinematic_model import KinematicModel
 from kinid.model.tree import tracked_above, tracked_below
 
@@ -55,16 +64,19 @@ def _moving_joints_between(
     return to_parent, to_child
 
 
-def _joint_line(module) -> tuple[np.ndarray | None, np.ndarray]:
-    """Axis (or None) and a point of a joint, in the frame it acts in."""
-    axis = getattr(module, "axis", None)
-    point = getattr(module, "point", None)
-    axis_np = None if axis is None else axis.detach().cpu().double().numpy()
-    if point is None:
-        point_np = np.zeros(3)
-    else:
-        point_np = point.detach().cpu().double().numpy()
-    return axis_np, point_np
+def _local_lines(module) -> list[tuple[np.ndarray | None, np.ndarray, bool]]:
+    """``(axis or None, point, point may move along the axis)`` per line, in the joint's frame.
+
+    A joint without lines gives the origin of its frame.
+    """
+    lines = module.lines()
+    if not lines:
+        return [(None, np.zeros(3), False)]
+    out = []
+    for line in lines:
+        free = line.axis is not None and (line.slides or line.kind == TRANSLATION)
+        out.append((line.axis, line.point, free))
+    return out
 
 
 def joint_geometry(
@@ -82,9 +94,10 @@ def joint_geometry(
             is the world; identity when None.
 
     Returns:
-        Joint name → ``{"type", "parent_frame", "axis_in_parent", "point_in_parent",
-        "child_frame", "axis_in_child", "point_in_child"}`` (lists of floats; the axis entries are
-        None for joints without an axis, the child entries None without a child frame).
+        Joint name → ``{"type", "joints_to_parent", "joints_to_child", "parent_frame",
+        "axis_in_parent", "point_in_parent", "axes_in_parent", "points_in_parent",
+        "child_frame", "axis_in_child", ...}`` (lists of floats; an axis is None for a line
+        without an axis, the child entries None without a child frame).
     """
     with torch.no_grad():
         q = torch.zeros(model.n_dof, dtype=torch.float64)
@@ -98,10 +111,7 @@ def joint_geometry(
             module = model.joint(name)
             if module.floating or module.ndof == 0:
                 continue
-            axis_local, point_local = _joint_line(module)
             pose = joint_frames[name]
-            axis_w = None if axis_local is None else pose[:3, :3] @ axis_local
-            point_w = pose[:3, :3] @ point_local + pose[:3, 3]
             parent = tracked_above(model, body, tracked)
             below = tracked_below(model, body, tracked)
             child = below[0] if len(below) == 1 else None
@@ -112,26 +122,32 @@ def joint_geometry(
                 frames["parent"] = (parent, np.linalg.inv(world[tracked[parent]]))
             if child is not None:
                 frames["child"] = (child, np.linalg.inv(world[tracked[child]]))
-            reference = point_w
+            reference = None
             if child is not None:
                 reference = world[tracked[child]][:3, 3]
             elif parent is not None:
                 reference = world[tracked[parent]][:3, 3]
-            if axis_w is not None:
-                point_w = _line_point(axis_w, point_w, reference)
+            lines_w = []  # (axis, point) per line, in the model's world
+            for axis_local, point_local, free in _local_lines(module):
+                axis_w = None if axis_local is None else pose[:3, :3] @ axis_local
+                point_w = pose[:3, :3] @ point_local + pose[:3, 3]
+                if free and reference is not None:
+                    point_w = _line_point(axis_w, point_w, reference)
+                lines_w.append((axis_w, point_w))
             entry: dict = {"type": module.type_name}
             between = _moving_joints_between(model, body, name, parent, child)
             entry["joints_to_parent"], entry["joints_to_child"] = between
             for side in ("parent", "child"):
                 if side not in frames:
                     entry.update({f"{side}_frame": None, f"axis_in_{side}": None})
-                    entry[f"point_in_{side}"] = None
+                    entry.update({f"point_in_{side}": None, f"axes_in_{side}": None})
+                    entry[f"points_in_{side}"] = None
                     continue
                 frame_name, inverse = frames[side]
+                axes = [None if a is None else (inverse[:3, :3] @ a).tolist() for a, _ in lines_w]
+                points = [(inverse[:3, :3] @ p + inverse[:3, 3]).tolist() for _, p in lines_w]
                 entry[f"{side}_frame"] = frame_name
-                entry[f"axis_in_{side}"] = (
-                    None if axis_w is None else (inverse[:3, :3] @ axis_w).tolist()
-                )
-                entry[f"point_in_{side}"] = (inverse[:3, :3] @ point_w + inverse[:3, 3]).tolist()
+                entry[f"axis_in_{side}"], entry[f"point_in_{side}"] = axes[0], points[0]
+                entry[f"axes_in_{side}"], entry[f"points_in_{side}"] = axes, points
             out[name] = entry
     return out

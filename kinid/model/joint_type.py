@@ -1,8 +1,27 @@
-"""The joint-type abstraction every joint plugin implements.
+"""The joint-type abstraction every joint plugin implements, and the contract the pipeline uses.
 
 A joint type is a :class:`torch.nn.Module` subclass of :class:`JointType`. One instance exists per
 joint of a model and owns that joint's learnable geometry as torch parameters. Built-in types live
 in ``plugins/`` and register through the same ``register_joint_types`` hook a third party uses.
+
+What the pipeline asks of a joint is a method, never an attribute name; it does not look inside a
+joint's parameters. A minimal plugin implements :meth:`~JointType.transform`,
+:meth:`~JointType.to_spec`, :meth:`~JointType.to_mjcf` and :meth:`~JointType.to_urdf`; it
+identifies and exports, and the base class's defaults make the rest a no-op. What a type
+implements beyond that is used by every stage:
+
+- :meth:`~JointType.lines` — its lines as :class:`JointLine` (axis and point, in the frame the
+  joint acts in): ``kinid simulate --perturb-deg`` tilts and moves them, the functional start
+  puts a hinge on the data's axis, the gauge stage fixes their sense and (for a line whose
+  point may slide, :attr:`JointLine.slides`) their point, ``report.json`` and ``kinid
+  evaluate`` give every one of them in the measured frames;
+- :meth:`~JointType.set_line` and :meth:`~JointType.flip_sense` — the edits those stages make;
+- :meth:`~JointType.conjugate` — a rigid move of the whole joint, so the gauge stage can turn
+  the content of a body above it;
+- :meth:`~JointType.dof_kinds` and :meth:`~JointType.dof_limits` — per-DOF units and limits
+  (:meth:`kinid.KinematicModel.joint_ranges`, simulated motion);
+- :meth:`~JointType.read_spec` — what it reads from its element in a URDF or MJCF file
+  (:class:`kinid.model.joint_element.JointElement`: attributes and child elements).
 """
 
 from __future__ import annotations
@@ -15,14 +34,83 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from kinid.errors import ConfigError
+from kinid.model.joint_element import JointElement
 from kinid.model.spec import JointSpec
 
-__all__ = ["JointType", "UrdfStep", "MjcfJoint", "AXES", "POSITIONS", "axis_joint_mjcf"]
+__all__ = [
+    "JointType",
+    "JointLine",
+    "UrdfStep",
+    "MjcfJoint",
+    "AXES",
+    "POSITIONS",
+    "ROTATION",
+    "TRANSLATION",
+    "axis_joint_mjcf",
+    "hinge_line",
+]
 
 AXES = "axes"
 """Parameter group of joint axis directions."""
 POSITIONS = "positions"
 """Parameter group of joint positions (points on axes, rotation centres)."""
+ROTATION = "rotation"
+"""A DOF (or line) that turns: q is an angle (radians), the line is the axis it turns about."""
+TRANSLATION = "translation"
+"""A DOF (or line) that slides: q is a length (metres), the line's axis is its direction."""
+
+
+@dataclass(frozen=True, eq=False)
+class JointLine:
+    """A line a joint turns about or slides along, in the frame the joint acts in.
+
+    The frame the joint acts in is its body's frame after the fixed transform and the joints
+    listed before it (where ``JointSpec.axis``/``pos`` are expressed), with the joint itself at
+    its identity (:meth:`JointType.qpos0`). A multi-DOF joint lists one line per DOF that moves
+    about or along a line, in the order its motions apply (the first acts nearest the parent);
+    a centre without an axis (a ball's) is a line with ``axis=None``.
+    """
+
+    axis: np.ndarray | None
+    """``(3,)`` unit direction, or None for a centre without an axis (a ball joint)."""
+    point: np.ndarray
+    """``(3,)`` a point of the line (a rotation centre when ``axis`` is None). For a
+    translation the motion does not depend on it; it only places the line."""
+    kind: str = ROTATION
+    """:data:`ROTATION` (turns about the line) or :data:`TRANSLATION` (slides along it)."""
+    dof: int | None = None
+    """Which of the joint's DOF (``0 .. ndof-1``) moves about / along the line; None when none
+    does alone (a ball's centre)."""
+    pitch: float = 0.0
+    """Metres along the axis per radian about it (a screw joint); 0 for a plain rotation."""
+    slides: bool = False
+    """True when the point may move along the axis without changing the motion (a hinge's
+    line): the gauge stage then puts it at the line's point closest to the origin of the frame.
+    False when the motion fixes it (intersecting axes: their centre; a ball's centre)."""
+
+    def __post_init__(self) -> None:
+        # own float64 copies: a view of a parameter's memory would change with the parameter
+        if self.axis is not None:
+            object.__setattr__(self, "axis", np.array(self.axis, dtype=np.float64).reshape(3))
+        object.__setattr__(self, "point", np.array(self.point, dtype=np.float64).reshape(3))
+
+
+def hinge_line(joint: JointType) -> JointLine | None:
+    """The line of ``joint`` when it is a one-DOF joint turning about one line, else None.
+
+    A hinge's motion is a rotation about that line (a screw's too, with a translation along it:
+    see :attr:`JointLine.pitch`); the gauge stage fixes the angle offset of one with pitch 0.
+    """
+    if joint.ndof != 1 or joint.floating:
+        return None
+    lines = joint.lines()
+    if len(lines) != 1:
+        return None
+    line = lines[0]
+    if line.axis is None or line.kind != ROTATION or line.dof != 0:
+        return None
+    return line
 
 
 @dataclass(frozen=True)
@@ -59,11 +147,15 @@ class JointType(torch.nn.Module, abc.ABC):
     Subclasses set the class attributes and implement :meth:`transform`, :meth:`to_spec`,
     :meth:`to_mjcf` and :meth:`to_urdf`. The transform takes the joint's own columns of q, in the
     units of the file (radians, metres), and equals the identity at ``q = ref`` (MuJoCo's qpos0),
-    so the file's pose is the pose at ``qpos0``.
+    so the file's pose is the pose at ``qpos0``. The geometry methods (:meth:`lines`,
+    :meth:`set_line`, :meth:`flip_sense`, :meth:`conjugate`, :meth:`dof_limits`) have defaults
+    for a type without lines; see the module's docstring for who uses them.
     """
 
     type_name: ClassVar[str]
     """Name used in the registry and in messages (``revolute``)."""
+    description: ClassVar[str] = ""
+    """One line shown by ``kinid plugins``."""
     aliases: ClassVar[tuple[str, ...]] = ()
     """Other names the registry accepts for this type."""
     mjcf_types: ClassVar[tuple[str, ...]] = ()
@@ -90,18 +182,24 @@ class JointType(torch.nn.Module, abc.ABC):
         self.attrs = dict(spec.attrs)
 
     @classmethod
-    def read_spec(cls, spec: JointSpec, attrs: dict[str, str]) -> JointSpec:
-        """Complete a reader's :class:`JointSpec` from the raw attributes of the element.
+    def read_spec(cls, spec: JointSpec, element: JointElement) -> JointSpec:
+        """Complete a reader's :class:`JointSpec` from the joint's element in the file.
 
-        Readers fill the fields common to all joints (name, axis, pos, ref, range); a type that
-        needs more (a screw pitch, a coupling polynomial) reads it from ``attrs`` here.
+        Readers fill the fields common to all joints (name, axis, pos, ref, range; URDF
+        ``<limit>`` only for ``revolute``/``prismatic``); a type that needs more (a screw pitch,
+        a second axis, its own limits) reads it here from the element's attributes or children.
 
         Args:
             spec: The spec the reader built.
-            attrs: The element's attributes as strings (MJCF after defaults were applied).
+            element: The joint's element: attributes (MJCF after defaults), child elements, the
+                file, the frame of its coordinates and its angle unit.
 
         Returns:
             The completed spec (may be ``spec`` itself).
+
+        Raises:
+            ModelFileError: A bad value (use ``element.error(...)``, which names the file and
+                line).
         """
         return spec
 
@@ -110,6 +208,91 @@ class JointType(torch.nn.Module, abc.ABC):
         if self.floating:
             return []
         return [self.name + suffix for suffix in self.dof_suffixes]
+
+    def dof_kinds(self) -> tuple[str, ...]:
+        """Per DOF, :data:`ROTATION` (q is an angle) or :data:`TRANSLATION` (a length).
+
+        The default follows :attr:`angular`; a joint mixing both overrides it.
+        """
+        return ((ROTATION if self.angular else TRANSLATION),) * self.ndof
+
+    def dof_limits(self) -> list[tuple[float, float] | None]:
+        """Per DOF, its ``(lower, upper)`` limits in q's units, or None when unlimited.
+
+        The default gives a one-DOF joint its :attr:`range` and leaves the DOF of other joints
+        unlimited; a multi-DOF type with limits overrides it. The list has :attr:`ndof` entries.
+        """
+        if self.ndof == 1:
+            return [None if self.range is None else (float(self.range[0]), float(self.range[1]))]
+        return [None] * self.ndof
+
+    # --- lines -------------------------------------------------------------------------------
+
+    def lines(self) -> list[JointLine]:
+        """The joint's lines (see :class:`JointLine`); the default, ``[]``, means none.
+
+        A joint without lines is identified and exported like any other; the stages that edit
+        lines (perturbation, functional start, gauges) leave it alone and the report gives only
+        its frame's origin.
+        """
+        return []
+
+    def set_line(self, k: int, axis: np.ndarray | None, point: np.ndarray) -> None:
+        """Put line ``k`` at ``(axis, point)``, in place and without gradient tracking.
+
+        ``axis`` need not be unit length (the joint normalises it where it needs to);
+        ``axis=None`` is only valid for a line without an axis. Given the axis :meth:`lines`
+        gave, only the point moves (the axis's parameters keep their values exactly). Lines may
+        share parameters (intersecting axes share their centre): setting one may move another.
+
+        Raises:
+            ConfigError: ``k`` is not a line of this joint, or the axis does not fit it.
+        """
+        self._line(k)
+        raise ConfigError(f"joint {self.name!r} ({self.type_name}) cannot move its line {k}")
+
+    def flip_sense(self, k: int) -> tuple[float, float]:
+        """Reverse line ``k``'s axis in place, keeping the motion; return the coordinate map.
+
+        The line's DOF then reads ``q_new = scale · q_old + offset`` (a revolute joint:
+        ``-1, 2·ref``), so ``T_new(q_new) = T_old(q_old)``; the joint's limits of that DOF
+        follow. Whoever holds coordinates of the joint applies the same map: the gauge stage
+        passes it to :meth:`kinid.Encoder.reparametrize`, so the encoder's output follows.
+
+        Returns:
+            ``(scale, offset)``.
+
+        Raises:
+            ConfigError: ``k`` is not a line of this joint, or it has no axis.
+        """
+        self._line(k)
+        raise ConfigError(f"joint {self.name!r} ({self.type_name}) cannot flip its line {k}")
+
+    def conjugate(self, motion: np.ndarray) -> bool:
+        """Move the whole joint rigidly: afterwards ``T(q) = M · T_before(q) · M⁻¹`` for all q.
+
+        Its lines move with ``M`` (axes rotated, points moved). The gauge stage uses it to turn
+        the content of a body above the joint without changing the joint's coordinates.
+
+        Args:
+            motion: ``(4, 4)`` rigid transform ``M`` in the frame the joint acts in.
+
+        Returns:
+            True, or False (the default) when the joint cannot: then nothing changed.
+        """
+        return False
+
+    def _line(self, k: int) -> JointLine:
+        """Line ``k``, or a :class:`ConfigError` naming the lines there are."""
+        lines = self.lines()
+        if not 0 <= k < len(lines):
+            raise ConfigError(
+                f"joint {self.name!r} ({self.type_name}) has {len(lines)} line(s); "
+                f"there is no line {k}"
+            )
+        return lines[k]
+
+    # --- motion ------------------------------------------------------------------------------
 
     @abc.abstractmethod
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
@@ -160,10 +343,20 @@ class JointType(torch.nn.Module, abc.ABC):
         return ref
 
     def groups(self) -> dict[str, list[torch.nn.Parameter]]:
-        """This joint's parameters by group."""
+        """This joint's parameters by group (as :attr:`parameter_groups` declares them).
+
+        Raises:
+            ConfigError: A declared name is not a parameter of the joint.
+        """
+        params = dict(self.named_parameters())
         out: dict[str, list[torch.nn.Parameter]] = {}
-        for attr, group in self.parameter_groups.items():
-            out.setdefault(group, []).append(getattr(self, attr))
+        for name, group in self.parameter_groups.items():
+            if name not in params:
+                raise ConfigError(
+                    f"joint type {self.type_name!r} puts {name!r} in parameter group {group!r}, "
+                    f"but it has no such parameter; parameters: {', '.join(params) or 'none'}"
+                )
+            out.setdefault(group, []).append(params[name])
         return out
 
     def extra_repr(self) -> str:

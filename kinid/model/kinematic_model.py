@@ -1,26 +1,27 @@
 """The learnable, differentiable kinematic model.
 
-:class:`KinematicModel` is built from a :class:`kinid.model.spec.ModelSpec`. Its learnable geometry —
-joint axes and positions (owned by the joint-type plugins), fixed frame transforms and tracker
-offsets — are its ``parameters()``, stored in float64 so that no precision is lost between a file
+:class:`KinematicModel` is built from a :class:`kinid.model.spec.ModelSpec` (by
+:func:`kinid.model.building.build_tree`). Its learnable geometry — joint axes and positions
+(owned by the joint-type plugins), fixed frame transforms and tracker offsets — are its
+``parameters()``, stored in float64 so that no precision is lost between a file
 and the model; ``.to(torch.float32)`` / ``.to("cuda")`` work as on any module.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from kinid.errors import DuplicateNameError, ModelStructureError, UnknownNameError
+from kinid.errors import DuplicateNameError, UnknownNameError
 from kinid.model import kernel
+from kinid.model.building import JointSlot, build_tree, model_spec
 from kinid.model.joint_type import AXES, POSITIONS, JointType
 from kinid.model.rigid import RigidTransform
-from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
+from kinid.model.spec import FrameSpec, ModelSpec
 
 __all__ = ["KinematicModel", "BODY_TRANSFORMS", "TRACKER_OFFSETS", "TRACKER"]
 
@@ -30,15 +31,6 @@ TRACKER_OFFSETS = "tracker_offsets"
 """Parameter group of the offsets of trackers added with :meth:`KinematicModel.add_tracker`."""
 TRACKER = "tracker"
 """``FrameSpec.kind`` of a tracker frame."""
-
-
-@dataclass(frozen=True)
-class _JointSlot:
-    """Where a joint takes its coordinates from."""
-
-    module_index: int
-    columns: tuple[int, ...]  # columns of q (empty for fixed and floating joints)
-    mimic: tuple[int, float, float] | None  # (leader column, multiplier, offset)
 
 
 class KinematicModel(torch.nn.Module):
@@ -64,108 +56,22 @@ class KinematicModel(torch.nn.Module):
         self.source = spec.source
         self.world_name = spec.world_name
         self._spec_attrs = dict(spec.attrs)
-        self.frame_names: list[str] = []
-        self._frames: list[FrameSpec] = []
-        self._parents: list[int] = []
-        self._frame_joints: list[list[_JointSlot]] = []
-        self.frame_transforms = torch.nn.ModuleList()
-        self.joint_modules = torch.nn.ModuleList()
-        self.joint_names: list[str] = []
+        tree = build_tree(spec, registry)
+        self.frame_names: list[str] = tree.frame_names
+        self._frames: list[FrameSpec] = tree.frames
+        self._parents: list[int] = tree.parents
+        self._frame_joints: list[list[JointSlot]] = tree.frame_joints
+        self.frame_transforms = torch.nn.ModuleList(tree.transforms)
+        self.joint_modules = torch.nn.ModuleList(tree.joints)
+        self.joint_names: list[str] = tree.dof_names
         """Names of q's columns, in order (a multi-DOF joint contributes one name per DOF)."""
-        self._joint_index: dict[str, int] = {}
-        self._joint_columns: dict[str, tuple[int, ...]] = {}
-        self._frame_index: dict[str, int] = {}
-        self._pending_mimics: list[tuple[int, int, JointSpec]] = []
-        for frame in spec.frames:
-            self._add_frame(frame, registry, spec.source)
-        self._resolve_mimics(spec.source)
-        self._floating = frozenset(
-            i
-            for i, slots in enumerate(self._frame_joints)
-            if any(self.joint_modules[s.module_index].floating for s in slots)
-        )
+        self._joint_index: dict[str, int] = tree.joint_index
+        self._joint_columns: dict[str, tuple[int, ...]] = tree.joint_columns
+        self._frame_index: dict[str, int] = tree.frame_index
+        self._floating = tree.floating_frames()
         """Indices of the frames a floating joint drives (fixed after construction)."""
 
     # --- construction ------------------------------------------------------------------------
-
-    def _add_frame(self, frame: FrameSpec, registry, source: str | None) -> None:
-        where = f"<{frame.kind} name={frame.name!r}>"
-        if frame.name in self._frame_index:
-            raise ModelStructureError(
-                f"duplicate body name {frame.name!r}", path=source, element=where
-            )
-        if frame.parent is not None and frame.parent not in self._frame_index:
-            raise ModelStructureError(
-                f"parent {frame.parent!r} does not exist (or is not above this body)",
-                path=source,
-                element=where,
-            )
-        index = len(self.frame_names)
-        self._frame_index[frame.name] = index
-        self.frame_names.append(frame.name)
-        self._frames.append(frame)
-        self._parents.append(-1 if frame.parent is None else self._frame_index[frame.parent])
-        self.frame_transforms.append(RigidTransform(frame.pos, frame.quat))
-        slots = []
-        for position, joint in enumerate(frame.joints):
-            cls = registry.get(
-                joint.type, context=f"{source or self.name}: <joint name={joint.name!r}>"
-            )
-            if joint.name in self._joint_index:
-                raise ModelStructureError(
-                    f"duplicate joint name {joint.name!r}", path=source, element=where
-                )
-            module: JointType = cls(joint)
-            if module.floating and (len(frame.joints) != 1 or not self._fixed_to_world(index)):
-                raise ModelStructureError(
-                    f"{module.type_name} joint {joint.name!r} must be the only joint of a body "
-                    "that is fixed to the world (a root body)",
-                    path=source,
-                    element=where,
-                )
-            module_index = len(self.joint_modules)
-            self.joint_modules.append(module)
-            self._joint_index[joint.name] = module_index
-            if joint.mimic is not None:
-                self._pending_mimics.append((index, position, joint))
-                slots.append(_JointSlot(module_index, (), None))
-                continue
-            names = module.dof_names()
-            columns = tuple(range(len(self.joint_names), len(self.joint_names) + len(names)))
-            self.joint_names.extend(names)
-            self._joint_columns[joint.name] = columns
-            slots.append(_JointSlot(module_index, columns, None))
-        self._frame_joints.append(slots)
-
-    def _fixed_to_world(self, index: int) -> bool:
-        """True when no moving joint acts between the world and frame ``index``'s parent."""
-        parent = self._parents[index]
-        while parent >= 0:
-            for slot in self._frame_joints[parent]:
-                module = self.joint_modules[slot.module_index]
-                if module.ndof or module.floating:
-                    return False
-            parent = self._parents[parent]
-        return True
-
-    def _resolve_mimics(self, source: str | None) -> None:
-        for frame_index, position, joint in self._pending_mimics:
-            mimic = joint.mimic
-            assert mimic is not None
-            leader_columns = self._joint_columns.get(mimic.leader)
-            if leader_columns is None or len(leader_columns) != 1:
-                raise ModelStructureError(
-                    f"mimic joint {joint.name!r} follows {mimic.leader!r}, which is not a one-DOF "
-                    f"joint of this model; one-DOF joints: "
-                    + ", ".join(n for n, c in self._joint_columns.items() if len(c) == 1),
-                    path=source,
-                    element=f"<joint name={joint.name!r}>",
-                )
-            slot = self._frame_joints[frame_index][position]
-            self._frame_joints[frame_index][position] = _JointSlot(
-                slot.module_index, (), (leader_columns[0], mimic.multiplier, mimic.offset)
-            )
-        self._pending_mimics = []
 
     def add_tracker(
         self,
@@ -270,13 +176,19 @@ class KinematicModel(torch.nn.Module):
         return out
 
     def joint_ranges(self) -> Tensor:
-        """``(n_dof, 2)`` lower/upper limits of q; ``±inf`` where unlimited."""
+        """``(n_dof, 2)`` lower/upper limits of q; ``±inf`` where unlimited.
+
+        Every joint's per-DOF limits (:meth:`kinid.JointType.dof_limits`), multi-DOF ones
+        included.
+        """
         out = torch.full((self.n_dof, 2), float("inf"), dtype=torch.float64)
         out[:, 0] = -float("inf")
         for name, columns in self._joint_columns.items():
-            joint_range = self.joint(name).range
-            if joint_range is not None and len(columns) == 1:
-                out[columns[0]] = torch.tensor(joint_range, dtype=torch.float64)
+            if not columns:
+                continue  # a floating joint: measured poses drive it
+            for column, limits in zip(columns, self.joint(name).dof_limits(), strict=True):
+                if limits is not None:
+                    out[column] = torch.tensor(limits, dtype=torch.float64)
         return out
 
     def _check_frame(self, name: str) -> int:
@@ -445,36 +357,7 @@ class KinematicModel(torch.nn.Module):
 
     def to_spec(self) -> ModelSpec:
         """The current (learned) geometry as a :class:`ModelSpec`."""
-        frames = []
-        items = zip(self._frames, self.frame_transforms, self._frame_joints, strict=True)
-        for frame, transform, slots in items:
-            pos, quat = transform.numpy()
-            joints = []
-            for slot in slots:
-                module = self.joint_modules[slot.module_index]
-                joint = module.to_spec()
-                if slot.mimic is not None:
-                    leader_col, gain, offset = slot.mimic
-                    joint.mimic = MimicSpec(self._column_owner(leader_col), gain, offset)
-                joints.append(joint)
-            frames.append(
-                FrameSpec(
-                    name=frame.name,
-                    parent=frame.parent,
-                    pos=pos,
-                    quat=quat,
-                    joints=joints,
-                    kind=frame.kind,
-                    attrs=frame.attrs,
-                )
-            )
-        return ModelSpec(
-            name=self.name,
-            frames=frames,
-            source=self.source,
-            world_name=self.world_name,
-            attrs=self._spec_attrs,
-        )
+        return model_spec(self)
 
     def _column_owner(self, column: int) -> str:
         for name, columns in self._joint_columns.items():
@@ -483,24 +366,26 @@ class KinematicModel(torch.nn.Module):
         raise KeyError(column)
 
     def to_urdf(self, path: str | Path) -> None:
-        """Write the current geometry as URDF (full float64 precision).
+        """Write the current geometry as URDF (full float64 precision), with the ``urdf`` format.
 
         Raises:
             ExportError: A joint cannot be expressed in URDF (e.g. a ball joint).
+            UnknownNameError: No plugin registers the ``urdf`` model format.
         """
-        from kinid.model.formats.urdf_writer import write_urdf
+        from kinid.plugins.manager import model_formats
 
-        write_urdf(self, path)
+        model_formats().get("urdf", context="to_urdf")().write(self, Path(path))
 
     def to_mjcf(self, path: str | Path) -> None:
-        """Write the current geometry as MJCF that MuJoCo compiles (full float64 precision).
+        """Write the current geometry as MJCF that MuJoCo compiles, with the ``mjcf`` format.
 
         Raises:
             ExportError: A joint cannot be expressed in MJCF.
+            UnknownNameError: No plugin registers the ``mjcf`` model format.
         """
-        from kinid.model.formats.mjcf_writer import write_mjcf
+        from kinid.plugins.manager import model_formats
 
-        write_mjcf(self, path)
+        model_formats().get("mjcf", context="to_mjcf")().write(self, Path(path))
 
     def extra_repr(self) -> str:
         """Name, frame count and q's columns, shown in the module's repr."""

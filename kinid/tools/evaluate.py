@@ -1,38 +1,77 @@
 """Identified joints against a known truth (``kinid evaluate``).
 
-For each joint present in both files and each side (parent, child) whose frame is the same in both
-and which no other joint separates from its frame (``joints_to_parent`` / ``joints_to_child`` is 0:
-the gauge-free entries), the **axis error** is the angle between the axes, sign-free (degrees),
+For each joint present in both files, each of its lines (``axes_in_<side>``/``points_in_<side>``
+of ``report.json``; a report without them counts its one ``axis_in_<side>``/``point_in_<side>``)
+and each side (parent, child) whose frame is the same in both and which no other motion
+separates from its frame, the **axis error** is the angle between the axes, sign-free (degrees),
 and the **line error** is the distance from the true point to the identified axis line (mm; the
-distance between the points for joints without an axis).
+distance between the points for a line without an axis, a ball's centre). No other motion
+separates a line from a side when no joint lies between the joint and that side's frame
+(``joints_to_parent`` / ``joints_to_child`` is 0: the gauge-free entries) and, for the lines of
+a multi-DOF joint (listed from the parent outwards), no other line of the joint lies between:
+line ``k`` of ``n`` counts in the parent frame when ``k = 0`` and in the child frame when
+``k = n - 1``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["compare_joints", "summary"]
+__all__ = ["compare_joints", "summary", "rows"]
+
+
+def _lines(entry: dict, side: str) -> list[tuple[list | None, list]]:
+    """``(axis, point)`` per line of a joint entry on ``side``."""
+    axes, points = entry.get(f"axes_in_{side}"), entry.get(f"points_in_{side}")
+    if axes is not None and points is not None and len(axes) == len(points) and axes:
+        return list(zip(axes, points, strict=True))
+    return [(entry.get(f"axis_in_{side}"), entry[f"point_in_{side}"])]
+
+
+def _line_error(axis_t, point_t, axis_f, point_f) -> dict:
+    point = np.asarray(point_t, float)
+    on_line = np.asarray(point_f, float)
+    offset = point - on_line
+    if axis_t is None or axis_f is None:
+        return {"axis_deg": None, "line_mm": 1e3 * float(np.linalg.norm(offset))}
+    a, b = np.asarray(axis_t, float), np.asarray(axis_f, float)
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    angle = math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
+    line = 1e3 * float(np.linalg.norm(offset - (offset @ b) * b))
+    return {"axis_deg": angle, "line_mm": line}
 
 
 def _side_error(truth: dict, found: dict, side: str) -> dict | None:
+    """``{"frame", "axis_deg", "line_mm", "n_lines", "lines"}`` or None when nothing counts.
+
+    ``lines`` holds ``{"line", "axis_deg", "line_mm"}`` per counted line of the joint's
+    ``n_lines``; the top-level errors are the largest of them.
+    """
     frame = truth.get(f"{side}_frame")
     if frame is None or found.get(f"{side}_frame") != frame:
         return None
     if truth.get(f"joints_to_{side}", 0) != 0:
         return None
-    point = np.asarray(truth[f"point_in_{side}"], float)
-    on_line = np.asarray(found[f"point_in_{side}"], float)
-    axis_t, axis_f = truth.get(f"axis_in_{side}"), found.get(f"axis_in_{side}")
-    offset = point - on_line
-    if axis_t is None or axis_f is None:
-        return {"frame": frame, "axis_deg": None, "line_mm": 1e3 * float(np.linalg.norm(offset))}
-    a, b = np.asarray(axis_t, float), np.asarray(axis_f, float)
-    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    angle = math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
-    line = 1e3 * float(np.linalg.norm(offset - (offset @ b) * b))
-    return {"frame": frame, "axis_deg": angle, "line_mm": line}
+    true_lines, found_lines = _lines(truth, side), _lines(found, side)
+    if len(true_lines) != len(found_lines):
+        return None
+    n = len(true_lines)
+    counted = [0] if side == "parent" else [n - 1]
+    errors = []
+    for k in counted:
+        (axis_t, point_t), (axis_f, point_f) = true_lines[k], found_lines[k]
+        errors.append({"line": k, **_line_error(axis_t, point_t, axis_f, point_f)})
+    axes = [e["axis_deg"] for e in errors if e["axis_deg"] is not None]
+    return {
+        "frame": frame,
+        "axis_deg": max(axes) if axes else None,
+        "line_mm": max(e["line_mm"] for e in errors),
+        "n_lines": n,
+        "lines": errors,
+    }
 
 
 def compare_joints(report: dict, truth: dict) -> dict[str, dict]:
@@ -54,15 +93,25 @@ def compare_joints(report: dict, truth: dict) -> dict[str, dict]:
     return out
 
 
+def rows(errors: dict[str, dict]) -> Iterator[tuple[str, str, str, float | None, float]]:
+    """``(label, side, frame, axis_deg, line_mm)`` per evaluated line, for a table.
+
+    The label is the joint's name, ``name[k]`` for line ``k`` of a joint with several lines.
+    """
+    for name, sides in errors.items():
+        for side, entry in sides.items():
+            if entry is None:
+                continue
+            for line in entry["lines"]:
+                label = f"{name}[{line['line']}]" if entry["n_lines"] > 1 else name
+                yield label, side, entry["frame"], line["axis_deg"], line["line_mm"]
+
+
 def summary(errors: dict[str, dict]) -> dict:
-    """Largest and mean axis and line errors over the evaluated entries, and their count."""
-    axes = [
-        e["axis_deg"]
-        for j in errors.values()
-        for e in j.values()
-        if e and e["axis_deg"] is not None
-    ]
-    lines = [e["line_mm"] for j in errors.values() for e in j.values() if e]
+    """Largest and mean axis and line errors over the evaluated lines, and their count."""
+    evaluated = [x for j in errors.values() for e in j.values() if e for x in e["lines"]]
+    axes = [x["axis_deg"] for x in evaluated if x["axis_deg"] is not None]
+    lines = [x["line_mm"] for x in evaluated]
     return {
         "entries": len(lines),
         "max_axis_deg": max(axes) if axes else None,

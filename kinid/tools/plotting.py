@@ -190,22 +190,21 @@ def plot_axes_3d(
             frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
         first = True
         for joint_name, pose in frames.items():
-            joint = model.joint(joint_name)
-            axis, point = getattr(joint, "axis", None), getattr(joint, "point", None)
-            if axis is None or point is None:
-                continue
             pose = pose.numpy()
-            a = pose[:3, :3] @ axis.detach().numpy()
-            p = pose[:3, :3] @ point.detach().numpy() + pose[:3, 3]
-            segment = np.stack([p - half_length * a, p + half_length * a])
-            ax.plot(
-                *segment.T,
-                style,
-                color="C0" if label == "identified" else "C3",
-                lw=1.8,
-                label=label if first else None,
-            )
-            first = False
+            for line in model.joint(joint_name).lines():
+                if line.axis is None:
+                    continue
+                a = pose[:3, :3] @ line.axis
+                p = pose[:3, :3] @ line.point + pose[:3, 3]
+                segment = np.stack([p - half_length * a, p + half_length * a])
+                ax.plot(
+                    *segment.T,
+                    style,
+                    color="C0" if label == "identified" else "C3",
+                    lw=1.8,
+                    label=label if first else None,
+                )
+                first = False
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")

@@ -26,6 +26,7 @@ from kinid.geometry import (
     pose_matrix,
 )
 from kinid.identify.joint_geometry import joint_geometry
+from kinid.model.joint_type import ROTATION, TRANSLATION
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.recording.recording import Recording
 
@@ -62,8 +63,9 @@ def _coordinates(model: KinematicModel, rng: np.random.Generator, time: np.ndarr
     limit = np.zeros(model.n_dof)
     angular = np.zeros(model.n_dof, dtype=bool)
     for joint_name, joint in model.joints().items():
-        for column in model.joint_columns(joint_name):
-            angular[column] = joint.angular
+        kinds = joint.dof_kinds()
+        for k, column in enumerate(model.joint_columns(joint_name)):
+            angular[column] = kinds[k] == ROTATION
     cap = np.where(angular, MAX_ANGLE, MAX_SLIDE)
     for d in range(model.n_dof):
         lo, hi = ranges[d]
@@ -97,26 +99,34 @@ def _gaps(rng: np.random.Generator, frames: int, share: float) -> np.ndarray:
 
 
 def perturb(model: KinematicModel, degrees: float, mm: float, seed: int = 0) -> KinematicModel:
-    """A start model: a copy with its joint axes tilted and its joint points moved.
+    """A start model: a copy with its joint lines tilted and moved.
 
-    Every axis is tilted by ``degrees`` in a random direction and every point moved by ``mm`` in
-    a random direction (seeded), which is what a user starts an identification from.
+    Every axis of every joint's lines (:meth:`kinid.JointType.lines`) is tilted by ``degrees``
+    in a random direction and every point the motion depends on (not a slide's) moved by ``mm``
+    in a random direction (seeded), which is what a user starts an identification from. Lines
+    that share a point (intersecting axes) keep sharing it: the point moves once.
     """
     rng = np.random.default_rng(seed)
     start = copy.deepcopy(model)
-    with torch.no_grad():
-        for joint in start.joints().values():
-            if not hasattr(joint, "axis_raw") and not hasattr(joint, "point"):
-                continue
-            if hasattr(joint, "axis_raw"):
-                axis = joint.axis.cpu().double().numpy()
+    for joint in start.joints().values():
+        moved: list[tuple[np.ndarray, np.ndarray]] = []  # (point before, point after)
+        for k, line in enumerate(joint.lines()):
+            axis, point = line.axis, line.point
+            if axis is not None:
                 normal = np.cross(axis, rng.normal(size=3))
                 normal /= np.linalg.norm(normal)
                 tilt = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
-                joint.axis_raw.copy_(torch.as_tensor(tilt @ axis))
-            if hasattr(joint, "point"):
-                shift = rng.normal(size=3)
-                joint.point.add_(torch.as_tensor(1e-3 * mm * shift / np.linalg.norm(shift)))
+                axis = tilt @ axis
+            if line.kind != TRANSLATION:
+                shared = [after for before, after in moved if np.array_equal(before, point)]
+                if shared:
+                    point = shared[0]
+                else:
+                    shift = rng.normal(size=3)
+                    point_moved = point + 1e-3 * mm * shift / np.linalg.norm(shift)
+                    moved.append((point, point_moved))
+                    point = point_moved
+            joint.set_line(k, axis, point)
     return start
 
 

@@ -19,7 +19,7 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.errors import ExportError
+from kinid.errors import ConfigError, ExportError
 from kinid.geometry import (
     homogeneous,
     normalize,
@@ -29,8 +29,9 @@ from kinid.geometry import (
     translation,
 )
 from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer
-from kinid.model.joint_type import AXES, POSITIONS, JointType, UrdfStep
+from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.model.joint_element import JointElement
+from kinid.model.joint_type import AXES, POSITIONS, ROTATION, JointLine, JointType, UrdfStep
 from kinid.model.spec import JointSpec
 
 
@@ -53,10 +54,43 @@ class ScrewJoint(JointType):
         self.pitch = torch.nn.Parameter(torch.tensor(float(pitch), dtype=torch.float64))
 
     @classmethod
-    def read_spec(cls, spec: JointSpec, attrs: dict[str, str]) -> JointSpec:
-        if "pitch" in attrs:
-            spec.params["pitch"] = np.array(float(attrs["pitch"]))
+    def read_spec(cls, spec: JointSpec, element: JointElement) -> JointSpec:
+        if "pitch" in element.attrs:
+            try:
+                spec.params["pitch"] = np.array(float(element.attrs["pitch"]))
+            except ValueError:
+                raise element.error(f"pitch={element.attrs['pitch']!r} is not a number") from None
         return spec
+
+    def lines(self) -> list[JointLine]:
+        """The screw axis: rotation about it with ``pitch`` metres per radian along it."""
+        axis = normalize(self.axis_raw).detach().double().numpy()
+        point = self.point.detach().double().numpy()
+        pitch = float(self.pitch.detach())
+        return [JointLine(axis, point, ROTATION, dof=0, pitch=pitch, slides=True)]
+
+    def set_line(self, k, axis, point):
+        self._line(k)
+        if axis is None:
+            raise ConfigError(f"joint {self.name!r} (screw): its line needs an axis")
+        with torch.no_grad():
+            if not np.array_equal(axis, self.lines()[0].axis):  # its own axis: kept as it is
+                self.axis_raw.copy_(torch.as_tensor(axis).to(self.axis_raw))
+            self.point.copy_(torch.as_tensor(point).to(self.point))
+
+    def flip_sense(self, k):
+        """``Rot(-a, -θ) = Rot(a, θ)`` and ``h·(-θ)·(-a) = h·θ·a``: q maps to ``2·ref - q``."""
+        self._line(k)
+        with torch.no_grad():
+            self.axis_raw.neg_()
+        if self.range is not None:
+            self.range = (2.0 * self.ref - self.range[1], 2.0 * self.ref - self.range[0])
+        return -1.0, 2.0 * self.ref
+
+    def conjugate(self, motion):
+        line = self.lines()[0]
+        self.set_line(0, motion[:3, :3] @ line.axis, motion[:3, :3] @ line.point + motion[:3, 3])
+        return True
 
     def transform(self, q):
         axis = normalize(self.axis_raw)
@@ -107,9 +141,9 @@ class L2QRegularizer(Regularizer):
     description = "AE + mean_f ‖q_f - mean(q)‖² of the encoded angles (ridge on their spread)"
     default_weight = 1e-3
 
-    def penalty(self, latent: Latent, mask: Tensor) -> Tensor:
+    def penalty(self, latent: Latent, context: RegularizerContext) -> Tensor:
         q = latent.mean  # (b, n_dof)
-        measured = mask.any(-1).to(q.dtype)  # (b,): frames with any measured body
+        measured = context.mask.any(-1).to(q.dtype)  # (b,): frames with any measured body
         count = measured.sum().clamp(min=1)
         mean = (q * measured[:, None]).sum(0) / count
         squared = (q - mean).square().sum(-1)  # (b,)

@@ -30,7 +30,9 @@ rotation as ``quat``), ``FrameSpec.attrs["mjcf_geoms"]`` (geom attributes after 
 ``class``, ``pos``/``quat`` or ``fromto`` in the body frame), ``FrameSpec.attrs["mjcf_body"]``
 (other body attributes), ``FrameSpec.attrs["mjcf_site"]`` of a site (its attributes after
 defaults but its name and pose) and ``JointSpec.attrs`` (the other joint attributes after
-defaults).
+defaults). Each joint type then gets the joint's element with its attributes after defaults, the
+``<frame>`` around it and the angle unit (:class:`kinid.model.joint_element.JointElement`) in
+:meth:`kinid.JointType.read_spec`.
 """
 
 from __future__ import annotations
@@ -43,7 +45,9 @@ from lxml import etree
 
 from kinid.errors import ModelStructureError
 from kinid.formatting import fmt_float
+from kinid.geometry import pose_matrix
 from kinid.model.formats.mjcf_defaults import DefaultClasses, MjcfSource, joint_limits, parse_bool
+from kinid.model.formats.mjcf_names import name_all
 from kinid.model.formats.mjcf_orientation import (
     IDENTITY,
     ORIENTATION_ATTRS,
@@ -57,6 +61,7 @@ from kinid.model.formats.mjcf_orientation import (
     placement,
     rotate,
 )
+from kinid.model.joint_element import MJCF, JointElement
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 
 __all__ = ["read_mjcf", "MJCF_GEOMS", "MJCF_INERTIAL", "MJCF_BODY", "MJCF_SITE"]
@@ -86,6 +91,8 @@ class _Item:
     quat: np.ndarray
     axis: np.ndarray | None = None
     name: str = ""
+    element: etree._Element | None = None  # a joint's element (for its type's read_spec)
+    frame: np.ndarray | None = None  # (4, 4) a joint's <frame> in its body
 
 
 @dataclass
@@ -163,7 +170,7 @@ class _Reader:
                 self.defaults.check(childclass, self.where(element, path))
             self._content(world, element, path, IDENTITY, childclass or None, pending)
         self._bodies(pending, world)
-        self._name_all()
+        name_all(self.bodies)
         joints = self._joint_specs()
         for element, path in sections:
             if element.tag == "equality":
@@ -242,7 +249,9 @@ class _Reader:
         pos = parse_floats(attrs.get("pos", "0 0 0"), 3, "pos", where)
         axis = parse_floats(attrs.get("axis", "0 0 1"), 3, "axis", where)
         # the axis stays in the <frame>'s coordinates until it is normalised in _joint_spec
-        body.joints.append(_Item(attrs, where, frame[0] + rotate(frame[1], pos), frame[1], axis))
+        item = _Item(attrs, where, frame[0] + rotate(frame[1], pos), frame[1], axis)
+        item.element, item.frame = element, pose_matrix(*frame)
+        body.joints.append(item)
 
     def _joint_spec(self, body: _Body, item: _Item) -> JointSpec:
         attrs, where = item.attrs, item.where
@@ -280,7 +289,10 @@ class _Reader:
             range=limits,
             attrs=extra,
         )
-        return cls.read_spec(spec, attrs)
+        source = JointElement(
+            MJCF, item.element, attrs, str(where.path), item.frame, self.compiler.degree
+        )
+        return cls.read_spec(spec, source)
 
     def _joint_specs(self) -> dict[str, tuple[_Body, JointSpec, Where]]:
         out = {}
@@ -322,44 +334,7 @@ class _Reader:
             offset = follower.ref + coef[0] - coef[1] * leader.ref
             follower.mimic = MimicSpec(names[1], multiplier=float(coef[1]), offset=float(offset))
 
-    # --- names and output --------------------------------------------------------------------
-
-    def _name_all(self) -> None:
-        sites = [s for b in self.bodies for s in b.sites]
-        joints = [j for b in self.bodies for j in b.joints]
-        frame_names: dict[str, str] = {}  # name -> kind, across bodies and sites
-        for kind, items in (("body", self.bodies[1:]), ("site", sites)):
-            for item in items:
-                name = (item.explicit if kind == "body" else item.attrs.get("name")) or None
-                if name is None:
-                    continue
-                if name in frame_names:
-                    other = frame_names[name]
-                    note = "" if other == kind else " (bodies and sites share kinid's frame names)"
-                    raise item.where.error(
-                        f"duplicate name {name!r}: a {other} has it{note}", ModelStructureError
-                    )
-                frame_names[name] = kind
-                item.name = name
-        joint_names: set[str] = set()
-        for item in joints:
-            name = item.attrs.get("name")
-            if name:
-                if name in joint_names:
-                    raise item.where.error(f"duplicate joint name {name!r}", ModelStructureError)
-                joint_names.add(name)
-                item.name = name
-        taken = set(frame_names)
-        for prefix, items, names in (
-            ("body", self.bodies[1:], taken),
-            ("site", sites, taken),
-            ("joint", joints, joint_names),
-        ):
-            for index, item in enumerate(items, start=1 if prefix == "body" else 0):
-                if not item.name:
-                    item.name = _fresh(f"{prefix}_{index}", names)
-                    names.add(item.name)
-        self.bodies[0].name = "world"
+    # --- output ------------------------------------------------------------------------------
 
     def _spec(self, root: etree._Element) -> ModelSpec:
         frames = []
@@ -392,12 +367,3 @@ class _Reader:
                 )
         name = root.get("model") or self.path.stem
         return ModelSpec(name=name, frames=frames, source=str(self.path))
-
-
-def _fresh(name: str, taken: set[str]) -> str:
-    if name not in taken:
-        return name
-    k = 2
-    while f"{name}_{k}" in taken:
-        k += 1
-    return f"{name}_{k}"

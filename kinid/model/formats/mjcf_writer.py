@@ -7,9 +7,9 @@ The XML is written here with :func:`kinid.formatting.fmt_vec` (full float64 prec
   ``<worldbody>``, parentless frames directly in it. A URDF root link is such a body, at the
   identity; a joint-free parentless frame named ``world`` (a URDF ``world`` link) is not written,
   as MuJoCo reserves that name for its world body: its pose is composed into its children's.
-- Joints come from each joint plugin's :meth:`~kinid.model.joint_type.JointType.to_mjcf`; the MJCF attributes
-  the MJCF reader kept in ``JointSpec.attrs`` (damping, armature...; keys without ``:``, so not
-  the URDF reader's ``urdf:...``) and ``FrameSpec.attrs["mjcf_body"]`` are written back.
+- Joints come from each joint plugin's :meth:`~kinid.model.joint_type.JointType.to_mjcf`; the MJCF
+  attributes the MJCF reader kept in ``JointSpec.attrs`` (damping, armature...; keys without ``:``,
+  so not the URDF reader's ``urdf:...``) and ``FrameSpec.attrs["mjcf_body"]`` are written back.
 - A body with a free joint must be a top-level body in MuJoCo: when its ancestors are joint-free
   it is written directly in ``<worldbody>`` at its composed world pose.
 - ``site`` and ``tracker`` frames without joints become ``<site>`` elements of the nearest body

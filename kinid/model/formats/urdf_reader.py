@@ -13,7 +13,9 @@ What kinematics does not use is kept for writing back: each link's child element
 robot's other top-level elements (materials, transmissions...) in
 ``ModelSpec.attrs["urdf_elements"]``, and per joint ``urdf:effort``/``urdf:velocity`` (from
 ``<limit>``) and the XML of ``<dynamics>``, ``<calibration>``, ``<safety_controller>`` in
-``JointSpec.attrs["urdf:extra"]``.
+``JointSpec.attrs["urdf:extra"]``. Each joint type then gets its whole ``<joint>`` element
+(:class:`kinid.model.joint_element.JointElement`: attributes and children such as ``<limit>``) in
+:meth:`kinid.JointType.read_spec`.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from lxml import etree
 
 from kinid.errors import ModelFileError, ModelStructureError
 from kinid.geometry import np_matrix_to_quat
+from kinid.model.joint_element import URDF, JointElement
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 from kinid.plugins.manager import joint_types
 
@@ -301,7 +304,7 @@ def _frame(
     spec = JointSpec(
         name=name, type=cls.type_name, axis=axis, range=joint_range, mimic=mimic, attrs=jattrs
     )
-    spec = cls.read_spec(spec, dict(joint.attrib))
+    spec = cls.read_spec(spec, JointElement(URDF, joint, dict(joint.attrib), str(reader.path)))
     quat = np_matrix_to_quat(rpy_to_matrix(rpy))
     return FrameSpec(
         name=child, parent=parent, pos=xyz, quat=quat, joints=[spec], kind="link", attrs=attrs

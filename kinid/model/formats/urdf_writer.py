@@ -4,14 +4,14 @@ Written with lxml and :func:`kinid.formatting.fmt_vec`, so every number keeps fu
 (yourdfpy's writer goes through Euler angles that lose digits near ±90° pitch). The file keeps, for
 the same q, every frame's name and pose, every joint's name and the meaning of q:
 
-- A frame ``F`` is written as the link ``F``. Its fixed transform and joints become a chain of
-  URDF joints, built from each joint plugin's :meth:`~kinid.model.joint_type.JointType.to_urdf` steps (which
-  bake MuJoCo's ``ref`` and a hinge's ``pos`` into the origins). The first URDF joint of kinid joint
-  ``J`` is named ``J``, further ones ``J__2``, ``J__3``...; the link after URDF joint ``X`` that is
-  not the last of the chain is the massless helper link ``F__X``. When the chain ends with a fixed
-  transform that is not the identity (a hinge with ``pos`` ≠ 0), a fixed joint ``F__tail`` closes
-  it; a frame without joints (sites, trackers, welded bodies) hangs off its parent by the fixed
-  joint ``F__fixed``.
+- A frame ``F`` is written as the link ``F``. Its fixed transform and joints become a chain of URDF
+  joints, built from each joint plugin's :meth:`~kinid.model.joint_type.JointType.to_urdf` steps
+  (which bake MuJoCo's ``ref`` and a hinge's ``pos`` into the origins). The first URDF joint of
+  kinid joint ``J`` is named ``J``, further ones ``J__2``, ``J__3``...; the link after URDF joint
+  ``X`` that is not the last of the chain is the massless helper link ``F__X``. When the chain ends
+  with a fixed transform that is not the identity (a hinge with ``pos`` ≠ 0), a fixed joint
+  ``F__tail`` closes it; a frame without joints (sites, trackers, welded bodies) hangs off its
+  parent by the fixed joint ``F__fixed``.
 - The root link is the model's only parentless frame when it is a joint-free frame at the
   identity (a URDF root link); otherwise a new link named ``model.world_name`` (or ``"world"``
   when that is unset or taken; ``_`` appended while taken) carries every parentless frame (MJCF
