@@ -7,6 +7,9 @@
   decoded; the loss is the Gaussian negative log-likelihood of the residual under a learnable
   log standard deviation (initialised to ``log(0.05)``), plus ``weight · KL(N(μ, σ²) ‖ N(0, 1))``
   per frame (weight 1 is the plain evidence lower bound). Evaluation decodes the mean.
+
+None of them takes options (``-R``); the temporal ``smooth`` regularizer is in
+:mod:`kinid_plugins.smoothness`.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from torch import Tensor
 
 import kinid
 from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.regularizer import Regularizer, RegularizerContext
 
 
 class AERegularizer(Regularizer):
@@ -35,7 +38,7 @@ class ICARegularizer(Regularizer):
     description = "AE + Σ_{i≠j} cov(q_i, q_j)² of the encoded angles"
     default_weight = 10.0
 
-    def penalty(self, latent: Latent, mask: Tensor) -> Tensor:
+    def penalty(self, latent: Latent, context: RegularizerContext) -> Tensor:
         q = latent.mean
         if q.shape[0] < 2 or q.shape[1] < 2:
             return q.new_zeros(())
@@ -62,16 +65,16 @@ class VAERegularizer(Regularizer):
         noise = torch.randn_like(latent.mean)
         return latent.mean + noise * torch.exp(0.5 * latent.logvar)
 
-    def reconstruction(self, residual: Tensor, mask: Tensor) -> Tensor:
-        pairs = mask.sum().clamp(min=1)
+    def reconstruction(self, residual: Tensor, context: RegularizerContext) -> Tensor:
+        pairs = context.mask.sum().clamp(min=1)
         entries = residual.shape[-1] * pairs
         log_std = self.log_std.to(residual.dtype)
         squared = residual.square().sum() / torch.exp(2.0 * log_std)
         return (0.5 * squared + entries * log_std) / pairs
 
-    def penalty(self, latent: Latent, mask: Tensor) -> Tensor:
+    def penalty(self, latent: Latent, context: RegularizerContext) -> Tensor:
         assert latent.logvar is not None
-        mean, logvar = latent.mean, latent.logvar
+        mask, mean, logvar = context.mask, latent.mean, latent.logvar
         kl = 0.5 * (mean.square() + logvar.exp() - 1.0 - logvar).sum(-1)  # per frame
         # on the reconstruction's footing (per measured pair): weight 1 is the plain ELBO
         return (kl * mask.any(-1)).sum() / mask.sum().clamp(min=1)

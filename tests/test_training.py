@@ -77,7 +77,7 @@ class _Exploding(Regularizer):
         super().__init__(weight, **options)
         self.steps = 0
 
-    def penalty(self, latent, mask):
+    def penalty(self, latent, context):
         self.steps += 1
         return latent.mean.sum() * (math.nan if self.steps > 5 else 0.0)
 

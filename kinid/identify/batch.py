@@ -1,4 +1,4 @@
-"""The frames one training or evaluation step sees: measured poses, masks, frame indices."""
+"""The frames one training or evaluation step sees: measured poses, masks, frame indices, times."""
 
 from __future__ import annotations
 
@@ -21,6 +21,8 @@ class Batch:
         anchor: ``(b, 3, 4)`` measured anchor pose, or None for a registered chain.
         index: ``(b,)`` position of each frame in the training set, ``-1`` for other frames.
         frames: ``(b,)`` frame numbers in the recording.
+        time: ``(b,)`` float64 time stamps in seconds (the recording's), or None when the
+            recording has none.
     """
 
     world: Tensor
@@ -29,6 +31,7 @@ class Batch:
     anchor: Tensor | None
     index: Tensor
     frames: Tensor
+    time: Tensor | None = None
 
     def __len__(self) -> int:
         return self.world.shape[0]
@@ -42,4 +45,5 @@ class Batch:
             anchor=None if self.anchor is None else self.anchor[rows],
             index=self.index[rows],
             frames=self.frames[rows],
+            time=None if self.time is None else self.time[rows],
         )

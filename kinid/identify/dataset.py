@@ -3,6 +3,11 @@
 Frames are usable when the anchor (if any) and at least one other body were measured; a body
 missing in a usable frame is masked out of the loss, not dropped with the whole frame. The
 validation set is the last ``val_fraction`` of the usable frames in time order, as in the reference.
+
+An epoch is either shuffled frames (:meth:`PoseDataset.train_batches`) or shuffled windows of
+consecutive training frames (:meth:`PoseDataset.train_windows`), for regularizers that look at
+the motion in time. Consecutive means next in the training set in time order: a frame that is
+not usable is skipped, so a window may span a gap, which its frames' time stamps show.
 """
 
 from __future__ import annotations
@@ -31,6 +36,13 @@ class PoseDataset:
         chain: The decoder, which fixes the body order and the anchor.
         val_fraction: Share of the usable frames (the last ones in time) held out.
         dtype: Tensor dtype.
+
+    Attributes:
+        train_frames: ``(n_train,)`` the training frames' numbers, sorted (``Batch.index`` is
+            the position in this array).
+        train_order: ``(n_train,)`` the same frames in time order.
+        val_frames: The validation frames' numbers, sorted.
+        time: ``(m,)`` float64 time stamps in seconds, or None when the recording has none.
 
     Raises:
         DataError: The anchor is never measured with another body, or fewer than
@@ -71,7 +83,8 @@ class PoseDataset:
         n_val = int(round(val_fraction * len(ordered))) if val_fraction > 0 else 0
         if val_fraction > 0:
             n_val = max(n_val, 1)
-        self.train_frames = np.sort(ordered[: len(ordered) - n_val])
+        self.train_order = ordered[: len(ordered) - n_val]
+        self.train_frames = np.sort(self.train_order)
         self.val_frames = np.sort(ordered[len(ordered) - n_val :])
         if len(self.train_frames) < MIN_TRAIN_FRAMES:
             raise DataError(
@@ -80,6 +93,9 @@ class PoseDataset:
                 **where,
             )
         self.usable = usable
+        self.time: Tensor | None = None
+        if recording.time is not None:
+            self.time = torch.tensor(np.asarray(recording.time, dtype=np.float64))
         self.world = torch.tensor(poses, dtype=dtype)
         self.mask = torch.tensor(measured)
         if self.anchor is not None:
@@ -106,6 +122,7 @@ class PoseDataset:
             anchor=anchor,
             index=torch.as_tensor(self._train_index[frames.numpy()]).to(device),
             frames=frames.to(device),
+            time=None if self.time is None else self.time[frames].to(device),
         )
 
     def train_batches(self, batch_size: int, generator: torch.Generator) -> list[np.ndarray]:
@@ -113,3 +130,29 @@ class PoseDataset:
         order = torch.randperm(len(self.train_frames), generator=generator).numpy()
         frames = self.train_frames[order]
         return [frames[i : i + batch_size] for i in range(0, len(frames), batch_size)]
+
+    def train_windows(
+        self, length: int, batch_size: int, generator: torch.Generator
+    ) -> list[np.ndarray]:
+        """One epoch of shuffled windows of ``length`` consecutive training frames.
+
+        The windows tile :attr:`train_order` from a random phase ``p`` in ``[0, length)``: they
+        start at ``p - length, p, p + length, ...``, clipped into ``[0, n_train - length]``, so
+        every training frame is in a window each epoch (the first and last windows may overlap
+        their neighbours) and the borders move from epoch to epoch. The windows are shuffled and
+        grouped ``max(1, batch_size // length)`` to a batch. ``length`` is capped at the number
+        of training frames. The draws (the phase, then one permutation of the windows) come
+        from ``generator``.
+
+        Returns:
+            ``(w, length)`` arrays of recording frame numbers, row ``k`` one window in time
+            order.
+        """
+        n = len(self.train_order)
+        length = max(1, min(int(length), n))
+        phase = int(torch.randint(length, (1,), generator=generator))
+        starts = np.unique(np.clip(np.arange(phase - length, n, length), 0, n - length))
+        order = torch.randperm(len(starts), generator=generator).numpy()
+        windows = self.train_order[starts[order][:, None] + np.arange(length)]  # (w, length)
+        per = max(1, batch_size // length)
+        return [windows[i : i + per] for i in range(0, len(windows), per)]

@@ -93,6 +93,8 @@ class Encoder(torch.nn.Module, abc.ABC):
     def __init__(self, context: EncoderContext, **options: str) -> None:
         super().__init__()
         self.context = context
+        self.options: dict[str, object] = {}
+        """The encoder's parsed options (subclasses fill it), as ``report.json`` records them."""
 
     def warm_start(self, chain, batch: Batch) -> bool:
         """Fit the encoder to the starting geometry directly, if it can.

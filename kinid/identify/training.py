@@ -6,6 +6,13 @@ with the lowest validation loss is kept and restored at the end. A non-finite lo
 restores the last good state and halves the learning rate; after a few such back-offs the stage
 stops and keeps the best state, never writing NaN parameters.
 
+:meth:`Trainer.run` batches the training frames the way the regularizer asks
+(:attr:`kinid.identify.regularizer.Regularizer.batching`): shuffled frames, or shuffled windows of
+consecutive frames whose layout the regularizer finds in its
+:class:`~kinid.identify.regularizer.RegularizerContext`. Either way the order comes from the
+generator the caller seeded: one permutation of the frames per epoch, or a phase and one
+permutation of the windows (:meth:`kinid.identify.dataset.PoseDataset.train_windows`).
+
 :meth:`Trainer.run` hands its loop state to a ``checkpoint`` callback at every epoch end and
 continues from such a state (``resume``), bit for bit (:mod:`kinid.runs.checkpoint`).
 """
@@ -16,11 +23,13 @@ import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+from torch import Tensor
 
+from kinid.errors import ConfigError
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
 from kinid.identify.metrics import (
@@ -29,7 +38,10 @@ from kinid.identify.metrics import (
     pose_residual,
     reported_errors,
 )
-from kinid.identify.regularizer import Regularizer, mean_squared_residual
+from kinid.identify.regularizer import Regularizer, RegularizerContext, mean_squared_residual
+from kinid.identify.train_state import HistoryRow as HistoryRow
+from kinid.identify.train_state import LoopState
+from kinid.identify.train_state import TrainOutcome as TrainOutcome
 
 __all__ = [
     "DEFAULT_EPOCHS",
@@ -38,6 +50,7 @@ __all__ = [
     "TrainOutcome",
     "Trainer",
     "encode_frames",
+    "coordinate_scales",
 ]
 
 DEFAULT_EPOCHS = 300
@@ -81,45 +94,6 @@ class TrainSettings:
     restore_best: bool = True
 
 
-@dataclass
-class HistoryRow:
-    """One evaluation of the training run (a row of ``history.csv``)."""
-
-    epoch: int
-    step: int
-    time_s: float
-    lr: float
-    train_loss: float
-    val_loss: float
-    train_mse: float
-    val_mse: float
-    val_pos_rmse_mm: float
-    val_rot_rmse_deg: float
-
-    def as_dict(self) -> dict:
-        """The row as a plain dict."""
-        return asdict(self)
-
-
-@dataclass
-class TrainOutcome:
-    """What the stage did.
-
-    Attributes:
-        history: One row per evaluation.
-        best_epoch: Epoch of the restored state.
-        stop_reason: ``epochs``, ``time budget``, ``interrupted`` or ``diverged``.
-        backoffs: Non-finite steps that were recovered from.
-        seconds: Wall time of the stage.
-    """
-
-    history: list[HistoryRow] = field(default_factory=list)
-    best_epoch: int = 0
-    stop_reason: str = "epochs"
-    backoffs: int = 0
-    seconds: float = 0.0
-
-
 def encode_frames(
     encoder: Encoder, chain, dataset: PoseDataset, frames: np.ndarray, chunk: int = 8192
 ):
@@ -135,6 +109,19 @@ def encode_frames(
     return torch.cat(qs), torch.cat(preds)
 
 
+def coordinate_scales(model, pos_scale: float, rot_scale: float) -> Tensor:
+    """``(n_dof,)`` the residual scale of each coordinate of q: ``rot_scale`` for angles.
+
+    Columns of angular joints (:attr:`kinid.model.joint_type.JointType.angular`) get
+    ``rot_scale`` (radians), the others ``pos_scale`` (metres).
+    """
+    scales = torch.full((model.n_dof,), float(pos_scale), dtype=torch.float64)
+    for joint_name, joint in model.joints().items():
+        if joint.angular:
+            scales[list(model.joint_columns(joint_name))] = float(rot_scale)
+    return scales
+
+
 class Trainer:
     """Runs the autoencoder stage.
 
@@ -146,6 +133,10 @@ class Trainer:
         geometry: The geometry parameters to learn.
         settings: Stage settings.
         generator: Random generator for batch order (seeded by the caller).
+
+    Raises:
+        ConfigError: The regularizer needs time stamps (``needs_time``) and the recording has
+            none.
     """
 
     def __init__(
@@ -158,6 +149,11 @@ class Trainer:
         settings: TrainSettings,
         generator: torch.Generator,
     ) -> None:
+        if regularizer.needs_time and dataset.time is None:
+            raise ConfigError(
+                f"--reg {regularizer.name} needs the recording's time stamps; "
+                f"{dataset.recording.source or 'the recording'} has none"
+            )
         self.chain = chain
         self.encoder = encoder
         self.regularizer = regularizer
@@ -167,6 +163,9 @@ class Trainer:
         self.settings = settings
         self.generator = generator
         self.device = chain.model.frame_transforms[0].pos.device
+        dtype = chain.model.frame_transforms[0].pos.dtype
+        self._q_scale = coordinate_scales(chain.model, settings.pos_scale, settings.rot_scale)
+        self._q_scale = self._q_scale.to(self.device, dtype)
         net = [p for p in regularizer.parameters() if p.requires_grad]
         enc = [p for p in encoder.parameters() if p.requires_grad]
         groups = []
@@ -249,7 +248,7 @@ class Trainer:
         s = self.settings
         start = time.perf_counter()
         if resume is None:
-            loop = _Loop(best_state=copy.deepcopy(self.modules.state_dict()))
+            loop = LoopState(best_state=copy.deepcopy(self.modules.state_dict()))
             loop.good_state = (loop.best_state, None)
             outcome = TrainOutcome()
         else:
@@ -267,7 +266,7 @@ class Trainer:
                 if s.time_budget is not None and began >= s.time_budget:
                     outcome.stop_reason = "time budget"
                     break
-                for frames in self.dataset.train_batches(s.batch_size, self.generator):
+                for frames in self._epoch():
                     loop.factor = self._set_lr(self._progress(loop.epoch, began), loop.backoff)
                     if not self._step(frames):
                         outcome.backoffs += 1
@@ -303,14 +302,31 @@ class Trainer:
         outcome.seconds = elapsed()
         return outcome
 
+    def _epoch(self) -> list[np.ndarray]:
+        """One epoch's batches: ``(b,)`` frame numbers, or ``(w, L)`` for windows."""
+        s, reg = self.settings, self.regularizer
+        if reg.batching == "frames":
+            return self.dataset.train_batches(s.batch_size, self.generator)
+        assert reg.window is not None
+        return self.dataset.train_windows(reg.window, s.batch_size, self.generator)
+
     def _step(self, frames: np.ndarray) -> bool:
-        """One Adam step on ``frames``; False (no step) on a non-finite loss or gradient."""
+        """One Adam step on ``frames``; False (no step) on a non-finite loss or gradient.
+
+        ``frames`` is ``(b,)`` frame numbers or ``(w, L)`` windows of them; a batch of windows
+        holds the rows window by window and tells the regularizer their layout.
+        """
         assert self.optimizer is not None
+        windows = None
+        if frames.ndim == 2:
+            windows = torch.arange(frames.size, device=self.device).view(frames.shape)
+            frames = frames.reshape(-1)
         batch = self.dataset.batch(frames, self.device)
+        context = RegularizerContext.of_batch(batch, windows, self._q_scale)
         latent = self.encoder(batch)
         q = self.regularizer.sample(latent)
         residual = self._scaled(self.chain(q, batch.anchor), batch)
-        loss, _ = self.regularizer.loss(residual, latent, batch.mask)
+        loss, _ = self.regularizer.loss(residual, latent, context)
         self.optimizer.zero_grad(set_to_none=True)
         finite = bool(torch.isfinite(loss))
         if finite:
@@ -321,7 +337,7 @@ class Trainer:
             self.optimizer.step()
         return finite
 
-    def _evaluate_into(self, loop: _Loop, outcome: TrainOutcome, progress, elapsed) -> None:
+    def _evaluate_into(self, loop: LoopState, outcome: TrainOutcome, progress, elapsed) -> None:
         """Evaluate; keep the state as the last good one (and the best one) and add a row."""
         assert self.optimizer is not None
         metrics = self.evaluate()
@@ -352,64 +368,16 @@ class Trainer:
         if progress is not None:
             progress(row)
 
-    def _state(self, loop: _Loop, outcome: TrainOutcome, elapsed: float) -> dict:
+    def _state(self, loop: LoopState, outcome: TrainOutcome, elapsed: float) -> dict:
         """The loop's state at an epoch boundary (references, not copies)."""
         assert self.optimizer is not None
-        return {
-            "epoch": loop.epoch,
-            "step": loop.step,
-            "factor": loop.factor,
-            "backoff": loop.backoff,
-            "best_loss": loop.best_loss,
-            "best_state": loop.best_state,
-            "good_modules": loop.good_state[0],
-            "good_optimizer": loop.good_state[1],
-            "optimizer": self.optimizer.state_dict(),
-            "last_eval": loop.last_eval,
-            "elapsed": elapsed,
-            "history": [row.as_dict() for row in outcome.history],
-            "best_epoch": outcome.best_epoch,
-            "stop_reason": outcome.stop_reason,
-            "backoffs": outcome.backoffs,
-        }
+        return loop.as_dict(outcome, self.optimizer.state_dict(), elapsed)
 
-    def _restore(self, state: dict) -> tuple[_Loop, TrainOutcome]:
+    def _restore(self, state: dict) -> tuple[LoopState, TrainOutcome]:
         """The loop and outcome of :meth:`_state`; the optimizer is loaded from it."""
         if self.optimizer is not None:
             self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
-        loop = _Loop(
-            epoch=int(state["epoch"]),
-            step=int(state["step"]),
-            factor=float(state["factor"]),
-            backoff=float(state["backoff"]),
-            best_loss=float(state["best_loss"]),
-            best_state=state["best_state"],
-            good_state=(state["good_modules"], state["good_optimizer"]),
-            last_eval=float(state["last_eval"]),
-            elapsed=float(state["elapsed"]),
-        )
-        outcome = TrainOutcome(
-            history=[HistoryRow(**row) for row in state["history"]],
-            best_epoch=int(state["best_epoch"]),
-            stop_reason=str(state["stop_reason"]),
-            backoffs=int(state["backoffs"]),
-        )
-        return loop, outcome
-
-
-@dataclass
-class _Loop:
-    """The training loop's state between epochs."""
-
-    epoch: int = 0
-    step: int = 0
-    factor: float = 1.0
-    backoff: float = 1.0
-    best_loss: float = math.inf
-    best_state: dict | None = None
-    good_state: tuple = (None, None)
-    last_eval: float = 0.0
-    elapsed: float = 0.0
+        return LoopState.from_dict(state)
 
 
 class _Stop(Exception):

@@ -1,0 +1,124 @@
+"""What the autoencoder stage reports and resumes from: history rows, the outcome, the loop state.
+
+:class:`LoopState` is the training loop's state between epochs; :meth:`LoopState.as_dict` is what
+:meth:`kinid.identify.training.Trainer.run` hands to its ``checkpoint`` callback (plain tensors
+and numbers, references rather than copies) and :meth:`LoopState.from_dict` reads it back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["HistoryRow", "TrainOutcome", "LoopState"]
+
+
+@dataclass
+class HistoryRow:
+    """One evaluation of the training run (a row of ``history.csv``)."""
+
+    epoch: int
+    step: int
+    time_s: float
+    lr: float
+    train_loss: float
+    val_loss: float
+    train_mse: float
+    val_mse: float
+    val_pos_rmse_mm: float
+    val_rot_rmse_deg: float
+
+    def as_dict(self) -> dict:
+        """The row as a plain dict."""
+        return asdict(self)
+
+
+@dataclass
+class TrainOutcome:
+    """What the stage did.
+
+    Attributes:
+        history: One row per evaluation.
+        best_epoch: Epoch of the restored state.
+        stop_reason: ``epochs``, ``time budget``, ``interrupted`` or ``diverged``.
+        backoffs: Non-finite steps that were recovered from.
+        seconds: Wall time of the stage.
+    """
+
+    history: list[HistoryRow] = field(default_factory=list)
+    best_epoch: int = 0
+    stop_reason: str = "epochs"
+    backoffs: int = 0
+    seconds: float = 0.0
+
+
+@dataclass
+class LoopState:
+    """The training loop's state between epochs.
+
+    Attributes:
+        epoch: Epochs done.
+        step: Adam steps done.
+        factor: The learning-rate factor of the last step (schedule times back-off).
+        backoff: The back-off factor (halved at every non-finite step).
+        best_loss: The lowest validation loss so far.
+        best_state: The modules' state with that loss.
+        good_state: ``(modules' state, optimizer state)`` of the last finite evaluation.
+        last_eval: Elapsed seconds at the last evaluation.
+        elapsed: Seconds spent before this run of the loop (a resumed run's earlier time).
+    """
+
+    epoch: int = 0
+    step: int = 0
+    factor: float = 1.0
+    backoff: float = 1.0
+    best_loss: float = math.inf
+    best_state: dict | None = None
+    good_state: tuple = (None, None)
+    last_eval: float = 0.0
+    elapsed: float = 0.0
+
+    def as_dict(self, outcome: TrainOutcome, optimizer: dict, elapsed: float) -> dict:
+        """The state at an epoch boundary with ``outcome`` and the ``optimizer``'s state dict."""
+        return {
+            "epoch": self.epoch,
+            "step": self.step,
+            "factor": self.factor,
+            "backoff": self.backoff,
+            "best_loss": self.best_loss,
+            "best_state": self.best_state,
+            "good_modules": self.good_state[0],
+            "good_optimizer": self.good_state[1],
+            "optimizer": optimizer,
+            "last_eval": self.last_eval,
+            "elapsed": elapsed,
+            "history": [row.as_dict() for row in outcome.history],
+            "best_epoch": outcome.best_epoch,
+            "stop_reason": outcome.stop_reason,
+            "backoffs": outcome.backoffs,
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict) -> tuple[LoopState, TrainOutcome]:
+        """The loop state and outcome of :meth:`as_dict`.
+
+        The optimizer's state, ``state["optimizer"]``, is for the caller to load.
+        """
+        loop = cls(
+            epoch=int(state["epoch"]),
+            step=int(state["step"]),
+            factor=float(state["factor"]),
+            backoff=float(state["backoff"]),
+            best_loss=float(state["best_loss"]),
+            best_state=state["best_state"],
+            good_state=(state["good_modules"], state["good_optimizer"]),
+            last_eval=float(state["last_eval"]),
+            elapsed=float(state["elapsed"]),
+        )
+        outcome = TrainOutcome(
+            history=[HistoryRow(**row) for row in state["history"]],
+            best_epoch=int(state["best_epoch"]),
+            stop_reason=str(state["stop_reason"]),
+            backoffs=int(state["backoffs"]),
+        )
+        return loop, outcome
