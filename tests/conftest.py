@@ -1,18 +1,71 @@
-"""Shared fixtures: throwaway plugin registration, repository paths."""
+"""Shared fixtures: one torch thread, small simulated knees, throwaway plugins, repository paths.
+
+The fast suite (``pytest``) deselects the tests marked ``slow`` (pyproject's ``addopts``);
+``pytest -m slow`` runs only those, ``pytest -m ""`` runs everything.
+"""
 
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 
+import kinid
+from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
 from kinid.plugins.manager import get_plugin_manager
+from kinid.recording.recording import Recording
+from kinid.tools.simulate import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 PLUGIN_PKG = REPO / "tests" / "plugin_pkg"
 SHARED_DATA = REPO.parent / "shared" / "data"
+KNEE = REPO / "models" / "knee_1dof.urdf"
+SHORT_KNEE_FRAMES = 1000
+
+
+def tilted_knee(degrees: float) -> kinid.KinematicModel:
+    """The 1-DOF knee with its axis tilted by ``degrees`` and its pivot moved 1 cm (a start)."""
+    model = kinid.load_robot(KNEE)
+    joint = model.joint("knee_flexion")
+    with torch.no_grad():
+        axis = joint.axis.numpy()
+        normal = np.cross(axis, [1.0, 0.0, 0.0])
+        normal /= np.linalg.norm(normal)
+        rot = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
+        joint.axis_raw.copy_(torch.tensor(rot @ axis))
+        joint.point.add_(torch.tensor([0.01, 0.0, 0.0]))
+    return model
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_torch_thread():
+    """Run torch on one CPU thread for the whole session.
+
+    The suite's runs are tiny: a second thread saves little on them, and on a busy machine the
+    threads spin against each other, several times the CPU time for the same wall time. The
+    subprocesses the tests start get ``OMP_NUM_THREADS=1`` for the same reason.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="session")
+def short_knee() -> tuple[Recording, dict]:
+    """The 1-DOF knee simulated for short runs: 1000 frames, 0.5 mm / 0.2° noise (recording, truth).
+
+    Session-scoped: a test must not change the recording in place (``select`` gives a copy).
+    """
+    recording, truth, _ = simulate(
+        kinid.load_robot(KNEE), SHORT_KNEE_FRAMES, noise_mm=0.5, noise_deg=0.2, seed=3
+    )
+    return recording, truth
 
 
 def import_screw_plugin():

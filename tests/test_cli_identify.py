@@ -11,7 +11,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-import torch
 import yourdfpy
 from click.testing import CliRunner
 
@@ -30,15 +29,6 @@ JOINT_KEYS = {
     "axis_in_child",
     "point_in_child",
 }
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    """Train on one CPU thread: these runs are tiny, and threads only fight on a busy machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def _invoke(*args: str):

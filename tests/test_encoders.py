@@ -1,4 +1,4 @@
-"""The built-in encoders: structure, options, starting outputs."""
+"""The built-in encoders: structure, options, starting outputs, a short run."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ from hypothesis import strategies as st
 
 import kinid
 from kinid.geometry import so3_exp, so3_log
-from kinid.identify.run import IdentifyConfig, PrepareStage, identify
+from kinid.identify.run import IdentifyConfig, identify
+from kinid.identify.stages.prepare import PrepareStage
 from kinid.identify.training import TrainSettings
+from kinid.tools.evaluate import compare_joints, summary
 from kinid.tools.simulate import simulate
 
-from .conftest import REPO
+from .conftest import REPO, tilted_knee
 
 HAND_BODIES = ["ZF_MCP", "ZF_PIP2", "ZF_PIP1", "ZF_DIP", "DAU_MCP", "DAU_PIP", "DAU_DIP"]
 
@@ -98,6 +100,22 @@ def test_direct_encoder_warm_start_solves_ik(hand_recording):
     pred = run.chain(run.encoder(batch).mean, batch.anchor)
     error = (pred - batch.world)[..., 3].norm(dim=-1)[batch.mask]
     assert float(error.max().detach()) < 0.005  # noise 0.5 mm per axis: IK reaches the data
+
+
+def test_a_short_run_of_the_direct_encoder_finds_the_knee_axis(short_knee):
+    """The fast counterpart of ``test_identify.py::test_direct_encoder_recovers_the_axis``.
+
+    1000 frames, the axis 8° off, 10 epochs without the refinement: the per-frame angles,
+    warm-started by IK, and the geometry are what moves.
+    """
+    recording, truth = short_knee
+    train = TrainSettings(epochs=10, batch_size=64, geometry_lr=3e-3)
+    config = IdentifyConfig(encoder="direct", seed=0, refine=False, train=train)
+    run = identify(tilted_knee(8.0), recording, config)
+    assert run.refinement is None
+    assert summary(compare_joints(run.report, truth))["max_axis_deg"] < 1.0
+    assert run.warmup.history == []  # warm-started by inverse kinematics, no warm-up epochs
+    assert np.isfinite(run.angles).all()
 
 
 @settings(max_examples=60, deadline=None)
