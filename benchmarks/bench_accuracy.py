@@ -9,14 +9,14 @@ error (mm) of:
 - ``identify``: ``kinid identify --robot start.urdf --data data.npz`` run as a subprocess with
   the CLI's default settings (so what is measured is what a user gets), with its wall time,
   ``val_mse`` and the reported standard errors (``joints.<name>.std``, when refinement ran);
-- ``floor``: the noise floor, the same estimator (:func:`kinid.identify.refine.refine`) started at the
-  truth: the true model with the true tracker offsets, the true per-frame angles;
+- ``floor``: the noise floor, the same estimator (:func:`kinid.identify.refine.refine`) started
+  at the truth: the true model with the true tracker offsets, the true per-frame angles;
 - ``sara`` (1-DOF knee only): the classical functional reference, SARA's axis with the SCoRE
-  least-squares point on it (:func:`kinid.identify.functional.sara_axis`) from the raw femur and tibia
-  poses of the training frames. Those are the tracker (measured) frames, the frames in which
+  least-squares point on it (:func:`kinid.identify.functional.sara_axis`) from the raw femur and
+  tibia poses of the training frames. Those are the tracker (measured) frames, the frames in which
   ``truth.json`` and ``report.json`` express the joints, so the estimates compare directly;
-- ``functional`` (1-DOF knee only): kinid's own cheap start (:func:`kinid.identify.functional.hinge_axis`
-  and :func:`kinid.identify.functional.pivot_point`).
+- ``functional`` (1-DOF knee only): kinid's own cheap start
+  (:func:`kinid.identify.functional.hinge_axis` and :func:`kinid.identify.functional.pivot_point`).
 
 Cases: ``knee_1dof`` (femur, tibia tracked), ``knee_3dof`` (femur, tibia; two untracked
 intermediate bodies), ``finger_4dof`` (every segment tracked), ``arm_6dof`` (only base and flange).

@@ -37,7 +37,7 @@ def _simulate(frames: int, path: Path) -> float:
     block = 200_000  # simulate in blocks: the generator's memory stays bounded too
     for start in range(0, frames, block):
         count = min(block, frames - start)
-        recording, _, _ = kinid.tools.simulate(model, count, seed=start, tracker_offsets=False)
+        recording, _, _ = kinid.simulate(model, count, seed=start, tracker_offsets=False)
         pieces.append({n: p.astype(np.float32) for n, p in recording.poses.items()})
         times.append(recording.time + start / 100.0)
     arrays = {name: np.concatenate([p[name] for p in pieces]) for name in pieces[0]}

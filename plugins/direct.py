@@ -2,8 +2,8 @@
 
 A baseline with no approximation error from a network: every training frame owns its own q,
 learned with the geometry. Frames outside the training set (validation, export) are solved by
-per-frame inverse kinematics on the current geometry (:func:`kinid.identify.ik.solve_ik`), starting from
-the training frame nearest in time. With a variational regularizer it also learns a per-frame
+per-frame inverse kinematics on the current geometry (:func:`kinid.identify.ik.solve_ik`), starting
+from the training frame nearest in time. With a variational regularizer it also learns a per-frame
 log-variance. Options: ``ik_iterations`` (default 50).
 """
 

@@ -26,7 +26,7 @@ BODIES = ["ZF_MCP", "ZF_PIP2", "ZF_PIP1", "ZF_DIP", "DAU_MCP", "DAU_PIP", "DAU_D
 
 def main() -> None:
     model = perturb(kinid.load_robot(REPO / "models" / "hand.urdf"), 6.0, 3.0, seed=0)
-    recording, truth, _ = kinid.tools.simulate(
+    recording, truth, _ = kinid.simulate(
         model, 1500, rate=20.0, noise_mm=0.3, noise_deg=0.1, seed=0, track=BODIES
     )
     arrays = {name: pose.astype(np.float32) for name, pose in recording.poses.items()}

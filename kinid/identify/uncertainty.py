@@ -1,9 +1,10 @@
 """Standard errors of the reported joint geometry from a covariance of the parameters.
 
-The reported axes and points (:func:`kinid.identify.joint_geometry.joint_geometry`) are functions of the geometry
-parameters θ; their Jacobian is taken by central differences and the covariance of θ (from
-:func:`kinid.identify.refine.refine`) propagated through it. The axis error is the RMS angle of the unit
-axis (degrees), the point error the RMS displacement of the line perpendicular to the axis (mm).
+The reported axes and points (:func:`kinid.identify.joint_geometry.joint_geometry`) are functions of
+the geometry parameters θ; their Jacobian is taken by central differences and the covariance of θ
+(from :func:`kinid.identify.refine.refine`) propagated through it. The axis error is the RMS angle
+of the unit axis (degrees), the point error the RMS displacement of the line perpendicular to the
+axis (mm).
 """
 
 from __future__ import annotations
