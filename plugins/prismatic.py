@@ -11,13 +11,11 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.errors import ConfigError
-from kinid.geometry import normalize, translation
+from kinid.geometry import translation
+from kinid.model.axis_joint import AxisJoint
 from kinid.model.joint_type import (
     AXES,
     TRANSLATION,
-    JointLine,
-    JointType,
     MjcfJoint,
     UrdfStep,
     axis_joint_mjcf,
@@ -25,7 +23,7 @@ from kinid.model.joint_type import (
 from kinid.model.spec import JointSpec
 
 
-class PrismaticJoint(JointType):
+class PrismaticJoint(AxisJoint):
     """One translational DOF along a learnable axis."""
 
     type_name = "prismatic"
@@ -33,49 +31,15 @@ class PrismaticJoint(JointType):
     aliases = ("slide",)
     mjcf_types = ("slide",)
     urdf_types = ("prismatic",)
-    ndof = 1
+    line_kind = TRANSLATION
     parameter_groups = {"axis_raw": AXES}
 
     def __init__(self, spec: JointSpec) -> None:
         super().__init__(spec)
-        axis = spec.axis / np.linalg.norm(spec.axis)
-        self.axis_raw = torch.nn.Parameter(torch.tensor(axis, dtype=torch.float64))  # (3,)
         self.register_buffer("anchor", torch.tensor(spec.pos, dtype=torch.float64))  # (3,)
 
-    @property
-    def axis(self) -> Tensor:
-        """Unit axis direction, shape ``(3,)``."""
-        return normalize(self.axis_raw)
-
-    def lines(self) -> list[JointLine]:
-        """The axis, through the anchor (which the motion does not depend on)."""
-        axis = self.axis.detach().cpu().double().numpy()
-        anchor = self.anchor.detach().cpu().double().numpy()
-        return [JointLine(axis, anchor, TRANSLATION, dof=0)]
-
-    def set_line(self, k: int, axis: np.ndarray | None, point: np.ndarray) -> None:
-        self._line(k)
-        if axis is None:
-            raise ConfigError(f"joint {self.name!r} (prismatic): its line needs an axis")
-        with torch.no_grad():
-            if not np.array_equal(axis, self.lines()[0].axis):  # its own axis: kept as it is
-                self.axis_raw.copy_(torch.as_tensor(axis).to(self.axis_raw))
-            self.anchor.copy_(torch.as_tensor(point).to(self.anchor))
-
-    def flip_sense(self, k: int) -> tuple[float, float]:
-        """``(q - ref)·a = (2·ref - q - ref)·(-a)``: q maps to ``2·ref - q``, the range with it."""
-        self._line(k)
-        with torch.no_grad():
-            self.axis_raw.neg_()
-        if self.range is not None:
-            low, high = self.range
-            self.range = (2.0 * self.ref - high, 2.0 * self.ref - low)
-        return -1.0, 2.0 * self.ref
-
-    def conjugate(self, motion: np.ndarray) -> bool:
-        line = self.lines()[0]
-        self.set_line(0, motion[:3, :3] @ line.axis, motion[:3, :3] @ line.point + motion[:3, 3])
-        return True
+    def line_point(self) -> Tensor:
+        return self.anchor
 
     def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         axis = self.axis.unsqueeze(-1)  # (3, 1)

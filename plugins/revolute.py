@@ -11,21 +11,18 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.errors import ConfigError
 from kinid.geometry import (
     homogeneous,
-    normalize,
     np_axis_angle_quat,
     np_quat_to_matrix,
     skew,
     translation,
 )
+from kinid.model.axis_joint import AxisJoint
 from kinid.model.joint_type import (
     AXES,
     POSITIONS,
     ROTATION,
-    JointLine,
-    JointType,
     MjcfJoint,
     UrdfStep,
     axis_joint_mjcf,
@@ -33,7 +30,7 @@ from kinid.model.joint_type import (
 from kinid.model.spec import JointSpec
 
 
-class RevoluteJoint(JointType):
+class RevoluteJoint(AxisJoint):
     """One rotational DOF about a learnable axis line."""
 
     type_name = "revolute"
@@ -41,50 +38,17 @@ class RevoluteJoint(JointType):
     aliases = ("hinge", "continuous")
     mjcf_types = ("hinge",)
     urdf_types = ("revolute", "continuous")
-    ndof = 1
+    line_kind = ROTATION
+    line_slides = True
     angular = True
     parameter_groups = {"axis_raw": AXES, "point": POSITIONS}
 
     def __init__(self, spec: JointSpec) -> None:
         super().__init__(spec)
-        axis = spec.axis / np.linalg.norm(spec.axis)
-        self.axis_raw = torch.nn.Parameter(torch.tensor(axis, dtype=torch.float64))  # (3,)
         self.point = torch.nn.Parameter(torch.tensor(spec.pos, dtype=torch.float64))  # (3,)
 
-    @property
-    def axis(self) -> Tensor:
-        """Unit axis direction, shape ``(3,)``."""
-        return normalize(self.axis_raw)
-
-    def lines(self) -> list[JointLine]:
-        """The axis line; its point may slide along it."""
-        axis = self.axis.detach().cpu().double().numpy()
-        point = self.point.detach().cpu().double().numpy()
-        return [JointLine(axis, point, ROTATION, dof=0, slides=True)]
-
-    def set_line(self, k: int, axis: np.ndarray | None, point: np.ndarray) -> None:
-        self._line(k)
-        if axis is None:
-            raise ConfigError(f"joint {self.name!r} (revolute): its line needs an axis")
-        with torch.no_grad():
-            if not np.array_equal(axis, self.lines()[0].axis):  # its own axis: kept as it is
-                self.axis_raw.copy_(torch.as_tensor(axis).to(self.axis_raw))
-            self.point.copy_(torch.as_tensor(point).to(self.point))
-
-    def flip_sense(self, k: int) -> tuple[float, float]:
-        """``Rot(-a, 2·ref - q) = Rot(a, q)``: q maps to ``2·ref - q``, the range with it."""
-        self._line(k)
-        with torch.no_grad():
-            self.axis_raw.neg_()
-        if self.range is not None:
-            low, high = self.range
-            self.range = (2.0 * self.ref - high, 2.0 * self.ref - low)
-        return -1.0, 2.0 * self.ref
-
-    def conjugate(self, motion: np.ndarray) -> bool:
-        line = self.lines()[0]
-        self.set_line(0, motion[:3, :3] @ line.axis, motion[:3, :3] @ line.point + motion[:3, 3])
-        return True
+    def line_point(self) -> Tensor:
+        return self.point
 
     def linear_terms(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         # R = I + sin θ K + (1 - cos θ) K² and t = p - R p = -sin θ K p - (1 - cos θ) K² p are

@@ -28,8 +28,8 @@ KNEE = REPO / "models" / "knee_1dof.urdf"
 SHORT_KNEE_FRAMES = 1000
 
 
-def tilted_knee(degrees: float) -> kinid.KinematicModel:
-    """The 1-DOF knee with its axis tilted by ``degrees`` and its pivot moved 1 cm (a start)."""
+def tilted_knee(degrees: float, shift_m: float = 0.01) -> kinid.KinematicModel:
+    """The 1-DOF knee, its axis tilted by ``degrees``, its pivot moved ``shift_m`` (a start)."""
     model = kinid.load_robot(KNEE)
     joint = model.joint("knee_flexion")
     with torch.no_grad():
@@ -38,7 +38,7 @@ def tilted_knee(degrees: float) -> kinid.KinematicModel:
         normal /= np.linalg.norm(normal)
         rot = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
         joint.axis_raw.copy_(torch.tensor(rot @ axis))
-        joint.point.add_(torch.tensor([0.01, 0.0, 0.0]))
+        joint.point.add_(torch.tensor([shift_m, 0.0, 0.0]))
     return model
 
 

@@ -10,7 +10,6 @@ import pytest
 import torch
 
 import kinid
-from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
 from kinid.identify.chain import TrackedChain
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Latent
@@ -22,23 +21,10 @@ from kinid.plugins.manager import regularizers
 from kinid.recording.recording import Recording
 from kinid.tools.simulate import simulate
 
-from .conftest import REPO
+from .conftest import REPO, tilted_knee
 
 KNEE = REPO / "models" / "knee_1dof.urdf"
 RATE = 30.0
-
-
-def _tilted_knee(degrees: float) -> kinid.KinematicModel:
-    """The 1-DOF knee with its axis tilted by ``degrees``."""
-    model = kinid.load_robot(KNEE)
-    joint = model.joint("knee_flexion")
-    with torch.no_grad():
-        axis = joint.axis.numpy()
-        normal = np.cross(axis, [1.0, 0.0, 0.0])
-        normal /= np.linalg.norm(normal)
-        rot = np_quat_to_matrix(np_axis_angle_quat(normal, math.radians(degrees)))
-        joint.axis_raw.copy_(torch.tensor(rot @ axis))
-    return model
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +47,7 @@ def _prepare(recording: Recording):
         warmup_epochs=0,
         train=TrainSettings(epochs=0),
     )
-    run = identify(_tilted_knee(3.0), recording, config)
+    run = identify(tilted_knee(3.0, shift_m=0.0), recording, config)
     return run, {"chain": _copy(run.chain.state_dict()), "enc": _copy(run.encoder.state_dict())}
 
 
@@ -115,7 +101,7 @@ def test_smooth_lowers_the_angle_noise_without_biasing_the_axis(knee, prepared):
     _, truth, q_true = knee
     run, _ = prepared
     true_q = q_true[run.dataset.train_frames, 0]
-    start = joint_geometry(_tilted_knee(3.0), {"femur": "femur", "tibia": "tibia"})
+    start = joint_geometry(tilted_knee(3.0, shift_m=0.0), {"femur": "femur", "tibia": "tibia"})
     assert _axis_error_deg(np.array(start["knee_flexion"]["axis_in_parent"]), truth) > 2.9
     q_ae, axis_ae = _trained(prepared, regularizers().get("ae")())
     q_smooth, axis_smooth = _trained(prepared, regularizers().get("smooth")(time_scale="0.05"))
