@@ -394,3 +394,26 @@ def test_a_joint_reusing_the_names_axis_and_point_is_neither_flipped_nor_slid(re
     assert torch.equal(moved.joint("d").axis_raw, model.joint("d").axis_raw)  # no lines: kept
     geometry = joint_geometry(model, {"base": "base", "arm": "arm"})["d"]
     assert geometry["axis_in_parent"] is None and geometry["axes_in_parent"] == [None]
+
+
+def test_every_line_of_a_universal_joint_gets_its_standard_error(arm):
+    recording, truth, _ = simulate(arm, 400, noise_mm=0.2, noise_deg=0.1, seed=2)
+    config = IdentifyConfig(  # the refinement on: it gives the standard errors
+        seed=0, warmup_epochs=2, train=TrainSettings(epochs=2, batch_size=100)
+    )
+    run = identify(perturb(arm, 1.0, 1.0, seed=0), recording, config)
+    std = run.report["joints"]["wrist"]["std"]
+    for side in ("parent", "child"):
+        axes, points = std[f"axes_in_{side}_deg"], std[f"points_in_{side}_mm"]
+        assert len(axes) == len(points) == 2
+        assert axes[0] == std[f"axis_in_{side}_deg"] and points[0] == std[f"point_in_{side}_mm"]
+        assert all(0 < value < math.inf for value in axes + points)
+    assert std["axes_in_child_deg"][1] != std["axes_in_child_deg"][0]
+    # the second line counts in the child frame (gauge-free there): an error of its std's size
+    lines = compare_joints(run.report, truth)["wrist"]["child"]["lines"]
+    [second] = [line for line in lines if line["line"] == 1]
+    assert second["axis_deg"] < 5 * std["axes_in_child_deg"][1]
+    assert second["line_mm"] < 5 * std["points_in_child_mm"][1]
+    assert run.report["joints"]["elbow"]["std"]["axes_in_parent_deg"] == [
+        run.report["joints"]["elbow"]["std"]["axis_in_parent_deg"]
+    ]

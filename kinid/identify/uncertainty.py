@@ -19,7 +19,12 @@ from kinid.identify.joint_geometry import joint_geometry
 __all__ = ["joint_std"]
 
 
-def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str]]]:
+def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str, int]]]:
+    """Every reported axis and point as one vector; keys ``(joint, side, kind, line)``.
+
+    The first line of each joint comes first (``axis_in_<side>``/``point_in_<side>``), in the
+    order they always had; the further lines of multi-DOF joints (``axes_in_<side>[k]``) follow.
+    """
     values, keys = [], []
     for name, entry in joints.items():
         for side in ("parent", "child"):
@@ -27,7 +32,14 @@ def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str]]]:
                 value = entry.get(f"{kind}_in_{side}")
                 if value is not None:
                     values.extend(value)
-                    keys.append((name, side, kind))
+                    keys.append((name, side, kind, 0))
+    for name, entry in joints.items():
+        for side in ("parent", "child"):
+            for kind, many in (("axis", "axes"), ("point", "points")):
+                for k, value in enumerate(entry.get(f"{many}_in_{side}") or [])[1:]:
+                    if value is not None:
+                        values.extend(value)
+                        keys.append((name, side, kind, k))
     return np.asarray(values, dtype=np.float64), keys
 
 
@@ -53,7 +65,8 @@ def joint_std(
     """Standard errors of every joint's reported axis and point.
 
     Returns, per joint, ``{"axis_in_parent_deg", "point_in_parent_mm", "axis_in_child_deg",
-    "point_in_child_mm"}`` for the sides that exist.
+    "point_in_child_mm"}`` (its first line) for the sides that exist, and the same for every
+    line as lists: ``axes_in_parent_deg``, ``points_in_parent_mm``, ... (one entry per line).
 
     Args:
         model: The model at the optimum.
@@ -89,26 +102,31 @@ def joint_std(
         assign(flat)
     cov = jacobian @ covariance.detach().cpu().double().numpy() @ jacobian.T
     free = None if null_space is None else null_space.detach().cpu().double().numpy()
-    out: dict[str, dict] = {}
-    for index, (name, side, kind) in enumerate(keys):
+    values: dict[tuple[str, str, str, int], float] = {}
+    for index, (name, side, kind, k) in enumerate(keys):
         block = cov[3 * index : 3 * index + 3, 3 * index : 3 * index + 3]
         rows = jacobian[3 * index : 3 * index + 3]
-        if kind == "point" and (name, side, "axis") in keys:
-            axis = base[3 * keys.index((name, side, "axis")) :][:3]
+        axis_key = (name, side, "axis", k)
+        axis = None
+        if kind == "point" and axis_key in keys:
+            axis_index = keys.index(axis_key)
+            axis = base[3 * axis_index : 3 * axis_index + 3]
             rows = (np.eye(3) - np.outer(axis, axis)) @ rows  # sliding along the axis is free
         if free is not None and free.shape[1] and _moves_along(rows, free):
-            suffix = "deg" if kind == "axis" else "mm"
-            out.setdefault(name, {})[f"{kind}_in_{side}_{suffix}"] = math.inf
-            continue
-        if kind == "axis":
-            value = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
-            out.setdefault(name, {})[f"axis_in_{side}_deg"] = value
+            values[(name, side, kind, k)] = math.inf
+        elif kind == "axis":
+            values[(name, side, kind, k)] = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
         else:
-            axis_index = keys.index((name, side, "axis")) if (name, side, "axis") in keys else None
-            if axis_index is not None:
-                axis = base[3 * axis_index : 3 * axis_index + 3]
+            if axis is not None:
                 perp = np.eye(3) - np.outer(axis, axis)
                 block = perp @ block @ perp
-            value = 1e3 * math.sqrt(max(np.trace(block), 0.0))
-            out.setdefault(name, {})[f"point_in_{side}_mm"] = value
+            values[(name, side, kind, k)] = 1e3 * math.sqrt(max(np.trace(block), 0.0))
+    out: dict[str, dict] = {}
+    for (name, side, kind, k), value in values.items():  # first lines first, in key order
+        suffix = "deg" if kind == "axis" else "mm"
+        entry = out.setdefault(name, {})
+        if k == 0:
+            entry[f"{kind}_in_{side}_{suffix}"] = value
+        many = f"{'axes' if kind == 'axis' else 'points'}_in_{side}_{suffix}"
+        entry.setdefault(many, []).append(value)
     return out
