@@ -402,13 +402,18 @@ def test_every_line_of_a_universal_joint_gets_its_standard_error(arm):
         seed=0, warmup_epochs=2, train=TrainSettings(epochs=2, batch_size=100)
     )
     run = identify(perturb(arm, 1.0, 1.0, seed=0), recording, config)
-    std = run.report["joints"]["wrist"]["std"]
+    wrist = run.report["joints"]["wrist"]
+    std = wrist["std"]
     for side in ("parent", "child"):
         axes, points = std[f"axes_in_{side}_deg"], std[f"points_in_{side}_mm"]
         assert len(axes) == len(points) == 2
         assert axes[0] == std[f"axis_in_{side}_deg"] and points[0] == std[f"point_in_{side}_mm"]
-        assert all(0 < value < math.inf for value in axes + points)
-    assert std["axes_in_child_deg"][1] != std["axes_in_child_deg"][0]
+        assert all(0 < value < math.inf for value in points)  # the centre is fixed by both
+    # the first axis seen from the hand turns with the second angle's offset, the second axis
+    # seen from the forearm with the first's: those are not determined, the other two are
+    assert 0 < std["axes_in_parent_deg"][0] < math.inf and std["axes_in_child_deg"][0] == math.inf
+    assert std["axes_in_parent_deg"][1] == math.inf and 0 < std["axes_in_child_deg"][1] < math.inf
+    assert wrist["identifiability"] == "well determined"  # each line on its better side
     # the second line counts in the child frame (gauge-free there): an error of its std's size
     lines = compare_joints(run.report, truth)["wrist"]["child"]["lines"]
     [second] = [line for line in lines if line["line"] == 1]

@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 import kinid
+from kinid.identify.diagnostics import identifiability
 from kinid.identify.joint_geometry import joint_geometry
 from kinid.identify.refine import refine
 from kinid.identify.run import IdentifyConfig, identify
@@ -88,7 +89,6 @@ def test_reported_standard_errors_match_the_spread_over_repeated_simulations():
 
 def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     """The 2-DOF knee with its rotation held (nearly) still: that axis is not identifiable."""
-    from kinid.identify.diagnostics import identifiability
 
     true = kinid.load_robot(REPO / "models" / "knee_2dof.xml")
     true.joint("knee_rotation").range = (-0.0005, 0.0005)  # simulate keeps inside the range
@@ -104,6 +104,21 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     assert identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
         "well determined"
     )
+
+
+def test_a_multi_line_joint_is_as_well_determined_as_its_worst_line_on_its_better_side():
+    inf = float("inf")
+    two_lines = {
+        "axes_in_parent_deg": [0.1, inf],  # line 1 turns with line 0's angle seen from above
+        "axes_in_child_deg": [inf, 0.2],
+        "points_in_parent_mm": [0.1, 0.1],
+        "points_in_child_mm": [0.1, 0.1],
+    }
+    assert identifiability(two_lines) == "well determined"
+    two_lines["axes_in_child_deg"] = [inf, 3.0]
+    assert identifiability(two_lines).startswith("poorly determined: axis std 3° > 2°")
+    two_lines["axes_in_child_deg"] = [inf, inf]
+    assert identifiability(two_lines).startswith("not determined by the data")
 
 
 def test_the_refinement_in_small_frame_chunks_equals_one_chunk():

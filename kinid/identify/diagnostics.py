@@ -67,6 +67,20 @@ def diagnose(model: KinematicModel, angles: np.ndarray | None, joints: dict) -> 
             entry["nearest_axis"] = nearest
 
 
+def _best_side_per_line(std: dict, kind: str) -> list[float]:
+    """Per line of the joint, the smaller std of its two sides (``kind``: axis or point).
+
+    A joint is as well determined as its worst line, and a line as its better side.
+    """
+    many, unit = ("axes", "deg") if kind == "axis" else ("points", "mm")
+    sides = [std.get(f"{many}_in_{side}_{unit}") for side in ("parent", "child")]
+    if all(values is None for values in sides):  # first lines only (a report without lists)
+        sides = [[std.get(f"{kind}_in_{side}_{unit}")] for side in ("parent", "child")]
+    sides = [[v for v in values if v is not None] for values in sides if values]
+    count = max((len(values) for values in sides), default=0)
+    return [min(values[k] for values in sides if k < len(values)) for k in range(count)]
+
+
 def identifiability(std: dict, entry: dict | None = None) -> str:
     """``well determined`` or a short reason why the data does not pin the joint down.
 
@@ -76,17 +90,16 @@ def identifiability(std: dict, entry: dict | None = None) -> str:
             which name the likely cause.
     """
     reasons = []
-    axis = [v for k, v in std.items() if k.startswith("axis") and v is not None]
-    line = [v for k, v in std.items() if k.startswith("point") and v is not None]
-    if (axis and math.isinf(min(axis))) or (line and math.isinf(min(line))):
+    axis, line = _best_side_per_line(std, "axis"), _best_side_per_line(std, "point")
+    if any(math.isinf(v) for v in axis + line):
         return (
             "not determined by the data: the fit is the same along a direction that moves it "
             "(a redundant joint, or more joints than the tracked poses can separate)"
         )
-    if axis and min(axis) > POORLY_DETERMINED_DEG:
-        reasons.append(f"axis std {min(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
-    if line and min(line) > POORLY_DETERMINED_MM:
-        reasons.append(f"line std {min(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
+    if axis and max(axis) > POORLY_DETERMINED_DEG:
+        reasons.append(f"axis std {max(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
+    if line and max(line) > POORLY_DETERMINED_MM:
+        reasons.append(f"line std {max(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
     if not reasons:
         return "well determined"
     entry = entry or {}

@@ -36,8 +36,8 @@ def _flatten(joints: dict) -> tuple[np.ndarray, list[tuple[str, str, str, int]]]
     for name, entry in joints.items():
         for side in ("parent", "child"):
             for kind, many in (("axis", "axes"), ("point", "points")):
-                for k, value in enumerate(entry.get(f"{many}_in_{side}") or [])[1:]:
-                    if value is not None:
+                for k, value in enumerate(entry.get(f"{many}_in_{side}") or []):
+                    if k > 0 and value is not None:
                         values.extend(value)
                         keys.append((name, side, kind, k))
     return np.asarray(values, dtype=np.float64), keys
