@@ -54,17 +54,6 @@ class PrismaticJoint(AxisJoint):
         trans = (q[:, :1] - self.ref) * self.axis  # (m, 3)
         return rot, trans
 
-    def to_spec(self) -> JointSpec:
-        return JointSpec(
-            name=self.name,
-            type=self.type_name,
-            axis=self.axis.detach().cpu().double().numpy(),
-            pos=self.anchor.detach().cpu().double().numpy(),
-            ref=self.ref,
-            range=self.range,
-            attrs=self.attrs,
-        )
-
     def to_mjcf(self) -> list[MjcfJoint]:
         return [axis_joint_mjcf(self.to_spec(), "slide")]
 

@@ -67,17 +67,6 @@ class RevoluteJoint(AxisJoint):
         motion = torch.addmm(base.reshape(12), coeffs, basis.reshape(2, 12)).view(-1, 3, 4)
         return motion[..., :3], motion[..., 3]
 
-    def to_spec(self) -> JointSpec:
-        return JointSpec(
-            name=self.name,
-            type=self.type_name,
-            axis=self.axis.detach().cpu().double().numpy(),
-            pos=self.point.detach().cpu().double().numpy(),
-            ref=self.ref,
-            range=self.range,
-            attrs=self.attrs,
-        )
-
     def to_mjcf(self) -> list[MjcfJoint]:
         return [axis_joint_mjcf(self.to_spec(), "hinge")]
 

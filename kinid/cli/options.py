@@ -35,7 +35,6 @@ _CONFIG_OPTIONS = (
     "val_fraction",
     "seed",
     "device",
-    "learn",
     "init",
     "refine",
     "robust",

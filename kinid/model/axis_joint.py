@@ -2,8 +2,9 @@
 
 It holds the learnable raw axis and implements the line part of the joint contract
 (:meth:`~kinid.JointType.lines`, :meth:`~kinid.JointType.set_line`,
-:meth:`~kinid.JointType.flip_sense`, :meth:`~kinid.JointType.conjugate`) once, for the built-in
-revolute and prismatic joints and for plugins of the same shape.
+:meth:`~kinid.JointType.flip_sense`, :meth:`~kinid.JointType.conjugate`) and
+:meth:`~kinid.JointType.to_spec` once, for the built-in revolute and prismatic joints and for
+plugins of the same shape.
 """
 
 from __future__ import annotations
@@ -27,9 +28,9 @@ class AxisJoint(JointType):
     """One DOF about (:data:`~kinid.model.joint_type.ROTATION`) or along a learnable axis line.
 
     Subclasses set :attr:`line_kind` and :attr:`line_slides`, give the line's point tensor in
-    :meth:`line_point` (a parameter, or a buffer when the motion does not depend on it), and
-    implement the motion. ``q`` of the flipped axis is ``2·ref - q`` (``T`` is unchanged), the
-    range with it.
+    :meth:`line_point` (a parameter, or a buffer when the motion does not depend on it; it is
+    written as ``JointSpec.pos``), and implement the motion. ``q`` of the flipped axis is
+    ``2·ref - q`` (``T`` is unchanged), the range with it.
     """
 
     ndof: ClassVar[int] = 1
@@ -84,3 +85,15 @@ class AxisJoint(JointType):
         line = self.lines()[0]
         self.set_line(0, motion[:3, :3] @ line.axis, motion[:3, :3] @ line.point + motion[:3, 3])
         return True
+
+    def to_spec(self) -> JointSpec:
+        """The current axis, :meth:`line_point` as ``pos``, ``ref``, ``range`` and ``attrs``."""
+        return JointSpec(
+            name=self.name,
+            type=self.type_name,
+            axis=self.axis.detach().cpu().double().numpy(),
+            pos=self.line_point().detach().cpu().double().numpy(),
+            ref=self.ref,
+            range=self.range,
+            attrs=self.attrs,
+        )

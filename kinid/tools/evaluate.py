@@ -47,8 +47,9 @@ def _line_error(axis_t, point_t, axis_f, point_f) -> dict:
 def _side_error(truth: dict, found: dict, side: str) -> dict | None:
     """``{"frame", "axis_deg", "line_mm", "n_lines", "lines"}`` or None when nothing counts.
 
-    ``lines`` holds ``{"line", "axis_deg", "line_mm"}`` per counted line of the joint's
-    ``n_lines``; the top-level errors are the largest of them.
+    ``lines`` holds ``{"line", "axis_deg", "line_mm"}`` of the one counted line of the joint's
+    ``n_lines`` (the first on the parent side, the last on the child side); the top-level
+    errors are its errors.
     """
     frame = truth.get(f"{side}_frame")
     if frame is None or found.get(f"{side}_frame") != frame:
@@ -59,18 +60,15 @@ def _side_error(truth: dict, found: dict, side: str) -> dict | None:
     if len(true_lines) != len(found_lines):
         return None
     n = len(true_lines)
-    counted = [0] if side == "parent" else [n - 1]
-    errors = []
-    for k in counted:
-        (axis_t, point_t), (axis_f, point_f) = true_lines[k], found_lines[k]
-        errors.append({"line": k, **_line_error(axis_t, point_t, axis_f, point_f)})
-    axes = [e["axis_deg"] for e in errors if e["axis_deg"] is not None]
+    k = 0 if side == "parent" else n - 1
+    (axis_t, point_t), (axis_f, point_f) = true_lines[k], found_lines[k]
+    error = {"line": k, **_line_error(axis_t, point_t, axis_f, point_f)}
     return {
         "frame": frame,
-        "axis_deg": max(axes) if axes else None,
-        "line_mm": max(e["line_mm"] for e in errors),
+        "axis_deg": error["axis_deg"],
+        "line_mm": error["line_mm"],
         "n_lines": n,
-        "lines": errors,
+        "lines": [error],
     }
 
 

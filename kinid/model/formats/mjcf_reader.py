@@ -249,8 +249,8 @@ class _Reader:
         pos = parse_floats(attrs.get("pos", "0 0 0"), 3, "pos", where)
         axis = parse_floats(attrs.get("axis", "0 0 1"), 3, "axis", where)
         # the axis stays in the <frame>'s coordinates until it is normalised in _joint_spec
-        item = _Item(attrs, where, frame[0] + rotate(frame[1], pos), frame[1], axis)
-        item.element, item.frame = element, pose_matrix(*frame)
+        pos = frame[0] + rotate(frame[1], pos)
+        item = _Item(attrs, where, pos, frame[1], axis, element=element, frame=pose_matrix(*frame))
         body.joints.append(item)
 
     def _joint_spec(self, body: _Body, item: _Item) -> JointSpec:

@@ -34,17 +34,12 @@ from kinid.atomic import atomic_write_xml
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import matrix_pos_quat, pose_matrix
+from kinid.model.formats.mjcf_reader import MJCF_BODY, MJCF_GEOMS, MJCF_INERTIAL
 from kinid.model.formats.urdf_reader import URDF_ELEMENTS, rpy_to_matrix
 from kinid.model.spec import FrameSpec, ModelSpec
 
 __all__ = ["write_mjcf", "mjcf_tree", "MJCF_INERTIAL", "MJCF_GEOMS", "MJCF_BODY"]
 
-MJCF_INERTIAL = "mjcf_inertial"
-"""``FrameSpec.attrs`` key of a kept ``<inertial>`` attribute dict."""
-MJCF_GEOMS = "mjcf_geoms"
-"""``FrameSpec.attrs`` key of a kept list of ``<geom>`` attribute dicts."""
-MJCF_BODY = "mjcf_body"
-"""``FrameSpec.attrs`` key of other kept ``<body>`` attributes (``gravcomp``...)."""
 _DEFAULT_INERTIAL = {"pos": "0 0 0", "mass": "0.001", "diaginertia": "1e-06 1e-06 1e-06"}
 _JOINT_SKIP = ("name", "type", "pos", "axis", "ref", "range", "limited", "class")
 _GEOM_SKIP = ("mesh", "hfield", "material", "class", "childclass")
