@@ -18,7 +18,7 @@ from kinid.model.formats.base import ModelFormat
 from kinid.model.joint_type import JointType
 from kinid.recording.format import RecordingFormat
 
-__all__ = ["Kind", "KINDS", "KINDS_BY_HOOK", "COMMAND_HOOK", "COMMAND_LABEL"]
+__all__ = ["Kind", "KINDS", "COMMAND_HOOK", "COMMAND_LABEL"]
 
 COMMAND_HOOK = "register_commands"
 """The hook that adds CLI commands (``register_commands(cli)``); commands are click objects, not
@@ -152,6 +152,3 @@ KINDS: tuple[Kind, ...] = (
     ),
 )
 """Every kind of registered class, in the order ``kinid plugins`` lists them."""
-
-KINDS_BY_HOOK: dict[str, Kind] = {kind.hook: kind for kind in KINDS}
-""":data:`KINDS` by registration hook name."""

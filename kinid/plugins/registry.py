@@ -104,10 +104,6 @@ class Registry(Generic[T]):
         """Registered names (aliases excluded), sorted."""
         return sorted(self._items)
 
-    def classes(self) -> list[T]:
-        """Registered classes, in the order of :meth:`names`."""
-        return [self._items[name] for name in self.names()]
-
     def in_registration_order(self) -> list[T]:
         """Registered classes in the order they were registered (built-in plugins load first).
 

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +51,12 @@ from kinid.atomic import atomic_write_text
 from kinid.errors import DataError
 from kinid.formatting import fmt_float
 from kinid.geometry import np_matrix_to_quat, np_quat_to_matrix
-from kinid.recording.formats.table_csv import QUATERNION_NORM_TOLERANCE, read_utf8
+from kinid.recording.formats.table_csv import (
+    QUATERNION_NORM_TOLERANCE,
+    read_utf8,
+    table_cell,
+    table_time,
+)
 from kinid.recording.recording import Recording
 from kinid.recording.units import UNIT_SCALES
 
@@ -110,26 +114,6 @@ def _parse_header(
     return has_time, bodies
 
 
-def _parse_cell(cell: str, path: Path, line: int, column: str) -> float:
-    """A cell's number; NaN for an empty or ``NaN`` cell (not tracked).
-
-    Raises:
-        DataError: Not a number, or infinite (``inf``, ``1e999``), naming line and column.
-    """
-    text = cell.strip()
-    if not text or text.lower() == "nan":
-        return math.nan
-    try:
-        value = float(text)
-    except ValueError:
-        raise _csv_error(
-            path, line, f"column {column!r}: cannot read {text[:40]!r} as a number"
-        ) from None
-    if math.isinf(value):
-        raise _csv_error(path, line, f"column {column!r}: {text[:40]!r} is not a finite number")
-    return value
-
-
 def read_kinid_csv(
     path: Path, *, allow_pickle: bool = False, units: str | None = None
 ) -> Recording:
@@ -183,17 +167,12 @@ def read_kinid_csv(
                     path, line, f"the row has {len(cells)} cells; the header has {len(header)}"
                 )
             if has_time:
-                stamp = _parse_cell(cells[0], path, line, "time")
-                if not math.isfinite(stamp):
-                    raise _csv_error(
-                        path, line, f"time {cells[0].strip()!r} is not a finite number"
-                    )
-                stamps.append(stamp)
+                stamps.append(table_time(cells[0], path, line, "time"))
             row = []
             for body, columns in bodies.items():
                 for component in CSV_COMPONENTS:
                     index = columns[component]
-                    row.append(_parse_cell(cells[index], path, line, f"{body}.{component}"))
+                    row.append(table_cell(cells[index], path, line, None, f"{body}.{component}"))
             values.append(row)
             row_lines.append(line)
     except csv.Error as exc:

@@ -50,7 +50,13 @@ from typing import Protocol
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.recording.formats.table_csv import first_row, read_utf8, table_cell, table_poses
+from kinid.recording.formats.table_csv import (
+    first_row,
+    read_utf8,
+    table_cell,
+    table_poses,
+    table_time,
+)
 from kinid.recording.recording import Recording
 from kinid.recording.units import resolve_unit
 
@@ -274,11 +280,7 @@ def read_motive(path: Path, *, allow_pickle: bool = False, units: str | None = N
                     "truncated or damaged file?)",
                     path=path,
                 )
-            stamp = table_cell(cells[1], path, line, None, "Time (Seconds)")
-            if not math.isfinite(stamp):
-                raise DataError(
-                    f"line {line}: time {cells[1].strip()!r} is not a finite number", path=path
-                )
+            stamp = table_time(cells[1], path, line, "Time (Seconds)")
             row = []
             for name, columns in bodies.items():
                 for (kind, axis), index in zip(_COMPONENTS, columns, strict=True):

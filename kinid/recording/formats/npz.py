@@ -13,17 +13,17 @@ format (:mod:`kinid.recording.formats.npy`) shares it.
 
 from __future__ import annotations
 
-import os
 import struct
 import sys
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
+from kinid.atomic import atomic_write
 from kinid.errors import DataError
 from kinid.recording.recording import Recording
 
@@ -176,16 +176,12 @@ def write_npz(recording: Recording, path: Path) -> None:
     if recording.time is not None:
         arrays["time"] = np.asarray(recording.time, dtype=np.float64)
     arrays["units"] = np.array("m")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            # np.savez(**arrays) would clash with body names such as "file"; write the zip here.
-            with zipfile.ZipFile(handle, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
-                for key, array in arrays.items():
-                    with archive.open(key + ".npy", "w", force_zip64=True) as member:
-                        np.lib.format.write_array(member, array, allow_pickle=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    def fill(handle: BinaryIO) -> None:
+        # np.savez(**arrays) would clash with body names such as "file"; write the zip here.
+        with zipfile.ZipFile(handle, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
+            for key, array in arrays.items():
+                with archive.open(key + ".npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, array, allow_pickle=False)
+
+    atomic_write(path, fill)

@@ -21,6 +21,7 @@ __all__ = [
     "read_utf8",
     "first_row",
     "table_cell",
+    "table_time",
     "quaternion_poses",
     "table_poses",
 ]
@@ -88,6 +89,18 @@ def table_cell(text: str, path: Path, line: int, body: str | None, column: str) 
             body=body,
         )
     return value
+
+
+def table_time(text: str, path: Path, line: int, column: str) -> float:
+    """A row's time stamp: a :func:`table_cell` that must be there and finite.
+
+    Raises:
+        DataError: Text, empty, ``nan`` or infinite, naming the file and line.
+    """
+    stamp = table_cell(text, path, line, None, column)
+    if not math.isfinite(stamp):
+        raise DataError(f"line {line}: time {text.strip()!r} is not a finite number", path=path)
+    return stamp
 
 
 def quaternion_poses(

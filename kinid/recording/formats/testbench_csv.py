@@ -44,13 +44,18 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from pathlib import Path
 
 import numpy as np
 
 from kinid.errors import DataError
-from kinid.recording.formats.table_csv import first_row, read_utf8, table_cell, table_poses
+from kinid.recording.formats.table_csv import (
+    first_row,
+    read_utf8,
+    table_cell,
+    table_poses,
+    table_time,
+)
 from kinid.recording.recording import Recording
 
 __all__ = ["TESTBENCH_COLUMNS", "read_testbench", "sniff_testbench"]
@@ -143,12 +148,7 @@ def read_testbench(
                     f"{extra[0] + 1}, after 'time'",
                     path=path,
                 )
-            stamp = table_cell(cells[time_index], path, line, None, "time")
-            if not math.isfinite(stamp):
-                raise DataError(
-                    f"line {line}: time {cells[time_index].strip()!r} is not a finite number",
-                    path=path,
-                )
+            stamp = table_time(cells[time_index], path, line, "time")
             row = []
             for b, body in enumerate(bodies):
                 for c, column in enumerate(TESTBENCH_COLUMNS):
