@@ -370,6 +370,25 @@ def test_plugin_command_names_must_be_unique(register_plugin):
         register_plugin(B(), name="twin-b")
 
 
+def test_a_plugin_command_named_like_a_builtin_is_said_to_be_unused(register_plugin):
+    def commands(cli):
+        @cli.command(name="data")
+        def shadow():
+            """Would replace kinid data."""
+            raise AssertionError("the built-in command must run")
+
+    class Shadow:
+        register_commands = staticmethod(kinid.hookimpl(commands))
+
+    register_plugin(Shadow(), name="shadow")
+    result = CliRunner().invoke(cli, ["data", str(REPO / "models" / "hand_demo.npz")])
+    assert result.exit_code == 0, result.output
+    assert result.stderr == (
+        "kinid: warning: plugin 'shadow' adds a command 'data', which is kinid's own; "
+        "the plugin's is not used\n"
+    )
+
+
 # --- loading from entry points -------------------------------------------------------------
 
 

@@ -33,8 +33,16 @@ class _KinidGroup(click.Group):
     def invoke(self, ctx: click.Context):
         from kinid.plugins.manager import load_plugins
 
-        for notice in load_plugins().notices:  # e.g. a misspelled KINID_DISABLE_PLUGINS name
+        pm = load_plugins()
+        for notice in pm.notices:  # e.g. a misspelled KINID_DISABLE_PLUGINS name
             click.echo(f"kinid: warning: {notice}", err=True)
+        if not pm.failures:
+            for name in sorted(set(pm.commands()) & set(self.commands)):
+                click.echo(
+                    f"kinid: warning: plugin {pm.command_origin(name)!r} adds a command "
+                    f"{name!r}, which is kinid's own; the plugin's is not used",
+                    err=True,
+                )
         try:
             return super().invoke(ctx)
         except KinidError as exc:
