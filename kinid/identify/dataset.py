@@ -22,10 +22,18 @@ from kinid.identify.chain import TrackedChain
 from kinid.model import kernel
 from kinid.recording.recording import Recording
 
-__all__ = ["PoseDataset", "MIN_TRAIN_FRAMES"]
+__all__ = ["PoseDataset", "MIN_TRAIN_FRAMES", "evenly_spaced"]
 
 MIN_TRAIN_FRAMES = 20
 """Fewest usable training frames an identification accepts."""
+
+
+def evenly_spaced(frames: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` of ``frames``, evenly spaced in the array (all when there are no more)."""
+    if len(frames) <= most:
+        return frames
+    pick = np.linspace(0, len(frames) - 1, most).round().astype(int)
+    return frames[np.unique(pick)]
 
 
 class PoseDataset:

@@ -3,7 +3,7 @@
 An encoder is a :class:`torch.nn.Module` subclass of :class:`Encoder`, registered by a plugin
 through ``register_encoders``. It is built from an :class:`EncoderContext` (what it may know about
 the model and the training data) plus string options from the command line
-(``--encoder-option hidden=256,128``), and maps a :class:`kinid.identify.dataset.Batch` to a
+(``--encoder-option hidden=256,128``), and maps a :class:`kinid.identify.batch.Batch` to a
 :class:`Latent`: the mean joint coordinates and, for variational regularizers, their log-variance.
 """
 

@@ -97,6 +97,7 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
     path.reverse()  # frames below the parent, down to the child
     moving = [(f, j) for f in path for j in model.frame_joint_names(f) if model.joint(j).ndof]
     index = {n: i for i, n in enumerate(model.frame_names)}
+    tracker_p = model.frame_transforms[index[chain.trackers[parent]]]  # the parent's tracker
     info: dict = {"parent": parent_name}
     usable = np.isfinite(relative).all(axis=(1, 2))
     rel = relative[usable]
@@ -137,7 +138,6 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
             point_m = in_parent[:3, :3] @ line.point + in_parent[:3, 3]
             if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense
                 axis_a = -axis_a
-            tracker_p = model.frame_transforms[index[chain.trackers[parent]]]
             if parent == chain.anchor:  # move the whole chain: the anchor's offset is a gauge
                 rotation = rotation_between(axis_m, axis_a)
                 measured_from_body = np.eye(4)
@@ -160,9 +160,11 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
             reference = _central_frame(rel)
         body_names = [parent_name, child_name]
         at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
-        parent_offset = model.frame_transforms[index[chain.trackers[parent]]].matrix()
         child_offset = (
-            np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name] @ parent_offset @ rel[reference]
+            np.linalg.inv(at_q0[child_name])
+            @ at_q0[parent_name]
+            @ tracker_p.matrix()
+            @ rel[reference]
         )
         model.frame_transforms[index[chain.trackers[child]]].set_matrix(child_offset)
     return info

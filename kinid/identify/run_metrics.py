@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
 import torch
 
+from kinid.identify.dataset import evenly_spaced
 from kinid.identify.ik import solve_ik
 from kinid.identify.metrics import pose_errors, reported_errors
 from kinid.identify.training import encode_frames
@@ -61,12 +61,9 @@ def ik_metrics(run: IdentifyRun) -> dict:
     (``val_ik_mse``, ``val_ik_pos_rmse_mm``, ``val_ik_rot_rmse_deg``).
     """
     dataset, chain, train = run.dataset, run.chain, run.config.train
-    frames = dataset.val_frames
+    frames = evenly_spaced(dataset.val_frames, IK_METRIC_FRAMES)
     if len(frames) == 0:
         return {}
-    if len(frames) > IK_METRIC_FRAMES:
-        pick = np.linspace(0, len(frames) - 1, IK_METRIC_FRAMES).round().astype(int)
-        frames = frames[np.unique(pick)]
     start, _ = encode_frames(run.encoder, chain, dataset, frames)
     batch = dataset.batch(frames, start.device)
     q = solve_ik(chain, batch, start, pos_scale=train.pos_scale, rot_scale=train.rot_scale)

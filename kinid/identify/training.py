@@ -67,7 +67,7 @@ class TrainSettings:
 
     Attributes:
         epochs: Passes over the training frames; None means :data:`DEFAULT_EPOCHS` (an
-            identification run with refinement uses :data:`kinid.identify.run.REFINED_EPOCHS`).
+            identification run with refinement uses :data:`kinid.identify.config.REFINED_EPOCHS`).
         time_budget: Wall-clock seconds after which training stops, or None.
         batch_size: Frames per Adam step.
         lr: Adam learning rate of the encoder (and regularizer) parameters.
@@ -182,8 +182,14 @@ class Trainer:
         self.optimizer = torch.optim.Adam(groups) if groups else None
         self.modules = torch.nn.ModuleList([chain, encoder, regularizer])
         step = max(1, len(dataset.train_frames) // EVAL_TRAIN_FRAMES)
-        self._train_eval = dataset.train_frames[::step]
-        self._val_batch = dataset.batch(dataset.val_frames, self.device)
+        # (label, frames, their batch) of every evaluation, built once
+        self._eval_sets = tuple(
+            (label, frames, dataset.batch(frames, self.device))
+            for label, frames in (
+                ("train", dataset.train_frames[::step]),
+                ("val", dataset.val_frames),
+            )
+        )
 
     def _scaled(self, pred, batch):
         s = self.settings
@@ -194,12 +200,11 @@ class Trainer:
         self.modules.eval()
         out = {}
         with torch.no_grad():
-            for label, frames in (("train", self._train_eval), ("val", self.dataset.val_frames)):
+            for label, frames, batch in self._eval_sets:
                 if len(frames) == 0:
                     out[label] = {"loss": float("nan"), "mse": float("nan")}
                     continue
                 _, pred = encode_frames(self.encoder, self.chain, self.dataset, frames)
-                batch = self.dataset.batch(frames, self.device)
                 loss = float(mean_squared_residual(self._scaled(pred, batch), batch.mask))
                 errors = reported_errors(pred, batch.world, batch.mask, self.dataset.anchor)
                 out[label] = {**errors, "loss": loss}

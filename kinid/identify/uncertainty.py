@@ -107,18 +107,18 @@ def joint_std(
         block = cov[3 * index : 3 * index + 3, 3 * index : 3 * index + 3]
         rows = jacobian[3 * index : 3 * index + 3]
         axis_key = (name, side, "axis", k)
-        axis = None
+        perp = None  # projector perpendicular to the point's axis: sliding along it is free
         if kind == "point" and axis_key in keys:
             axis_index = keys.index(axis_key)
             axis = base[3 * axis_index : 3 * axis_index + 3]
-            rows = (np.eye(3) - np.outer(axis, axis)) @ rows  # sliding along the axis is free
+            perp = np.eye(3) - np.outer(axis, axis)
+            rows = perp @ rows
         if free is not None and free.shape[1] and _moves_along(rows, free):
             values[(name, side, kind, k)] = math.inf
         elif kind == "axis":
             values[(name, side, kind, k)] = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
         else:
-            if axis is not None:
-                perp = np.eye(3) - np.outer(axis, axis)
+            if perp is not None:
                 block = perp @ block @ perp
             values[(name, side, kind, k)] = 1e3 * math.sqrt(max(np.trace(block), 0.0))
     out: dict[str, dict] = {}

@@ -30,15 +30,14 @@ class GaugeStage:
         fix = canonicalize(run.model, run.initial, run.chain)
         run.gauge = fix
         exact = True
+        device = run.model.frame_transforms[0].pos.device
         if fix.changes_angles:
             dtype = run.model.frame_transforms[0].pos.dtype
-            device = run.model.frame_transforms[0].pos.device
             scale = torch.as_tensor(fix.scale, dtype=dtype, device=device)
             offset = torch.as_tensor(fix.offset, dtype=dtype, device=device)
             exact = run.encoder.reparametrize(scale, offset)
         if run.refinement is None and exact:
             return
-        device = run.model.frame_transforms[0].pos.device
         batch = run.dataset.batch(run.dataset.train_frames, device)
         if not run.encoder.warm_start(run.chain, batch) and run.config.warmup_epochs:
             fit_encoder(run, "encoder refit", final_lr_fraction=0.1)

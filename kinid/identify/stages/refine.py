@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from kinid.identify.dataset import evenly_spaced
 from kinid.identify.refine import RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.training import encode_frames
@@ -40,10 +41,7 @@ class RefineStage:
             return
         dataset, chain, train = run.dataset, run.chain, run.config.train
         device = run.model.frame_transforms[0].pos.device
-        frames = dataset.train_frames
-        if len(frames) > run.config.refine_frames:
-            pick = np.linspace(0, len(frames) - 1, run.config.refine_frames).round().astype(int)
-            frames = frames[np.unique(pick)]
+        frames = evenly_spaced(dataset.train_frames, run.config.refine_frames)
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
         settings = RefineSettings(
