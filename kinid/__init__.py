@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from kinid.threads import passive_openmp
+
+passive_openmp()  # before the first import of torch (OpenMP reads it when it loads)
+
 from kinid.errors import ConfigError as ConfigError
 from kinid.errors import DataError as DataError
 from kinid.errors import DuplicateNameError as DuplicateNameError

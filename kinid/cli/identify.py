@@ -190,6 +190,12 @@ __all__ = ["identify"]
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
+    "--threads",
+    type=click.IntRange(min=1),
+    default=None,
+    help="torch CPU threads [default: $KINID_THREADS, else the cores this process may use].",
+)
+@click.option(
     "--resume",
     "resume",
     type=click.Path(path_type=Path),
@@ -216,9 +222,12 @@ def identify(**opts) -> None:
     from kinid.runs.inputs import file_digest, read_inputs
     from kinid.runs.layout import check_output_dir, resume_command
     from kinid.runs.outputs import next_run_dir, write_run
+    from kinid.threads import configure_threads
     from kinid.tools.summary import summary_lines
 
     ctx = click.get_current_context()
+    if opts["threads"] is not None:
+        configure_threads(opts["threads"])
     if opts["resume"] is not None:
         checkpoint = Checkpointer.open(opts["resume"], every=given(ctx, "checkpoint_every"))
         check_resume_options(ctx, opts, checkpoint)

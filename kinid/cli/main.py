@@ -32,6 +32,12 @@ class _KinidGroup(click.Group):
 
     def invoke(self, ctx: click.Context):
         from kinid.plugins.manager import load_plugins
+        from kinid.threads import configure_threads
+
+        try:
+            configure_threads()  # no more torch threads than this process has cores
+        except KinidError as exc:
+            raise click.ClickException(str(exc)) from exc
 
         pm = load_plugins()
         for notice in pm.notices:  # e.g. a misspelled KINID_DISABLE_PLUGINS name

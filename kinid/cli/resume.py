@@ -13,7 +13,7 @@ import click
 
 __all__ = ["RESUME_FREE", "given", "stored_options", "check_resume_options"]
 
-RESUME_FREE = ("resume", "quiet", "checkpoint_every")
+RESUME_FREE = ("resume", "quiet", "checkpoint_every", "threads")
 """Options ``--resume`` accepts with any value (they do not change the result)."""
 
 

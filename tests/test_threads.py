@@ -1,0 +1,96 @@
+"""torch's threads: passive OpenMP waiting, no more threads than the process's cores."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from click.testing import CliRunner
+
+from kinid import threads
+from kinid.cli.main import cli
+from kinid.errors import ConfigError
+
+
+def _python(code: str, **env: str) -> str:
+    environment = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY",)}
+    environment.pop(threads.THREADS_ENV, None)
+    environment.update(env)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=environment, check=True
+    )
+    return result.stdout.strip()
+
+
+def test_importing_kinid_makes_openmp_wait_passively_before_torch_loads():
+    code = "import kinid, os, sys; print(os.environ['OMP_WAIT_POLICY'])"
+    assert _python(code) == "PASSIVE"
+
+
+def test_a_wait_policy_the_user_set_is_kept():
+    code = "import kinid, os; print(os.environ['OMP_WAIT_POLICY'])"
+    assert _python(code, OMP_WAIT_POLICY="ACTIVE") == "ACTIVE"
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="needs CPU affinity (Linux)")
+def test_threads_are_capped_at_the_cores_the_process_may_use():
+    code = (
+        "import os; os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})\n"
+        "import torch; torch.set_num_threads(4)\n"
+        "from kinid.threads import configure_threads, available_cores\n"
+        "print(available_cores(), configure_threads(), torch.get_num_threads())"
+    )
+    assert _python(code) == "1 1 1"
+
+
+def test_kinid_threads_sets_the_count():
+    code = "from kinid.threads import configure_threads; print(configure_threads())"
+    assert _python(code, KINID_THREADS="3") == "3"
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1"])
+def test_a_bad_kinid_threads_is_refused(monkeypatch, value):
+    monkeypatch.setenv(threads.THREADS_ENV, value)
+    with pytest.raises(ConfigError, match="KINID_THREADS"):
+        threads.configure_threads()
+
+
+def test_a_bad_kinid_threads_is_one_line_on_the_command_line(monkeypatch):
+    monkeypatch.setenv(threads.THREADS_ENV, "many")
+    result = CliRunner().invoke(cli, ["plugins"])
+    assert result.exit_code == 1
+    assert "KINID_THREADS='many'" in result.output
+
+
+def test_an_explicit_count_is_set_and_returned():
+    before = torch.get_num_threads()
+    try:
+        assert threads.configure_threads(2) == 2
+        assert torch.get_num_threads() == 2
+        with pytest.raises(ConfigError, match="positive"):
+            threads.configure_threads(0)
+    finally:
+        torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("150000 100000", 1.5), ("max 100000", None), ("garbage", None), ("400000 100000", 4.0)],
+)
+def test_a_cgroup_cpu_quota_is_read(tmp_path, monkeypatch, text, expected):
+    path = tmp_path / "cpu.max"
+    path.write_text(text + "\n")
+    monkeypatch.setattr(threads, "_CGROUP_CPU_MAX", path)
+    assert threads._cgroup_quota() == expected
+
+
+def test_a_fractional_quota_rounds_down_but_leaves_one_core(tmp_path, monkeypatch):
+    path = tmp_path / "cpu.max"
+    path.write_text("50000 100000\n")
+    monkeypatch.setattr(threads, "_CGROUP_CPU_MAX", path)
+    assert threads.available_cores() == 1
+    monkeypatch.setattr(threads, "_CGROUP_CPU_MAX", tmp_path / "absent")
+    assert threads.available_cores() == len(os.sched_getaffinity(0))
