@@ -59,6 +59,7 @@ def _report(converged: bool) -> dict:
             },
         },
         "refinement": {"iterations": 7, "converged": converged, "frames": 90},
+        "timing": {"prepare": 0.04, "refine": 3.25, "total": 12.34},
     }
 
 
@@ -74,9 +75,10 @@ def test_summary_lines_give_fit_joints_refinement_and_files():
         "in link: point (+1.00 +0.00 +0.00) mm ± 0.125 mm",
         "refinement: 7 iterations, NOT converged (raise --refine-iterations), on 90 frames; "
         "0 outlier frames left out",
+        "time: 12.3 s: prepare 0.0 s, refine 3.2 s",
         "wrote run/: a.urdf, z.json",
     ]
-    assert "converged, on 90" in summary_lines(_report(True), 1.0, Path("run"), [])[-2]
+    assert "converged, on 90" in summary_lines(_report(True), 1.0, Path("run"), [])[-3]
 
 
 def _recording() -> Recording:

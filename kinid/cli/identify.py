@@ -143,7 +143,14 @@ __all__ = ["identify"]
     type=click.IntRange(min=0),
     default=20,
     show_default=True,
-    help="Epochs fitting only the encoder to the start geometry (and to the refined one).",
+    help="Epochs fitting only the encoder to the start geometry.",
+)
+@click.option(
+    "--refit-epochs",
+    type=click.IntRange(min=0),
+    default=40,
+    show_default=True,
+    help="Epochs fitting only the encoder to the refined angles after the refinement.",
 )
 @click.option(
     "--refine-iterations",

@@ -40,6 +40,7 @@ _CONFIG_OPTIONS = (
     "robust",
     "refine_iterations",
     "warmup_epochs",
+    "refit_epochs",
     "refine_frames",
     "epochs",
     "time_budget",

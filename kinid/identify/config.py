@@ -18,6 +18,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import torch
 
 from kinid.errors import ConfigError
+from kinid.identify.encoder_fit import REFIT_EPOCHS
 from kinid.identify.training import DEFAULT_EPOCHS, TrainSettings
 from kinid.options import as_bool, parse_key_values
 
@@ -69,7 +70,12 @@ class IdentifyConfig:
     refine_iterations: int = 100
     """Most Levenberg-Marquardt iterations (it stops on convergence)."""
     warmup_epochs: int = 20
-    """Epochs fitting only the encoder to the starting geometry (and to the refined one)."""
+    """Epochs fitting only the encoder to the starting geometry (and, without a refinement, to
+    a changed gauge it cannot follow exactly)."""
+    refit_epochs: int = REFIT_EPOCHS
+    """Epochs fitting only the encoder to the refined frames' coordinates after the refinement
+    (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`); 0 keeps the encoder as the
+    autoencoder left it."""
     train: TrainSettings = field(default_factory=TrainSettings)
     """Settings of the autoencoder stage."""
 
@@ -122,6 +128,7 @@ class IdentifyConfig:
             (0.0 <= self.val_fraction < 1.0, "--val-fraction must be in [0, 1)"),
             (t.epochs is None or t.epochs >= 0, "--epochs must be >= 0"),
             (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
+            (self.refit_epochs >= 0, "--refit-epochs must be >= 0"),
             (self.refine_frames >= 1, "--refine-frames must be >= 1"),
             (self.refine_iterations >= 1, "--refine-iterations must be >= 1"),
             (self.init in INIT_METHODS, f"--init must be one of {', '.join(INIT_METHODS)}"),

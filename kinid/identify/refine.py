@@ -37,8 +37,10 @@ class RefineSettings:
             ``huber × median / norm``; 0 disables the robust weights.
         reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
             as outliers; 0 keeps every pair.
-        reweight_iterations: The robust weights are recomputed after each of the first this
-            many steps, then kept fixed until convergence.
+        reweight_iterations: The robust weights are recomputed after each of at most this many
+            steps, then kept fixed until convergence.
+        reweight_gain: ... and no longer once a step lowers the cost by less than this
+            fraction: the fit, and with it the weights, have settled.
         chi2_tolerance: Also stop when a step lowers the cost by less than this many residual
             variances (cost / degrees of freedom): the estimate then moves by a small fraction of
             its standard error per step.
@@ -47,7 +49,10 @@ class RefineSettings:
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
             about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
         geodesic: Add the geodesic acceleration to each step, which follows curved, narrow
-            valleys of the cost (weakly determined joints) in far fewer iterations.
+            valleys of the cost (weakly determined joints) in far fewer iterations. Once an
+            accepted step's acceleration is below :data:`STRAIGHT` of its speed the valley is
+            straight there, and the remaining steps go without it (it costs a quarter of an
+            iteration).
         progress: Called with ``(iteration, cost)`` after each accepted step.
     """
 
@@ -56,6 +61,7 @@ class RefineSettings:
     huber: float = 3.0
     reject: float = 10.0
     reweight_iterations: int = 10
+    reweight_gain: float = 1e-3
     chi2_tolerance: float = 1e-2
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
@@ -93,9 +99,13 @@ class RefineOutcome:
     arbitrary; only gauge-free functions of it are meaningful)."""
     frames: object = None
     """``(m,)`` numpy indices of the frames refined (set by the run's refine stage), or None."""
+    angles: Tensor | None = None
+    """``(m, n_dof)`` refined coordinates of those frames (set by the run's refine stage)."""
 
 
 SETTLED_STEPS = 3
+STRAIGHT = 0.05
+"""Acceleration-to-speed ratio of an accepted step below which the geodesic term is dropped."""
 """Consecutive steps below ``chi2_tolerance`` that end the refinement."""
 NULL_RTOL = 1e-10
 """Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
@@ -267,6 +277,7 @@ def refine(
         eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
         eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
         converged = False
+        reweighting, geodesic = True, settings.geodesic
         for _ in range(settings.max_iterations - outcome.iterations):
             current = normal_equations(theta, q, weights)
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
@@ -279,12 +290,14 @@ def refine(
                 schur = v_d - torch.einsum("mpd,mdr->pr", w, u_inv_wt)
                 system = (u_d, w, u_inv_wt, schur)
                 step_t, step_q = _solve_arrow(system, g_t, g_q)
-                if settings.geodesic:
+                ratio = 0.0
+                if geodesic:
                     # geodesic acceleration (Transtrum & Sethna): follow the curved valley
                     curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q)
                     accel_t, accel_q = _solve_arrow(system, curv_t, curv_q)
                     speed = _scaled_norm(step_t, step_q, scale_t, scale_q)
-                    if 2.0 * _scaled_norm(accel_t, accel_q, scale_t, scale_q) > 0.75 * speed:
+                    ratio = _scaled_norm(accel_t, accel_q, scale_t, scale_q) / max(speed, 1e-300)
+                    if 2.0 * ratio > 0.75:
                         damping = min(damping * DAMPING_UP, 1e12)
                         continue
                     step_t, step_q = step_t + 0.5 * accel_t, step_q + 0.5 * accel_q
@@ -308,18 +321,23 @@ def refine(
             theta, q, r = theta_new, q_new, r_new
             current = None
             damping = max(damping / DAMPING_DOWN, 1e-12)
-            if outcome.iterations <= settings.reweight_iterations:
+            geodesic = geodesic and ratio >= STRAIGHT
+            if reweighting:
                 # iteratively reweighted; then the weights stay, so the objective is fixed and
                 # the convergence test is meaningful (a hard rejection threshold can cycle)
                 weights = _weights(r, batch.mask, settings.huber, settings.reject)
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
+                settled_steps = 0  # a new objective: its convergence is counted afresh
+                reweighting = (
+                    outcome.iterations < settings.reweight_iterations
+                    and gain >= settings.reweight_gain
+                )
             else:
                 cost = cost_new
             outcome.history.append(cost)
             if settings.progress is not None:
                 settings.progress(outcome.iterations, cost)
             tiny = float(step_t.abs().max()) <= 1e-12 * (1.0 + float(theta.abs().max()))
-            reweighting = outcome.iterations <= settings.reweight_iterations
             exact = cost <= 1e-24 * max(cost_first, 1.0)
             if gain < settings.tolerance or tiny or exact or (settled and not reweighting):
                 converged = True  # no progress that matters, no step left, or an exact fit

@@ -42,6 +42,7 @@ from kinid.identify.chain import TrackedChain
 from kinid.identify.config import IdentifyConfig
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
+from kinid.identify.encoder_fit import AngleFit
 from kinid.identify.gauge import GaugeFix
 from kinid.identify.refine import RefineOutcome
 from kinid.identify.regularizer import Regularizer
@@ -147,6 +148,8 @@ class IdentifyRun:
     """Standard errors of the reported joints, from the refinement."""
     gauge: GaugeFix | None = _saved(Saved.VALUE, default=None)
     """What the gauge stage changed."""
+    refit: AngleFit | None = _saved(Saved.VALUE, default=None)
+    """What the gauge stage's refit of the encoder to the refined coordinates did, if it ran."""
     refine_progress: Callable[[int, float], None] | None = None
     """Called with ``(iteration, cost)`` during the refinement."""
     checkpoint: Checkpointer | None = None

@@ -23,7 +23,7 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
     Returns:
         Fit metrics, one line per joint (axis and point in each frame, with standard errors when
         the refinement gave them, and a warning for a poorly identifiable joint), the
-        refinement's outcome and the files written.
+        refinement's outcome, the seconds each stage took and the files written.
     """
     nan = float("nan")
     m = report["metrics"]
@@ -52,6 +52,11 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
         lines.append(
             f"refinement: {refinement['iterations']} iterations, {state}, on "
             f"{refinement['frames']} frames; {outliers} outlier frames left out"
+        )
+    timing = {k: v for k, v in report.get("timing", {}).items() if k != "total"}
+    if timing:
+        lines.append(
+            f"time: {seconds:.1f} s: " + ", ".join(f"{k} {v:.1f} s" for k, v in timing.items())
         )
     lines.append(f"wrote {out}/: " + ", ".join(sorted(files)))
     return lines

@@ -6,8 +6,10 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from kinid.identify.encoder_fit import fit_encoder_to_angles
 from kinid.identify.gauge import canonicalize
 from kinid.identify.stages.base import fit_encoder
+from kinid.identify.training import coordinate_scales
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -18,15 +20,17 @@ __all__ = ["GaugeStage"]
 class GaugeStage:
     """Canonical gauges (:mod:`kinid.identify.gauge`).
 
-    The encoder follows the change of coordinates, and is refitted after a refinement (or when it
-    cannot follow exactly).
+    The encoder follows the change of coordinates. After a refinement it is refitted to the
+    refined frames' coordinates (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`,
+    ``refit_epochs``); without one, it is refitted on the reconstruction loss only when it cannot
+    follow the change exactly.
     """
 
     name = "gauge"
     rerun_on_resume = False
 
     def run(self, run: IdentifyRun) -> None:
-        """Set the run's ``gauge`` (the model and the encoder are changed in place)."""
+        """Set the run's ``gauge`` and ``refit`` (the model and the encoder change in place)."""
         fix = canonicalize(run.model, run.initial, run.chain)
         run.gauge = fix
         exact = True
@@ -39,5 +43,25 @@ class GaugeStage:
         if run.refinement is None and exact:
             return
         batch = run.dataset.batch(run.dataset.train_frames, device)
-        if not run.encoder.warm_start(run.chain, batch) and run.config.warmup_epochs:
+        if run.encoder.warm_start(run.chain, batch):
+            return
+        refined = run.refinement
+        if refined is not None and refined.angles is not None and run.config.refit_epochs:
+            # the refined frames' coordinates, in the canonical gauge
+            scale = torch.as_tensor(fix.scale).to(refined.angles)
+            offset = torch.as_tensor(fix.offset).to(refined.angles)
+            targets = refined.angles * scale + offset
+            train = run.config.train
+            run.refit = fit_encoder_to_angles(
+                run.encoder,
+                run.dataset,
+                refined.frames,
+                targets.to(device),
+                coordinate_scales(run.model, train.pos_scale, train.rot_scale).to(device),
+                run.config.refit_epochs,
+                run.generator,
+                batch_size=train.batch_size,
+                lr=train.lr,
+            )
+        elif run.config.warmup_epochs:
             fit_encoder(run, "encoder refit", final_lr_fraction=0.1)

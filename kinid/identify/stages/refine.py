@@ -52,8 +52,9 @@ class RefineStage:
             max_iterations=run.config.refine_iterations,
             progress=run.refine_progress,
         )
-        _, run.refinement = refine(chain, run.geometry, batch, start, settings)
+        angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
         run.refinement.frames = frames
+        run.refinement.angles = angles
         tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
         run.joint_std = joint_std(
             run.model,

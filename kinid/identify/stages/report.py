@@ -142,6 +142,7 @@ def _training(run: IdentifyRun) -> dict:
         "stop_reason": outcome.stop_reason,
         "nonfinite_backoffs": outcome.backoffs,
         "warmup_epochs": len(warmup.history) and warmup.history[-1].epoch,
+        "refit": None if run.refit is None else run.refit.as_dict(),
     }
 
 
