@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
+from kinid.identify.anderson import Anderson
+from kinid.identify.arrow import Normal, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
 from kinid.identify.ik import _FORWARD_AD, forward_jacobian
 from kinid.identify.metrics import pose_residual
@@ -37,10 +39,8 @@ class RefineSettings:
             ``huber × median / norm``; 0 disables the robust weights.
         reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
             as outliers; 0 keeps every pair.
-        reweight_iterations: The robust weights are recomputed after each of at most this many
-            steps, then kept fixed until convergence.
-        reweight_gain: ... and no longer once a step lowers the cost by less than this
-            fraction: the fit, and with it the weights, have settled.
+        reweight_iterations: The robust weights are recomputed after each of the first this
+            many steps, then kept fixed until convergence.
         chi2_tolerance: Also stop when a step lowers the cost by less than this many residual
             variances (cost / degrees of freedom): the estimate then moves by a small fraction of
             its standard error per step.
@@ -53,6 +53,9 @@ class RefineSettings:
             accepted step's acceleration is below :data:`STRAIGHT` of its speed the valley is
             straight there, and the remaining steps go without it (it costs a quarter of an
             iteration).
+        anderson: Once the robust weights are fixed, extrapolate the steps by Anderson
+            acceleration (:mod:`kinid.identify.anderson`), kept only where it lowers the cost
+            further than the plain step.
         progress: Called with ``(iteration, cost)`` after each accepted step.
     """
 
@@ -61,12 +64,12 @@ class RefineSettings:
     huber: float = 3.0
     reject: float = 10.0
     reweight_iterations: int = 10
-    reweight_gain: float = 1e-3
     chi2_tolerance: float = 1e-2
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
     chunk_elements: int = 4_000_000
     geodesic: bool = True
+    anderson: bool = True
     progress: Callable[[int, float], None] | None = None
 
 
@@ -90,10 +93,12 @@ class RefineOutcome:
     converged: bool = False
     downweighted: float = 0.0
     history: list[float] = field(default_factory=list)
+    accelerated: int = 0
+    """Steps where the Anderson extrapolation was taken instead of the plain step."""
     weights: Tensor | None = None
     """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
     null_space: Tensor | None = None
-    """``(p, k)`` directions of the geometry the data leave free (see :func:`_uncertainty`)."""
+    """``(p, k)`` directions of the geometry the data leave free (see :func:`kinid.identify.arrow.uncertainty`)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""
@@ -107,38 +112,11 @@ SETTLED_STEPS = 3
 STRAIGHT = 0.05
 """Acceleration-to-speed ratio of an accepted step below which the geodesic term is dropped."""
 """Consecutive steps below ``chi2_tolerance`` that end the refinement."""
-NULL_RTOL = 1e-10
-"""Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
 MAX_ATTEMPTS = 30
 """Damping increases tried per iteration before the point counts as a minimum."""
 DAMPING_UP = 2.0
 DAMPING_DOWN = 3.0
 """Damping factors on a rejected and an accepted step (slow decrease: "delayed gratification")."""
-
-
-def _solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
-    """Solve the damped arrow system for the gradients ``(g_θ, g_q)`` by its Schur complement.
-
-    Args:
-        system: ``(U_d, W, U_d⁻¹Wᵀ, S)``: damped frame blocks, couplings, their product and the
-            damped Schur complement of the geometry.
-        grad_t: ``(p,)`` geometry gradient.
-        grad_q: ``(m, d)`` frame gradients.
-
-    Returns:
-        The steps ``(δθ, δq)`` solving ``H δ = -g``.
-    """
-    u_d, w, u_inv_wt, schur = system
-    u_inv_g = torch.linalg.solve(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
-    rhs = -grad_t + (w @ u_inv_g).squeeze(-1).sum(0)
-    step_t = torch.linalg.solve(schur, rhs)
-    correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
-    return step_t, -(u_inv_g.squeeze(-1) + correction)
-
-
-def _scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tensor) -> float:
-    """Norm of a step in the metric of the normal matrix's diagonal."""
-    return float(((step_t.square() * scale_t).sum() + (step_q.square() * scale_q).sum()).sqrt())
 
 
 def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) -> Tensor:
@@ -158,18 +136,6 @@ def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) 
     if reject > 0:
         weights = torch.where(norms > reject * median, 0.0, weights)
     return weights * mask.to(residual.dtype)
-
-
-@dataclass
-class _Normal:
-    """The arrow-structured Gauss-Newton system at one point, frames in chunks."""
-
-    u: Tensor  # (m, d, d) frame blocks
-    w: Tensor  # (m, p, d) couplings
-    v: Tensor  # (p, p) geometry block
-    g_q: Tensor  # (m, d) frame gradients
-    g_t: Tensor  # (p,) geometry gradient
-    scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
 
 
 def refine(
@@ -203,6 +169,9 @@ def refine(
     k = 12 * batch.world.shape[1]
     chunk = max(1, settings.chunk_elements // max(1, k * (n_theta + n_dof)))
     pieces = [slice(i, min(i + chunk, m)) for i in range(0, m, chunk)]
+
+    def pack(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
+        return torch.cat([theta_vec, q_mat.reshape(-1)])
 
     def unpack(vector: Tensor) -> list[Tensor]:
         return [v.reshape(s) for v, s in zip(vector.split(sizes), shapes, strict=True)]
@@ -246,7 +215,7 @@ def refine(
             g_q.append(part_q)
         return g_t, torch.cat(g_q)
 
-    def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> _Normal:
+    def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> Normal:
         u, w, g_q, scores = [], [], [], []
         v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
         for s in pieces:
@@ -261,7 +230,7 @@ def refine(
             g_q.append((jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1))
             scores.append(torch.einsum("mkp,mk->mp", jt, rw))
         scores_t = torch.cat(scores)
-        return _Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
+        return Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
 
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
@@ -278,6 +247,7 @@ def refine(
         eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
         converged = False
         reweighting, geodesic = True, settings.geodesic
+        accelerate: Anderson | None = None
         for _ in range(settings.max_iterations - outcome.iterations):
             current = normal_equations(theta, q, weights)
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
@@ -289,14 +259,14 @@ def refine(
                 u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
                 schur = v_d - torch.einsum("mpd,mdr->pr", w, u_inv_wt)
                 system = (u_d, w, u_inv_wt, schur)
-                step_t, step_q = _solve_arrow(system, g_t, g_q)
+                step_t, step_q = solve_arrow(system, g_t, g_q)
                 ratio = 0.0
                 if geodesic:
                     # geodesic acceleration (Transtrum & Sethna): follow the curved valley
                     curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q)
-                    accel_t, accel_q = _solve_arrow(system, curv_t, curv_q)
-                    speed = _scaled_norm(step_t, step_q, scale_t, scale_q)
-                    ratio = _scaled_norm(accel_t, accel_q, scale_t, scale_q) / max(speed, 1e-300)
+                    accel_t, accel_q = solve_arrow(system, curv_t, curv_q)
+                    speed = scaled_norm(step_t, step_q, scale_t, scale_q)
+                    ratio = scaled_norm(accel_t, accel_q, scale_t, scale_q) / max(speed, 1e-300)
                     if 2.0 * ratio > 0.75:
                         damping = min(damping * DAMPING_UP, 1e12)
                         continue
@@ -312,6 +282,19 @@ def refine(
             if not accepted:
                 converged = True  # no descent left at any damping: a minimum
                 break
+            if accelerate is None and not reweighting and settings.anderson:
+                # the objective is fixed from here on: extrapolate the late, linear steps
+                metric = torch.cat([scale_t, scale_q.reshape(-1)]).clamp(min=1e-30).sqrt()
+                accelerate = Anderson(metric)
+            if accelerate is not None:
+                proposal = accelerate.propose(pack(theta, q), pack(theta_new, q_new))
+                if proposal is not None:
+                    theta_aa, q_aa = proposal[:n_theta], proposal[n_theta:].view_as(q)
+                    r_aa = all_residuals(theta_aa, q_aa)
+                    cost_aa = float((weights.unsqueeze(-1) * r_aa.square()).sum())
+                    if math.isfinite(cost_aa) and cost_aa < cost_new:
+                        theta_new, q_new, r_new, cost_new = theta_aa, q_aa, r_aa, cost_aa
+                        outcome.accelerated += 1
             gain = (cost - cost_new) / max(cost, 1e-300)
             # the decrease in units of the residual variance: below ~0.01 the step moved the
             # estimate by a small fraction of its own standard error
@@ -328,10 +311,7 @@ def refine(
                 weights = _weights(r, batch.mask, settings.huber, settings.reject)
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
                 settled_steps = 0  # a new objective: its convergence is counted afresh
-                reweighting = (
-                    outcome.iterations < settings.reweight_iterations
-                    and gain >= settings.reweight_gain
-                )
+                reweighting = outcome.iterations < settings.reweight_iterations
             else:
                 cost = cost_new
             outcome.history.append(cost)
@@ -351,7 +331,7 @@ def refine(
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
             current = normal_equations(theta, q, weights)
-        outcome.covariance, outcome.null_space = _uncertainty(current)
+        outcome.covariance, outcome.null_space = uncertainty(current)
         for param, value in zip(params, unpack(theta), strict=True):
             param.copy_(value)
         outcome.cost_end = cost
@@ -360,31 +340,3 @@ def refine(
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
         outcome.weights = weights
     return q, outcome
-
-
-def _uncertainty(normal: _Normal) -> tuple[Tensor, Tensor]:
-    """Robust covariance of θ and the directions the data leave free, at the optimum.
-
-    The covariance is the sandwich ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` with the frame angles profiled out:
-    ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
-    per-frame score, both from the weighted residual and its Jacobians; frames are treated as
-    independent, residuals within a frame are not, which is what the lever arm of the anchor's
-    noise makes them. The free directions are ``H``'s eigenvectors with eigenvalues below
-    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
-    cannot determine the geometry, physical directions too. ``H⁺`` gives both zero variance, so
-    :func:`kinid.identify.uncertainty.joint_std` checks which reported quantities move along them.
-
-    Returns:
-        ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
-    """
-    n_dof = normal.u.shape[-1]
-    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
-    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
-    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
-    reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
-    scores = normal.scores - reduced.squeeze(-1)
-    values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
-    kept = values > NULL_RTOL * values.abs().max().clamp(min=1e-300)
-    basis = vectors[:, kept]
-    bread = (basis / values[kept]) @ basis.T  # the pseudo-inverse of H
-    return bread @ (scores.T @ scores) @ bread, vectors[:, ~kept]

@@ -1,0 +1,84 @@
+"""The refinement's arrow-structured Gauss-Newton system: solving it, and its covariance.
+
+Given the geometry θ the frames are independent, so the normal matrix is an arrow: small
+``(d, d)`` blocks per frame, one ``(p, p)`` block for θ and the couplings between them. The frame
+blocks are eliminated (Schur complement), the reduced system in θ is solved, and the frame steps
+follow by back-substitution (:mod:`kinid.identify.refine`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+__all__ = ["NULL_RTOL", "Normal", "scaled_norm", "solve_arrow", "uncertainty"]
+
+NULL_RTOL = 1e-10
+"""Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
+
+
+@dataclass
+class Normal:
+    """The arrow-structured Gauss-Newton system at one point, frames in chunks."""
+
+    u: Tensor  # (m, d, d) frame blocks
+    w: Tensor  # (m, p, d) couplings
+    v: Tensor  # (p, p) geometry block
+    g_q: Tensor  # (m, d) frame gradients
+    g_t: Tensor  # (p,) geometry gradient
+    scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
+
+
+def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
+    """Solve the damped arrow system for the gradients ``(g_θ, g_q)`` by its Schur complement.
+
+    Args:
+        system: ``(U_d, W, U_d⁻¹Wᵀ, S)``: damped frame blocks, couplings, their product and the
+            damped Schur complement of the geometry.
+        grad_t: ``(p,)`` geometry gradient.
+        grad_q: ``(m, d)`` frame gradients.
+
+    Returns:
+        The steps ``(δθ, δq)`` solving ``H δ = -g``.
+    """
+    u_d, w, u_inv_wt, schur = system
+    u_inv_g = torch.linalg.solve(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
+    rhs = -grad_t + (w @ u_inv_g).squeeze(-1).sum(0)
+    step_t = torch.linalg.solve(schur, rhs)
+    correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
+    return step_t, -(u_inv_g.squeeze(-1) + correction)
+
+
+def scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tensor) -> float:
+    """Norm of a step in the metric of the normal matrix's diagonal."""
+    return float(((step_t.square() * scale_t).sum() + (step_q.square() * scale_q).sum()).sqrt())
+
+
+def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
+    """Robust covariance of θ and the directions the data leave free, at the optimum.
+
+    The covariance is the sandwich ``H⁺ (Σ_f s_f s_fᵀ) H⁺`` with the frame angles profiled out:
+    ``H`` is the reduced Gauss-Newton matrix (the Schur complement) and ``s_f`` the reduced
+    per-frame score, both from the weighted residual and its Jacobians; frames are treated as
+    independent, residuals within a frame are not, which is what the lever arm of the anchor's
+    noise makes them. The free directions are ``H``'s eigenvectors with eigenvalues below
+    :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
+    cannot determine the geometry, physical directions too. ``H⁺`` gives both zero variance, so
+    :func:`kinid.identify.uncertainty.joint_std` checks which reported quantities move along them.
+
+    Returns:
+        ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
+    """
+    n_dof = normal.u.shape[-1]
+    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
+    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
+    reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
+    scores = normal.scores - reduced.squeeze(-1)
+    values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
+    kept = values > NULL_RTOL * values.abs().max().clamp(min=1e-300)
+    basis = vectors[:, kept]
+    bread = (basis / values[kept]) @ basis.T  # the pseudo-inverse of H
+    return bread @ (scores.T @ scores) @ bread, vectors[:, ~kept]
