@@ -201,7 +201,7 @@ def test_a_run_interrupted_mid_epoch_resumes_bit_identical(
     assert resumed_from.saved == saved
     assert resumed_from.inputs["note"] == "test"
     config = resumed_from.config()
-    assert config.as_dict() == _config(reg, encoder).as_dict()
+    assert config.as_dict() == _config(reg, encoder).resolved().as_dict()
     run = identify(kinid.load_robot(ROBOT), recording, config, checkpoint=resumed_from)
     _assert_same_run(run, reference)
 

@@ -99,3 +99,31 @@ def test_divergence_backs_off_then_stops_with_finite_parameters(recording):
     for param in [*run.chain.parameters(), *run.encoder.parameters()]:
         assert torch.isfinite(param).all()
     assert np.isfinite(trainer.evaluate()["val"]["loss"])
+
+
+def test_a_plateau_of_the_validation_loss_ends_the_stage(recording):
+    # a learning rate that moves nothing: every evaluation repeats the first one
+    _, trainer = _prepared(
+        recording, epochs=40, eval_every=1, lr=1e-30, geometry_lr=1e-30, plateau_patience=3
+    )
+    outcome = trainer.run()
+    assert outcome.stop_reason == "plateau"
+    assert [row.epoch for row in outcome.history] == [1, 2, 3, 4]
+
+
+def test_patience_zero_never_stops_early(recording):
+    _, trainer = _prepared(
+        recording, epochs=8, eval_every=1, lr=1e-30, geometry_lr=1e-30, plateau_patience=0
+    )
+    outcome = trainer.run()
+    assert outcome.stop_reason == "epochs" and len(outcome.history) == 8
+
+
+@pytest.mark.parametrize(
+    ("options", "patience", "epochs"),
+    [({}, 5, 20), ({"refine": False}, 0, 300), ({"plateau_patience": 2}, 2, 20)],
+)
+def test_the_defaults_stop_on_a_plateau_only_before_a_refinement(options, patience, epochs):
+    resolved = IdentifyConfig.from_options(options).resolved()
+    assert resolved.train.plateau_patience == patience
+    assert resolved.train.epochs == epochs

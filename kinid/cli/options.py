@@ -43,6 +43,7 @@ _CONFIG_OPTIONS = (
     "refit_epochs",
     "refine_frames",
     "epochs",
+    "plateau_patience",
     "time_budget",
     "batch_size",
     "lr",

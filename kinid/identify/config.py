@@ -19,14 +19,14 @@ import torch
 
 from kinid.errors import ConfigError
 from kinid.identify.encoder_fit import REFIT_EPOCHS
-from kinid.identify.training import DEFAULT_EPOCHS, TrainSettings
+from kinid.identify.training import DEFAULT_EPOCHS, PLATEAU_PATIENCE, TrainSettings
 from kinid.options import as_bool, parse_key_values
 
 __all__ = ["INIT_METHODS", "REFINED_EPOCHS", "IdentifyConfig"]
 
 INIT_METHODS = ("auto", "file", "functional")
 """Values of :attr:`IdentifyConfig.init`."""
-REFINED_EPOCHS = 60
+REFINED_EPOCHS = 20
 """Default autoencoder epochs when the refinement follows."""
 
 
@@ -69,7 +69,7 @@ class IdentifyConfig:
     plain least squares."""
     refine_iterations: int = 100
     """Most Levenberg-Marquardt iterations (it stops on convergence)."""
-    warmup_epochs: int = 20
+    warmup_epochs: int = 10
     """Epochs fitting only the encoder to the starting geometry (and, without a refinement, to
     a changed gauge it cannot follow exactly)."""
     refit_epochs: int = REFIT_EPOCHS
@@ -127,6 +127,11 @@ class IdentifyConfig:
         checks = [
             (0.0 <= self.val_fraction < 1.0, "--val-fraction must be in [0, 1)"),
             (t.epochs is None or t.epochs >= 0, "--epochs must be >= 0"),
+            (
+                t.plateau_patience is None or t.plateau_patience >= 0,
+                "--plateau-patience must be >= 0",
+            ),
+            (0.0 <= t.plateau_tolerance < 1.0, "plateau tolerance must be in [0, 1)"),
             (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
             (self.refit_epochs >= 0, "--refit-epochs must be >= 0"),
             (self.refine_frames >= 1, "--refine-frames must be >= 1"),
@@ -157,12 +162,16 @@ class IdentifyConfig:
 
         The autoencoder's epochs default to :data:`REFINED_EPOCHS` when the refinement follows
         (it only has to bring the geometry into the refinement's reach and give the encoder a
-        start) and to :data:`kinid.identify.training.DEFAULT_EPOCHS` otherwise.
+        start) and to :data:`kinid.identify.training.DEFAULT_EPOCHS` otherwise; it then also
+        stops on a plateau of the validation loss
+        (:data:`kinid.identify.training.PLATEAU_PATIENCE` evaluations without a 1 % gain).
         """
-        if self.train.epochs is not None:
-            return self
-        epochs = REFINED_EPOCHS if self.refine else DEFAULT_EPOCHS
-        return replace(self, train=replace(self.train, epochs=epochs))
+        train = self.train
+        if train.epochs is None:
+            train = replace(train, epochs=REFINED_EPOCHS if self.refine else DEFAULT_EPOCHS)
+        if train.plateau_patience is None:
+            train = replace(train, plateau_patience=PLATEAU_PATIENCE if self.refine else 0)
+        return self if train == self.train else replace(self, train=train)
 
     def as_dict(self) -> dict:
         """JSON-ready copy."""

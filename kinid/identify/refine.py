@@ -98,7 +98,8 @@ class RefineOutcome:
     weights: Tensor | None = None
     """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
     null_space: Tensor | None = None
-    """``(p, k)`` directions of the geometry the data leave free (see :func:`kinid.identify.arrow.uncertainty`)."""
+    """``(p, k)`` directions of the geometry the data leave free (see
+    :func:`kinid.identify.arrow.uncertainty`)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""

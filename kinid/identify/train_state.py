@@ -1,4 +1,7 @@
-"""What the autoencoder stage reports and resumes from: history rows, the outcome, the loop state.
+"""The autoencoder stage's settings and what it reports and resumes from.
+
+:class:`TrainSettings` configures the stage; :class:`HistoryRow` and :class:`TrainOutcome` are what
+it reports.
 
 :class:`LoopState` is the training loop's state between epochs; :meth:`LoopState.as_dict` is what
 :meth:`kinid.identify.training.Trainer.run` hands to its ``checkpoint`` callback (plain tensors
@@ -10,7 +13,61 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["HistoryRow", "TrainOutcome", "LoopState"]
+from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE
+
+__all__ = [
+    "DEFAULT_EPOCHS",
+    "PLATEAU_PATIENCE",
+    "HistoryRow",
+    "LoopState",
+    "TrainOutcome",
+    "TrainSettings",
+]
+
+DEFAULT_EPOCHS = 300
+"""Epochs of an autoencoder stage when none are given (the reference's setting)."""
+PLATEAU_PATIENCE = 5
+"""Evaluations without progress that end an autoencoder stage a refinement follows."""
+
+
+@dataclass
+class TrainSettings:
+    """Settings of the autoencoder stage.
+
+    Attributes:
+        epochs: Passes over the training frames; None means :data:`DEFAULT_EPOCHS` (an
+            identification run with refinement uses :data:`kinid.identify.config.REFINED_EPOCHS`).
+        time_budget: Wall-clock seconds after which training stops, or None.
+        batch_size: Frames per Adam step.
+        lr: Adam learning rate of the encoder (and regularizer) parameters.
+        geometry_lr: Adam learning rate of the geometry (axes in radians-ish, points in metres).
+        final_lr_fraction: The cosine schedule ends at this fraction of the learning rates.
+        eval_every: Evaluate the validation frames every this many epochs (0: automatic, about
+            50 evaluations per run).
+        grad_clip: Largest gradient norm (per parameter set) before clipping.
+        pos_scale: Position residual scale in metres (1 mm by default).
+        rot_scale: Rotation residual scale in radians (1 degree by default).
+        restore_best: Restore the state with the lowest validation loss at the end.
+        plateau_patience: Stop (reason ``plateau``) when this many evaluations in a row have not
+            lowered the best validation loss by ``plateau_tolerance`` (a fraction); 0 never
+            stops early, None is automatic (:meth:`kinid.identify.config.IdentifyConfig.resolved`:
+            :data:`PLATEAU_PATIENCE` before a refinement, else 0).
+        plateau_tolerance: See ``plateau_patience``.
+    """
+
+    epochs: int | None = None
+    time_budget: float | None = None
+    batch_size: int = 256
+    lr: float = 1e-3
+    geometry_lr: float = 1e-3
+    final_lr_fraction: float = 0.01
+    eval_every: int = 0
+    grad_clip: float = 1e3
+    pos_scale: float = DEFAULT_POS_SCALE
+    rot_scale: float = DEFAULT_ROT_SCALE
+    restore_best: bool = True
+    plateau_patience: int | None = None
+    plateau_tolerance: float = 0.01
 
 
 @dataclass
@@ -40,7 +97,7 @@ class TrainOutcome:
     Attributes:
         history: One row per evaluation.
         best_epoch: Epoch of the restored state.
-        stop_reason: ``epochs``, ``time budget``, ``interrupted`` or ``diverged``.
+        stop_reason: ``epochs``, ``plateau``, ``time budget``, ``interrupted`` or ``diverged``.
         backoffs: Non-finite steps that were recovered from.
         seconds: Wall time of the stage.
     """

@@ -23,7 +23,7 @@ import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -33,15 +33,16 @@ from kinid.errors import ConfigError
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
 from kinid.identify.metrics import (
-    DEFAULT_POS_SCALE,
-    DEFAULT_ROT_SCALE,
     pose_residual,
     reported_errors,
 )
 from kinid.identify.regularizer import Regularizer, RegularizerContext, mean_squared_residual
+from kinid.identify.train_state import DEFAULT_EPOCHS as DEFAULT_EPOCHS
+from kinid.identify.train_state import PLATEAU_PATIENCE as PLATEAU_PATIENCE
 from kinid.identify.train_state import HistoryRow as HistoryRow
 from kinid.identify.train_state import LoopState
 from kinid.identify.train_state import TrainOutcome as TrainOutcome
+from kinid.identify.train_state import TrainSettings as TrainSettings
 
 __all__ = [
     "DEFAULT_EPOCHS",
@@ -53,45 +54,10 @@ __all__ = [
     "coordinate_scales",
 ]
 
-DEFAULT_EPOCHS = 300
-"""Epochs of an autoencoder stage when none are given (the reference's setting)."""
 MAX_BACKOFFS = 6
 """Non-finite steps tolerated (each halves the learning rate) before the stage gives up."""
 EVAL_TRAIN_FRAMES = 1000
 """Training frames (evenly spaced) used for the training metrics of the history."""
-
-
-@dataclass
-class TrainSettings:
-    """Settings of the autoencoder stage.
-
-    Attributes:
-        epochs: Passes over the training frames; None means :data:`DEFAULT_EPOCHS` (an
-            identification run with refinement uses :data:`kinid.identify.config.REFINED_EPOCHS`).
-        time_budget: Wall-clock seconds after which training stops, or None.
-        batch_size: Frames per Adam step.
-        lr: Adam learning rate of the encoder (and regularizer) parameters.
-        geometry_lr: Adam learning rate of the geometry (axes in radians-ish, points in metres).
-        final_lr_fraction: The cosine schedule ends at this fraction of the learning rates.
-        eval_every: Evaluate the validation frames every this many epochs (0: automatic, about
-            50 evaluations per run).
-        grad_clip: Largest gradient norm (per parameter set) before clipping.
-        pos_scale: Position residual scale in metres (1 mm by default).
-        rot_scale: Rotation residual scale in radians (1 degree by default).
-        restore_best: Restore the state with the lowest validation loss at the end.
-    """
-
-    epochs: int | None = None
-    time_budget: float | None = None
-    batch_size: int = 256
-    lr: float = 1e-3
-    geometry_lr: float = 1e-3
-    final_lr_fraction: float = 0.01
-    eval_every: int = 0
-    grad_clip: float = 1e3
-    pos_scale: float = DEFAULT_POS_SCALE
-    rot_scale: float = DEFAULT_ROT_SCALE
-    restore_best: bool = True
 
 
 def encode_frames(
@@ -294,6 +260,9 @@ class Trainer:
                 if due:
                     loop.last_eval = now
                     self._evaluate_into(loop, outcome, progress, elapsed)
+                    if self._plateaued(outcome):  # a resumed run replays the same epochs
+                        outcome.stop_reason = "plateau"
+                        break
                 if checkpoint is not None:
                     checkpoint(lambda: self._state(loop, outcome, elapsed()))
         except _Stop:
@@ -306,6 +275,18 @@ class Trainer:
             self.modules.load_state_dict(loop.best_state)
         outcome.seconds = elapsed()
         return outcome
+
+    def _plateaued(self, outcome: TrainOutcome) -> bool:
+        """Whether the last ``plateau_patience`` evaluations left the best loss where it was."""
+        patience = self.settings.plateau_patience or 0
+        history = outcome.history
+        if patience <= 0 or len(history) <= patience:
+            return False
+        earlier = min(row.val_loss for row in history[:-patience])
+        recent = min(row.val_loss for row in history[-patience:])
+        if not math.isfinite(earlier):
+            return False
+        return not recent < earlier * (1.0 - self.settings.plateau_tolerance)
 
     def _epoch(self) -> list[np.ndarray]:
         """One epoch's batches: ``(b,)`` frame numbers, or ``(w, L)`` for windows."""
