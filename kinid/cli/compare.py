@@ -1,8 +1,7 @@
-"""``kinid compare``: a grid of models × regularizers × seeds on one recording."""
+"""``kinid compare``: a grid of models × regularizers × seeds on one recording or many."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -25,8 +24,10 @@ __all__ = ["compare"]
     "--data",
     "data",
     required=True,
-    type=click.Path(path_type=Path),
-    help="The recording every run uses.",
+    multiple=True,
+    metavar="PATH|GLOB",
+    help="Recording (repeatable; a quoted glob such as 'subjects/*/take*.npz' adds every "
+    "match). With several, the grid runs on each and is summarised per and over recordings.",
 )
 @click.option(
     "--reg",
@@ -47,10 +48,28 @@ __all__ = ["compare"]
     "--jobs",
     type=click.IntRange(min=1),
     default=None,
-    help="Runs in parallel [default: the number of CPU cores].",
+    help="Runs in parallel in the local process pool [default: the number of CPU cores].",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run on an existing Dask cluster: its scheduler's address, tcp://HOST:PORT "
+    '(needs pip install "kinid[cluster]"; --out must be on a filesystem the workers share).',
+)
+@click.option(
+    "--cluster",
+    default=None,
+    metavar="local:N",
+    help="Run on a Dask cluster of N worker processes started on this machine for the grid.",
 )
 @click.option("--out", "out", required=True, type=click.Path(path_type=Path))
-@click.option("--force", is_flag=True, help="Replace a non-empty --out directory.")
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Start over in a non-empty --out. Without it, rerunning the same command in the same "
+    "--out runs only the runs that did not finish (missing or failed).",
+)
 @click.option("--epochs", type=click.IntRange(min=0), default=300, show_default=True)
 @click.option(
     "--init",
@@ -76,6 +95,8 @@ def compare(
     regs,
     seeds,
     jobs,
+    scheduler,
+    cluster,
     out,
     force,
     epochs,
@@ -87,58 +108,73 @@ def compare(
     data_format,
     quiet,
 ) -> None:
-    """Run a grid of models × regularizers × seeds on one recording; tables and figures."""
-    import shutil
+    """Run a grid of models × regularizers × seeds on one recording or many; tables, figures.
 
+    Rerunning the same command with the same --out finishes the grid: runs that finished are
+    kept, the missing and failed ones run.
+    """
+    from kinid.cli.progress import GridProgress
     from kinid.model.load import load_robot
     from kinid.plugins.manager import regularizers
     from kinid.recording.io import read_recording
-    from kinid.runs.layout import check_output_dir
-    from kinid.tools.grid import make_grid, model_labels, run_grid, write_grid_outputs
+    from kinid.tools.grid import (
+        check_executor_options,
+        expand_recordings,
+        grid_executor,
+        make_grid,
+        model_labels,
+        open_grid_dir,
+        plan_grid_dir,
+        run_grid,
+        write_grid_outputs,
+    )
 
-    check_output_dir(out, force)
-    for reg in regs:
-        regularizers().get(reg, context="--reg")
+    def say(text: str) -> None:
+        if not quiet:
+            click.echo(text, err=True)
+
+    check_executor_options(jobs=jobs, scheduler=scheduler, cluster=cluster)
+    paths = expand_recordings(data)
     read = {"format": data_format, "units": units, "mapping": parse_map(mapping) or None}
-    recording = read_recording(data, **read)  # fail early on bad data
-    for robot in robots:
-        load_robot(robot)
-    if not quiet:
-        click.echo(f"data: {data}: {recording.summary()}", err=True)
-    labels = model_labels(robots)
     tasks = make_grid(
         robots,
-        data,
+        paths,
         list(regs),
         seeds,
         out,
-        labels=labels,
+        labels=model_labels(robots),
         config={"epochs": epochs, "encoder": encoder, "init": init, "refine": refine},
         read=read,
     )
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
-    (out / "grid.json").write_text(json.dumps([t.__dict__ for t in tasks], indent=2) + "\n")
-    done = [0]
-
-    def progress(record):
-        done[0] += 1
-        if quiet:
-            return
-        task = record["task"]
-        what = (
-            f"error: {record['error']}"
-            if "error" in record
-            else f"val_mse {record['metrics']['val_mse']:.3g} in {record['seconds']:.0f} s"
+    plan = plan_grid_dir(out, tasks, force)  # refuses another grid's --out before any work
+    for reg in regs:
+        regularizers().get(reg, context="--reg")
+    for path in dict.fromkeys(t.data for t in plan.pending):  # fail early on bad data
+        say(f"data: {path}: {read_recording(path, **read).summary()}")
+    for robot in dict.fromkeys(t.robot for t in plan.pending):
+        load_robot(robot)
+    open_grid_dir(out, tasks, plan)
+    if plan.finished:
+        rest = f"running the other {len(plan.pending)}" if plan.pending else "nothing to run"
+        say(
+            f"{out}: {len(plan.finished)} of {len(tasks)} runs finished before and are kept; "
+            f"{rest} (--force starts over)"
         )
-        click.echo(
-            f"[{done[0]}/{len(tasks)}] {task['label']} {task['reg']} seed {task['seed']}: {what}",
-            err=True,
-        )
-
-    run_grid(tasks, jobs=jobs, progress=progress)
+    progress = GridProgress(
+        len(plan.pending),
+        skipped=len(plan.finished),
+        quiet=quiet,
+        show_recording=len(paths) > 1,
+    )
+    if plan.pending:
+        with grid_executor(jobs=jobs, scheduler=scheduler, cluster=cluster) as (executor, where):
+            say(f"running {len(plan.pending)} runs on {where}")
+            run_grid(
+                plan.pending, jobs=jobs, executor=executor, progress=progress, tick=progress.tick
+            )
+    progress.close()
     table = write_grid_outputs(out, tasks)
     if not quiet:
         click.echo(table)
-        click.echo(f"wrote {out}/: table.md, table.csv, figures, runs/")
+        where = "recordings.csv, recordings/*/runs/" if len(paths) > 1 else "runs/"
+        click.echo(f"wrote {out}/: table.md, table.csv, figures, {where}")

@@ -1,10 +1,10 @@
-"""The terminal progress of ``kinid identify``: a bar per training stage, a refinement line."""
+"""The terminal progress of `kinid identify` (a bar per training stage) and of a grid."""
 
 from __future__ import annotations
 
 import click
 
-__all__ = ["Progress"]
+__all__ = ["GridProgress", "Progress"]
 
 
 class Progress:
@@ -69,3 +69,115 @@ class Progress:
         if self.bar is not None:
             self.bar.__exit__(None, None, None)
             self.bar = None
+
+
+def _clock(seconds: float) -> str:
+    seconds = max(int(round(seconds)), 0)
+    hours, rest = divmod(seconds, 3600)
+    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}" if hours else f"{rest // 60}:{rest % 60:02d}"
+
+
+class GridProgress:
+    """The progress of a grid on stderr: done/total, failures, elapsed time, ETA.
+
+    Call it with each finished run's record (:func:`kinid.tools.grid.run_task`'s); :meth:`tick`
+    redraws the clock; :meth:`close` prints the final line. On a terminal, a bar is redrawn in
+    place under one line per finished run; otherwise (a file, a pipe, CI) every finished run is
+    one plain line with the counts. ``quiet`` makes every call a no-op.
+    """
+
+    WIDTH = 24
+
+    def __init__(
+        self,
+        total: int,
+        *,
+        skipped: int = 0,
+        quiet: bool = False,
+        show_recording: bool = False,
+        stream=None,
+        clock=None,
+    ) -> None:
+        """A progress over ``total`` runs to do (``skipped`` finished before, not counted).
+
+        Args:
+            total: Runs to do.
+            skipped: Runs already finished (a rerun), shown in the final line.
+            quiet: Print nothing.
+            show_recording: Name each run's recording too (a grid on several recordings).
+            stream: Where to write (default stderr).
+            clock: A ``time.monotonic``-like function (for tests).
+        """
+        import time
+
+        self.total = total
+        self.skipped = skipped
+        self.quiet = quiet
+        self.show_recording = show_recording
+        self.stream = stream if stream is not None else click.get_text_stream("stderr")
+        self.clock = clock or time.monotonic
+        self.start = self.clock()
+        self.done = 0
+        self.failed = 0
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.drawn = False
+
+    def counts(self) -> str:
+        """``3/12 done, 1 failed, 0:42 elapsed, ETA 1:50``."""
+        elapsed = self.clock() - self.start
+        eta = (
+            _clock(elapsed / self.done * (self.total - self.done))
+            if self.done and self.done < self.total
+            else ("0:00" if self.done else "?")
+        )
+        return (
+            f"{self.done}/{self.total} done, {self.failed} failed, "
+            f"{_clock(elapsed)} elapsed, ETA {eta}"
+        )
+
+    def describe(self, record: dict) -> str:
+        """One run's line: what it is, then its val_mse and time, or its error."""
+        task = record["task"]
+        what = f"{task['label']} {task['reg']} seed {task['seed']}"
+        if self.show_recording and task.get("recording"):
+            what = f"{task['recording']}: {what}"
+        if "error" in record:
+            return f"{what}: FAILED: {record['error']}"
+        return f"{what}: val_mse {record['metrics']['val_mse']:.3g} in {record['seconds']:.0f} s"
+
+    def __call__(self, record: dict) -> None:
+        """One finished run."""
+        if self.quiet:
+            return
+        self.done += 1
+        self.failed += "error" in record
+        if self.tty:
+            self.stream.write("\r\033[K" + self.describe(record) + "\n")
+            self._draw()
+        else:
+            self.stream.write(f"[{self.counts()}] {self.describe(record)}\n")
+        self.stream.flush()
+
+    def _draw(self) -> None:
+        filled = self.WIDTH * self.done // max(self.total, 1)
+        bar = "#" * filled + "-" * (self.WIDTH - filled)
+        self.stream.write(f"\r\033[Kgrid [{bar}] {self.counts()}")
+        self.stream.flush()
+        self.drawn = True
+
+    def tick(self) -> None:
+        """Redraw the bar's clock (a terminal only)."""
+        if not self.quiet and self.tty:
+            self._draw()
+
+    def close(self) -> None:
+        """End the bar and print how the grid went."""
+        if self.quiet:
+            return
+        if self.drawn:
+            self.stream.write("\r\033[K")
+        elapsed = _clock(self.clock() - self.start)
+        kept = f", {self.skipped} finished before and kept" if self.skipped else ""
+        self.stream.write(f"grid: {self.done} runs in {elapsed}, {self.failed} failed{kept}\n")
+        self.stream.flush()
