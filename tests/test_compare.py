@@ -79,12 +79,18 @@ def test_compare_and_plot_commands(tmp_path, data):
             "2",
             "--epochs",
             "2",
+            "-E",
+            "hidden=16,8",
             "--out",
             str(out),
             "-q",
         ],
     )
     assert result.exit_code == 0, result.output
+    for run in (out / "runs").iterdir():
+        report = json.loads((run / "report.json").read_text())
+        assert report["config"]["encoder_options"] == {"hidden": "16,8"}
+        assert report["encoder"]["options"]["hidden"] == [16, 8]
     names = {p.name for p in out.iterdir()}
     assert {
         "grid.json",

@@ -85,6 +85,14 @@ __all__ = ["compare"]
     help="Add the refinement to every run (the paper's experiments are the autoencoder alone).",
 )
 @click.option("--encoder", default="mlp", show_default=True)
+@click.option(
+    "-E",
+    "--encoder-option",
+    "encoder_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Encoder option of every run, repeatable (as for identify): -E hidden=256,256,128,64.",
+)
 @click.option("--map", "mapping", multiple=True, metavar="DATA=MODEL")
 @click.option("--units", type=click.Choice(["m", "cm", "mm"]), default=None)
 @click.option("--format", "data_format", default=None)
@@ -103,6 +111,7 @@ def compare(
     init,
     refine,
     encoder,
+    encoder_options,
     mapping,
     units,
     data_format,
@@ -115,6 +124,7 @@ def compare(
     """
     from kinid.cli.progress import GridProgress
     from kinid.model.load import load_robot
+    from kinid.options import parse_key_values
     from kinid.plugins.manager import regularizers
     from kinid.recording.io import read_recording
     from kinid.tools.grid import (
@@ -143,7 +153,13 @@ def compare(
         seeds,
         out,
         labels=model_labels(robots),
-        config={"epochs": epochs, "encoder": encoder, "init": init, "refine": refine},
+        config={
+            "epochs": epochs,
+            "encoder": encoder,
+            "encoder_options": parse_key_values(encoder_options, "--encoder-option"),
+            "init": init,
+            "refine": refine,
+        },
         read=read,
     )
     plan = plan_grid_dir(out, tasks, force)  # refuses another grid's --out before any work
