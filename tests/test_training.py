@@ -120,10 +120,16 @@ def test_patience_zero_never_stops_early(recording):
 
 
 @pytest.mark.parametrize(
-    ("options", "patience", "epochs"),
-    [({}, 5, 20), ({"refine": False}, 0, 300), ({"plateau_patience": 2}, 2, 20)],
+    ("options", "patience", "epochs", "warmup"),
+    [
+        ({}, 5, 20, 10),
+        ({"refine": False}, 0, 300, 20),
+        ({"plateau_patience": 2, "warmup_epochs": 3}, 2, 20, 3),
+    ],
 )
-def test_the_defaults_stop_on_a_plateau_only_before_a_refinement(options, patience, epochs):
+def test_the_defaults_stop_on_a_plateau_only_before_a_refinement(options, patience, epochs, warmup):
     resolved = IdentifyConfig.from_options(options).resolved()
     assert resolved.train.plateau_patience == patience
     assert resolved.train.epochs == epochs
+    assert resolved.warmup_epochs == warmup
+    assert resolved.resolved() == resolved

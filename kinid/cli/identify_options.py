@@ -144,9 +144,9 @@ _OPTIONS = (
     click.option(
         "--warmup-epochs",
         type=click.IntRange(min=0),
-        default=10,
-        show_default=True,
-        help="Epochs fitting only the encoder to the start geometry.",
+        default=None,
+        help="Epochs fitting only the encoder to the start geometry [default: 10 before the "
+        "refinement, 20 with --no-refine].",
     ),
     click.option(
         "--refit-epochs",

@@ -22,12 +22,22 @@ from kinid.identify.encoder_fit import REFIT_EPOCHS
 from kinid.identify.training import DEFAULT_EPOCHS, PLATEAU_PATIENCE, TrainSettings
 from kinid.options import as_bool, parse_key_values
 
-__all__ = ["INIT_METHODS", "REFINED_EPOCHS", "IdentifyConfig"]
+__all__ = [
+    "INIT_METHODS",
+    "REFINED_EPOCHS",
+    "REFINED_WARMUP_EPOCHS",
+    "WARMUP_EPOCHS",
+    "IdentifyConfig",
+]
 
 INIT_METHODS = ("auto", "file", "functional")
 """Values of :attr:`IdentifyConfig.init`."""
 REFINED_EPOCHS = 20
 """Default autoencoder epochs when the refinement follows."""
+WARMUP_EPOCHS = 20
+"""Default warm-up epochs of the autoencoder alone (``refine=False``)."""
+REFINED_WARMUP_EPOCHS = 10
+"""Default warm-up epochs when the refinement follows."""
 
 
 @dataclass(frozen=True)
@@ -69,9 +79,10 @@ class IdentifyConfig:
     plain least squares."""
     refine_iterations: int = 100
     """Most Levenberg-Marquardt iterations (it stops on convergence)."""
-    warmup_epochs: int = 10
+    warmup_epochs: int | None = None
     """Epochs fitting only the encoder to the starting geometry (and, without a refinement, to
-    a changed gauge it cannot follow exactly)."""
+    a changed gauge it cannot follow exactly); None is :data:`REFINED_WARMUP_EPOCHS` before a
+    refinement, :data:`WARMUP_EPOCHS` without one (:meth:`resolved`)."""
     refit_epochs: int = REFIT_EPOCHS
     """Epochs fitting only the encoder to the refined frames' coordinates after the refinement
     (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`); 0 keeps the encoder as the
@@ -132,7 +143,10 @@ class IdentifyConfig:
                 "--plateau-patience must be >= 0",
             ),
             (0.0 <= t.plateau_tolerance < 1.0, "plateau tolerance must be in [0, 1)"),
-            (self.warmup_epochs >= 0, "warm-up epochs must be >= 0"),
+            (
+                self.warmup_epochs is None or self.warmup_epochs >= 0,
+                "--warmup-epochs must be >= 0",
+            ),
             (self.refit_epochs >= 0, "--refit-epochs must be >= 0"),
             (self.refine_frames >= 1, "--refine-frames must be >= 1"),
             (self.refine_iterations >= 1, "--refine-iterations must be >= 1"),
@@ -164,14 +178,20 @@ class IdentifyConfig:
         (it only has to bring the geometry into the refinement's reach and give the encoder a
         start) and to :data:`kinid.identify.training.DEFAULT_EPOCHS` otherwise; it then also
         stops on a plateau of the validation loss
-        (:data:`kinid.identify.training.PLATEAU_PATIENCE` evaluations without a 1 % gain).
+        (:data:`kinid.identify.training.PLATEAU_PATIENCE` evaluations without a 1 % gain). The
+        warm-up is :data:`REFINED_WARMUP_EPOCHS` or :data:`WARMUP_EPOCHS` epochs the same way.
         """
         train = self.train
         if train.epochs is None:
             train = replace(train, epochs=REFINED_EPOCHS if self.refine else DEFAULT_EPOCHS)
         if train.plateau_patience is None:
             train = replace(train, plateau_patience=PLATEAU_PATIENCE if self.refine else 0)
-        return self if train == self.train else replace(self, train=train)
+        warmup = self.warmup_epochs
+        if warmup is None:
+            warmup = REFINED_WARMUP_EPOCHS if self.refine else WARMUP_EPOCHS
+        if train == self.train and warmup == self.warmup_epochs:
+            return self
+        return replace(self, train=train, warmup_epochs=warmup)
 
     def as_dict(self) -> dict:
         """JSON-ready copy."""

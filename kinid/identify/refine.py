@@ -4,8 +4,9 @@ After the autoencoder, the geometry θ and the per-frame coordinates q_f are ref
 scaled pose residual. Given θ the frames are independent, so the normal equations have an
 arrow structure: small ``(n_dof, n_dof)`` blocks per frame, one ``(p, p)`` block for θ and the
 couplings between them. The frame blocks are eliminated (Schur complement), the reduced system in
-θ is solved, and the frame steps follow by back-substitution. Jacobians come from forward-mode AD
-(one Jacobian-vector product per parameter or DOF over all frames at once). Pairs whose residual
+θ is solved, and the frame steps follow by back-substitution. The Jacobians follow the chain's
+tree: each parameter's local derivative, carried to the tracked bodies below it
+(:mod:`kinid.identify.geometry_jacobian`). Pairs whose residual
 is far above the typical one are down-weighted (Huber weights, iteratively reweighted), and the
 iteration stops on a convergence test, not a fixed count.
 """
@@ -22,7 +23,8 @@ from torch import Tensor
 from kinid.identify.anderson import Anderson
 from kinid.identify.arrow import Normal, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
-from kinid.identify.ik import _FORWARD_AD, forward_jacobian
+from kinid.identify.geometry_jacobian import residual_jacobian_chunks
+from kinid.identify.ik import _FORWARD_AD
 from kinid.identify.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -219,12 +221,18 @@ def refine(
     def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> Normal:
         u, w, g_q, scores = [], [], [], []
         v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
-        for s in pieces:
-            q_part = q_mat[s]
-            fn = weighted_on(s, weights)
-            rw = fn(theta_vec, q_part)
-            jq = forward_jacobian(lambda qq, fn=fn: fn(theta_vec, qq), q_part)  # (c, k, d)
-            jt = forward_jacobian(lambda tt, fn=fn, qq=q_part: fn(tt, qq), theta_vec)  # (c, k, p)
+        chunks = residual_jacobian_chunks(
+            chain,
+            params,
+            theta_vec,
+            q_mat,
+            batch,
+            pieces,
+            weights.sqrt().unsqueeze(-1),
+            settings.pos_scale,
+            settings.rot_scale,
+        )
+        for rw, jt, jq in chunks:  # (c, k), (c, k, p), (c, k, d)
             u.append(jq.transpose(1, 2) @ jq)
             w.append(jt.transpose(1, 2) @ jq)
             v += torch.einsum("mkp,mkr->pr", jt, jt)
