@@ -11,6 +11,7 @@ import torch
 import kinid
 from kinid.identify.regularizer import Regularizer
 from kinid.identify.run import IdentifyConfig, identify
+from kinid.identify.train_state import capped_epochs
 from kinid.identify.training import Trainer, TrainSettings
 from kinid.tools.simulate import simulate
 
@@ -133,3 +134,25 @@ def test_the_defaults_stop_on_a_plateau_only_before_a_refinement(options, patien
     assert resolved.train.epochs == epochs
     assert resolved.warmup_epochs == warmup
     assert resolved.resolved() == resolved
+
+
+@pytest.mark.parametrize(
+    ("epochs", "frames", "batch", "max_steps", "expected"),
+    [
+        (20, 4500, 256, 200, 12),  # 18 steps an epoch: 12 epochs reach 200 steps
+        (20, 1350, 256, 200, 20),  # 6 steps an epoch: the epochs end first
+        (20, 4500, 256, 0, 20),
+        (20, 4500, 256, None, 20),
+        (20, 10, 256, 1, 1),
+    ],
+)
+def test_a_step_budget_caps_the_epochs(epochs, frames, batch, max_steps, expected):
+    assert capped_epochs(epochs, frames, batch, max_steps) == expected
+
+
+def test_the_trainer_stops_at_the_epoch_that_exhausts_its_step_budget(recording):
+    run, trainer = _prepared(recording, epochs=10, max_steps=10, batch_size=64, eval_every=1)
+    per_epoch = math.ceil(len(run.dataset.train_frames) / 64)
+    outcome = trainer.run()
+    assert outcome.history[-1].epoch == math.ceil(10 / per_epoch) < 10
+    assert outcome.history[-1].step >= 10

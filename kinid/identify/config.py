@@ -19,13 +19,19 @@ import torch
 
 from kinid.errors import ConfigError
 from kinid.identify.encoder_fit import REFIT_EPOCHS
-from kinid.identify.training import DEFAULT_EPOCHS, PLATEAU_PATIENCE, TrainSettings
+from kinid.identify.training import (
+    DEFAULT_EPOCHS,
+    PLATEAU_PATIENCE,
+    REFINED_MAX_STEPS,
+    TrainSettings,
+)
 from kinid.options import as_bool, parse_key_values
 
 __all__ = [
     "INIT_METHODS",
     "REFINED_EPOCHS",
     "REFINED_WARMUP_EPOCHS",
+    "REFINED_WARMUP_STEPS",
     "WARMUP_EPOCHS",
     "IdentifyConfig",
 ]
@@ -38,6 +44,8 @@ WARMUP_EPOCHS = 20
 """Default warm-up epochs of the autoencoder alone (``refine=False``)."""
 REFINED_WARMUP_EPOCHS = 10
 """Default warm-up epochs when the refinement follows."""
+REFINED_WARMUP_STEPS = 100
+"""Adam steps the warm-up takes at most when the refinement follows (rounded up to epochs)."""
 
 
 @dataclass(frozen=True)
@@ -154,6 +162,7 @@ class IdentifyConfig:
             (t.batch_size > 0, "--batch-size must be > 0"),
             (t.lr > 0 and math.isfinite(t.lr), "--lr must be a positive number"),
             (t.geometry_lr > 0 and math.isfinite(t.geometry_lr), "--geometry-lr must be > 0"),
+            (t.max_steps is None or t.max_steps >= 0, "--max-steps must be >= 0"),
             (t.time_budget is None or t.time_budget > 0, "--time-budget must be > 0 seconds"),
             (t.pos_scale > 0 and t.rot_scale > 0, "loss scales must be > 0"),
             (
@@ -180,12 +189,19 @@ class IdentifyConfig:
         stops on a plateau of the validation loss
         (:data:`kinid.identify.training.PLATEAU_PATIENCE` evaluations without a 1 % gain). The
         warm-up is :data:`REFINED_WARMUP_EPOCHS` or :data:`WARMUP_EPOCHS` epochs the same way.
+        Before a refinement the stages' epochs are also capped by a budget of Adam steps
+        (:data:`kinid.identify.training.REFINED_MAX_STEPS` for the autoencoder,
+        :data:`REFINED_WARMUP_STEPS` for the warm-up, and
+        :data:`kinid.identify.encoder_fit.REFIT_STEPS` for the refit), so that a long recording
+        (more steps per epoch) does not train longer than a short one needs.
         """
         train = self.train
         if train.epochs is None:
             train = replace(train, epochs=REFINED_EPOCHS if self.refine else DEFAULT_EPOCHS)
         if train.plateau_patience is None:
             train = replace(train, plateau_patience=PLATEAU_PATIENCE if self.refine else 0)
+        if train.max_steps is None:
+            train = replace(train, max_steps=REFINED_MAX_STEPS if self.refine else 0)
         warmup = self.warmup_epochs
         if warmup is None:
             warmup = REFINED_WARMUP_EPOCHS if self.refine else WARMUP_EPOCHS

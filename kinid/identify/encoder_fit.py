@@ -20,10 +20,13 @@ from torch import Tensor
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
 
-__all__ = ["REFIT_EPOCHS", "AngleFit", "fit_encoder_to_angles"]
+__all__ = ["REFIT_EPOCHS", "REFIT_STEPS", "AngleFit", "fit_encoder_to_angles"]
 
 REFIT_EPOCHS = 40
 """Default epochs of the supervised refit after the refinement."""
+REFIT_STEPS = 300
+"""Adam steps the run's refit takes at most (rounded up to epochs; see
+:func:`kinid.identify.train_state.capped_epochs`)."""
 
 
 @dataclass

@@ -18,6 +18,8 @@ from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE
 __all__ = [
     "DEFAULT_EPOCHS",
     "PLATEAU_PATIENCE",
+    "REFINED_MAX_STEPS",
+    "capped_epochs",
     "HistoryRow",
     "LoopState",
     "TrainOutcome",
@@ -28,6 +30,8 @@ DEFAULT_EPOCHS = 300
 """Epochs of an autoencoder stage when none are given (the reference's setting)."""
 PLATEAU_PATIENCE = 5
 """Evaluations without progress that end an autoencoder stage a refinement follows."""
+REFINED_MAX_STEPS = 200
+"""Adam steps an autoencoder stage a refinement follows takes at most (rounded up to epochs)."""
 
 
 @dataclass
@@ -53,6 +57,10 @@ class TrainSettings:
             stops early, None is automatic (:meth:`kinid.identify.config.IdentifyConfig.resolved`:
             :data:`PLATEAU_PATIENCE` before a refinement, else 0).
         plateau_tolerance: See ``plateau_patience``.
+        max_steps: Cap the epochs at the fewest that take this many Adam steps (a budget that
+            does not grow with the recording: a long recording has more steps per epoch); 0 or
+            None: no cap (:meth:`kinid.identify.config.IdentifyConfig.resolved` sets
+            :data:`REFINED_MAX_STEPS` before a refinement).
     """
 
     epochs: int | None = None
@@ -67,6 +75,7 @@ class TrainSettings:
     rot_scale: float = DEFAULT_ROT_SCALE
     restore_best: bool = True
     plateau_patience: int | None = None
+    max_steps: int | None = None
     plateau_tolerance: float = 0.01
 
 
@@ -179,3 +188,11 @@ class LoopState:
             backoffs=int(state["backoffs"]),
         )
         return loop, outcome
+
+
+def capped_epochs(epochs: int, frames: int, batch_size: int, max_steps: int | None) -> int:
+    """``epochs``, or fewer: the fewest epochs of ``frames`` that take ``max_steps`` steps."""
+    if not max_steps or frames <= 0:
+        return epochs
+    per_epoch = math.ceil(frames / batch_size)
+    return min(epochs, max(1, math.ceil(max_steps / per_epoch)))

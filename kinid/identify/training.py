@@ -39,8 +39,9 @@ from kinid.identify.metrics import (
 from kinid.identify.regularizer import Regularizer, RegularizerContext, mean_squared_residual
 from kinid.identify.train_state import DEFAULT_EPOCHS as DEFAULT_EPOCHS
 from kinid.identify.train_state import PLATEAU_PATIENCE as PLATEAU_PATIENCE
+from kinid.identify.train_state import REFINED_MAX_STEPS as REFINED_MAX_STEPS
 from kinid.identify.train_state import HistoryRow as HistoryRow
-from kinid.identify.train_state import LoopState
+from kinid.identify.train_state import LoopState, capped_epochs
 from kinid.identify.train_state import TrainOutcome as TrainOutcome
 from kinid.identify.train_state import TrainSettings as TrainSettings
 
@@ -126,6 +127,10 @@ class Trainer:
         self.dataset = dataset
         if settings.epochs is None:
             settings = replace(settings, epochs=DEFAULT_EPOCHS)
+        epochs = capped_epochs(
+            settings.epochs, len(dataset.train_frames), settings.batch_size, settings.max_steps
+        )
+        settings = replace(settings, epochs=epochs)
         self.settings = settings
         self.generator = generator
         self.device = chain.model.frame_transforms[0].pos.device

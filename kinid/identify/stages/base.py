@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from kinid.identify.chain import TrackedChain
+from kinid.identify.config import REFINED_WARMUP_STEPS
 from kinid.identify.training import HistoryRow, Trainer, TrainOutcome
 
 if TYPE_CHECKING:
@@ -39,11 +40,17 @@ def forward_progress(run: IdentifyRun, label: str) -> Callable[[HistoryRow], Non
 
 
 def fit_encoder(run: IdentifyRun, label: str, final_lr_fraction: float) -> TrainOutcome:
-    """Train only the encoder (geometry frozen) for the run's warm-up epochs."""
+    """Train only the encoder (geometry frozen) for the run's warm-up epochs.
+
+    Before a refinement they are capped at :data:`kinid.identify.config.REFINED_WARMUP_STEPS`
+    Adam steps.
+    """
     epochs = run.config.warmup_epochs
     settings = replace(
         run.config.train,
         epochs=epochs,
+        max_steps=REFINED_WARMUP_STEPS if run.config.refine else 0,
+        plateau_patience=0,
         eval_every=epochs,
         time_budget=None,
         final_lr_fraction=final_lr_fraction,

@@ -6,9 +6,10 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from kinid.identify.encoder_fit import fit_encoder_to_angles
+from kinid.identify.encoder_fit import REFIT_STEPS, fit_encoder_to_angles
 from kinid.identify.gauge import canonicalize
 from kinid.identify.stages.base import fit_encoder
+from kinid.identify.train_state import capped_epochs
 from kinid.identify.training import coordinate_scales
 
 if TYPE_CHECKING:
@@ -22,8 +23,9 @@ class GaugeStage:
 
     The encoder follows the change of coordinates. After a refinement it is refitted to the
     refined frames' coordinates (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`,
-    ``refit_epochs``); without one, it is refitted on the reconstruction loss only when it cannot
-    follow the change exactly.
+    ``refit_epochs``, at most :data:`kinid.identify.encoder_fit.REFIT_STEPS` Adam steps);
+    without one, it is refitted on the reconstruction loss only when it cannot follow the change
+    exactly.
     """
 
     name = "gauge"
@@ -58,7 +60,9 @@ class GaugeStage:
                 refined.frames,
                 targets.to(device),
                 coordinate_scales(run.model, train.pos_scale, train.rot_scale).to(device),
-                run.config.refit_epochs,
+                capped_epochs(
+                    run.config.refit_epochs, len(refined.frames), train.batch_size, REFIT_STEPS
+                ),
                 run.generator,
                 batch_size=train.batch_size,
                 lr=train.lr,
