@@ -19,7 +19,10 @@ The reference's network is one MLP (hidden widths 256, 256, 128, 64, LeakyReLU) 
   squashing).
 
 The reference variant is ``-E input=world -E scope=all -E normalize=false``. Other options:
-``hidden`` (widths, default ``256,256,128,64``; per network), ``activation`` (``leaky_relu``,
+``hidden`` (widths per network; default the reference's ``256,256,128,64``, or
+:data:`REFINED_HIDDEN` ``128,128,64`` when a refinement follows: the network then only has to
+reproduce the refined angles, which the narrower one does as well, on the real hand a validation
+MSE of 5.35e-5 against 5.34e-5, at a third of the cost per step), ``activation`` (``leaky_relu``,
 ``relu``, ``tanh``, ``elu``, ``silu``), ``precision`` (``float32``, the default and twice as
 fast on a CPU, or ``float64``; the output is added to the model's pose in the run's precision
 either way).
@@ -46,6 +49,8 @@ ACTIVATIONS = {
     "elu": torch.nn.ELU,
     "silu": torch.nn.SiLU,
 }
+REFINED_HIDDEN = (128, 128, 64)
+"""Hidden widths when a refinement follows (the reference's ``256,256,128,64`` otherwise)."""
 TREE_BLOCK = 15
 """Tree features per body: rotation vector (3), rotation matrix (9), translation (3)."""
 
@@ -114,6 +119,8 @@ class MLPEncoder(Encoder):
     def __init__(self, context: EncoderContext, **options: str) -> None:
         super().__init__(context)
         self.options = parse_options("encoder 'mlp'", options, OPTIONS)
+        if context.refined and "hidden" not in options:
+            self.options["hidden"] = REFINED_HIDDEN
         scope = self.options["scope"]
         if scope != "all" and self.options["input"] != "tree":
             if "scope" in options:

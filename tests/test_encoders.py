@@ -128,3 +128,17 @@ def test_so3_log_inverts_exp(axis, angle):
     rotvec = torch.tensor(axis * angle).unsqueeze(0)
     back = so3_log(so3_exp(rotvec))
     assert torch.allclose(back, rotvec, atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("config", "hidden"),
+    [
+        ({}, [128, 128, 64]),  # a refinement follows: the refit's narrower network
+        ({"refine": False}, [256, 256, 128, 64]),  # the encoder is the result: the reference's
+        ({"encoder_options": {"hidden": "32,16"}}, [32, 16]),  # given: kept
+    ],
+)
+def test_the_mlp_widths_follow_the_pipeline_unless_given(hand_recording, config, hidden):
+    run = _prepared(hand_recording, **config)
+    assert list(run.encoder.options["hidden"]) == hidden
+    assert [w.shape[-1] for w in run.encoder.local.weights][:-1] == hidden

@@ -52,6 +52,8 @@ class EncoderContext:
             in the model tree (``-1`` for none).
         dof_bodies: For each column of q, the tracked body whose pose relative to its tracked
             parent the joint moves (``-1`` when not unique).
+        refined: Whether a refinement follows the autoencoder; the encoder is then fitted to
+            the refined angles at the end (an encoder may pick smaller defaults for that job).
     """
 
     joint_names: list[str]
@@ -65,6 +67,7 @@ class EncoderContext:
     dtype: torch.dtype = torch.float64
     tracked_parents: list[int] = field(default_factory=list)
     dof_bodies: list[int] = field(default_factory=list)
+    refined: bool = False
 
     @property
     def n_dof(self) -> int:

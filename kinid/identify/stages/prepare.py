@@ -67,6 +67,7 @@ class PrepareStage:
             variational=reg_cls.variational,
             tracked_parents=run.chain.tracked_parents(),
             dof_bodies=run.chain.dof_bodies(),
+            refined=config.refine and bool(run.geometry),
         )
         run.encoder = enc_cls(context, **config.encoder_options).to(device)
         run.regularizer = reg_cls(config.reg_weight, **config.reg_options).to(device)
