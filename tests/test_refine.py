@@ -96,10 +96,16 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     config = IdentifyConfig(refine=True, warmup_epochs=3, train=TrainSettings(epochs=2))
     run = identify(kinid.load_robot(REPO / "models" / "knee_2dof.xml"), recording, config)
     joints = run.report["joints"]
-    assert joints["knee_flexion"]["identifiability"] == "well determined"
-    assert joints["knee_rotation"]["identifiability"].startswith("poorly determined")
-    assert "moves only" in joints["knee_rotation"]["identifiability"]
-    assert joints["knee_rotation"]["range_of_motion_deg"] < 5.0  # encoded angles, so not 0
+    # which of the two hinges carries the flexion is not determined by such data (either can,
+    # its axis on the motion's): the one that moves is well determined, the still one is not
+    verdicts = {name: joints[name]["identifiability"] for name in ("knee_flexion", "knee_rotation")}
+    moving = min(verdicts, key=lambda name: -joints[name]["range_of_motion_deg"])
+    still = next(name for name in verdicts if name != moving)
+    assert verdicts[moving] == "well determined", verdicts
+    assert verdicts[still].startswith("poorly determined"), verdicts
+    assert "moves only" in verdicts[still]
+    assert joints[still]["range_of_motion_deg"] < 5.0  # encoded angles, so not 0
+    assert joints[moving]["range_of_motion_deg"] > 30.0
     assert joints["knee_flexion"]["nearest_axis"]["joint"] == "knee_rotation"
     assert identifiability({"axis_in_parent_deg": 0.1, "point_in_parent_mm": 0.2}) == (
         "well determined"

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-__all__ = ["NULL_RTOL", "Normal", "scaled_norm", "solve_arrow", "uncertainty"]
+__all__ = ["NULL_RTOL", "Normal", "coupling", "scaled_norm", "solve_arrow", "uncertainty"]
 
 NULL_RTOL = 1e-10
 """Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
@@ -29,6 +29,7 @@ class Normal:
     g_q: Tensor  # (m, d) frame gradients
     g_t: Tensor  # (p,) geometry gradient
     scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
+    jacobians: list | None = None  # per chunk (weighted residual, J_θ, J_q), when kept
 
 
 def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
@@ -74,7 +75,7 @@ def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
     n_dof = normal.u.shape[-1]
     u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
     u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
-    hessian = normal.v - torch.einsum("mpd,mdr->pr", normal.w, u_inv_wt)
+    hessian = normal.v - coupling(normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
     scores = normal.scores - reduced.squeeze(-1)
     values, vectors = torch.linalg.eigh(0.5 * (hessian + hessian.T))
@@ -82,3 +83,12 @@ def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
     basis = vectors[:, kept]
     bread = (basis / values[kept]) @ basis.T  # the pseudo-inverse of H
     return bread @ (scores.T @ scores) @ bread, vectors[:, ~kept]
+
+
+def coupling(w: Tensor, u_inv_wt: Tensor) -> Tensor:
+    """``Σ_f W_f U_f⁻¹ W_fᵀ``, ``(p, p)``, from ``W`` ``(m, p, d)`` and ``U⁻¹Wᵀ`` ``(m, d, p)``.
+
+    One matrix product (an ``einsum`` over the frames took three times as long).
+    """
+    p = w.shape[1]
+    return w.permute(1, 0, 2).reshape(p, -1) @ u_inv_wt.reshape(-1, p)

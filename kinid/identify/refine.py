@@ -21,7 +21,7 @@ import torch
 from torch import Tensor
 
 from kinid.identify.anderson import Anderson
-from kinid.identify.arrow import Normal, scaled_norm, solve_arrow, uncertainty
+from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
 from kinid.identify.geometry_jacobian import residual_jacobian_chunks
 from kinid.identify.ik import _FORWARD_AD
@@ -50,6 +50,10 @@ class RefineSettings:
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
             about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
+        keep_elements: The normal equations keep every chunk's Jacobians for the geodesic
+            acceleration's products when they have at most this many entries in all (60 M:
+            480 MB in float64); above it those products are recomputed by automatic
+            differentiation.
         geodesic: Add the geodesic acceleration to each step, which follows curved, narrow
             valleys of the cost (weakly determined joints) in far fewer iterations. Once an
             accepted step's acceleration is below :data:`STRAIGHT` of its speed the valley is
@@ -70,6 +74,7 @@ class RefineSettings:
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
     chunk_elements: int = 4_000_000
+    keep_elements: int = 60_000_000
     geodesic: bool = True
     anderson: bool = True
     progress: Callable[[int, float], None] | None = None
@@ -196,20 +201,29 @@ def refine(
 
         return weighted
 
-    def curvature_gradient(theta_vec, q_mat, weights, step_t, step_q) -> tuple[Tensor, Tensor]:
+    def curvature_gradient(theta_vec, q_mat, weights, step_t, step_q, normal) -> tuple[Tensor, ...]:
         """``Jᵀ r_vv`` for the second directional derivative of the residual along the step.
 
-        ``r_vv ≈ (2/h)·((r(x + h·δ) - r(x))/h - J·δ)`` (finite difference of one forward-mode
-        product), and ``Jᵀ r_vv`` comes from one reverse-mode product.
+        ``r_vv ≈ (2/h)·((r(x + h·δ) - r(x))/h - J·δ)``: one more residual, and the products with
+        the Jacobians the normal equations kept (``normal.jacobians``), or else one forward-mode
+        and one reverse-mode product.
         """
         h = 0.1
         g_t = torch.zeros_like(theta_vec)
         g_q = []
-        for s in pieces:
+        kept = normal.jacobians or [None] * len(pieces)
+        for s, jacobians in zip(pieces, kept, strict=True):
             weighted = weighted_on(s, weights)
+            ahead = weighted(theta_vec + h * step_t, q_mat[s] + h * step_q[s])
+            if jacobians is not None:
+                r0, jt, jq = jacobians
+                jv = jt @ step_t + (jq @ step_q[s].unsqueeze(-1)).squeeze(-1)
+                r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
+                g_t += r_vv.reshape(-1) @ jt.reshape(-1, n_theta)
+                g_q.append((jq.transpose(1, 2) @ r_vv.unsqueeze(-1)).squeeze(-1))
+                continue
             with _FORWARD_AD:
                 r0, jv = torch.func.jvp(weighted, (theta_vec, q_mat[s]), (step_t, step_q[s]))
-            ahead = weighted(theta_vec + h * step_t, q_mat[s] + h * step_q[s])
             r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
             with torch.enable_grad():
                 _, pull = torch.func.vjp(weighted, theta_vec, q_mat[s])
@@ -232,14 +246,27 @@ def refine(
             settings.pos_scale,
             settings.rot_scale,
         )
+        keep = settings.geodesic and m * k * (n_theta + n_dof) <= settings.keep_elements
+        kept = []
         for rw, jt, jq in chunks:  # (c, k), (c, k, p), (c, k, d)
             u.append(jq.transpose(1, 2) @ jq)
             w.append(jt.transpose(1, 2) @ jq)
-            v += torch.einsum("mkp,mkr->pr", jt, jt)
+            flat = jt.reshape(-1, n_theta)
+            v += flat.T @ flat
             g_q.append((jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1))
-            scores.append(torch.einsum("mkp,mk->mp", jt, rw))
+            scores.append((rw.unsqueeze(1) @ jt).squeeze(1))
+            if keep:
+                kept.append((rw, jt, jq))
         scores_t = torch.cat(scores)
-        return Normal(torch.cat(u), torch.cat(w), v, torch.cat(g_q), scores_t.sum(0), scores_t)
+        return Normal(
+            torch.cat(u),
+            torch.cat(w),
+            v,
+            torch.cat(g_q),
+            scores_t.sum(0),
+            scores_t,
+            jacobians=kept if keep else None,
+        )
 
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
@@ -266,13 +293,13 @@ def refine(
                 u_d = u + damping * torch.diag_embed(scale_q) + eye_q
                 v_d = v + damping * torch.diag(scale_t) + eye_t
                 u_inv_wt = torch.linalg.solve(u_d, w.transpose(1, 2))  # (m, d, p)
-                schur = v_d - torch.einsum("mpd,mdr->pr", w, u_inv_wt)
+                schur = v_d - coupling(w, u_inv_wt)
                 system = (u_d, w, u_inv_wt, schur)
                 step_t, step_q = solve_arrow(system, g_t, g_q)
                 ratio = 0.0
                 if geodesic:
                     # geodesic acceleration (Transtrum & Sethna): follow the curved valley
-                    curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q)
+                    curv_t, curv_q = curvature_gradient(theta, q, weights, step_t, step_q, current)
                     accel_t, accel_q = solve_arrow(system, curv_t, curv_q)
                     speed = scaled_norm(step_t, step_q, scale_t, scale_q)
                     ratio = scaled_norm(accel_t, accel_q, scale_t, scale_q) / max(speed, 1e-300)
