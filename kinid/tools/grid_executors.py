@@ -10,7 +10,6 @@ dependency (``pip install "kinid[cluster]"``), imported only when asked for.
 
 from __future__ import annotations
 
-import os
 import re
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
@@ -18,6 +17,7 @@ from contextlib import contextmanager
 from dataclasses import asdict
 
 from kinid.errors import ConfigError
+from kinid.threads import available_cores
 from kinid.tools.grid_state import write_failure
 from kinid.tools.grid_tasks import GridTask, run_task
 
@@ -56,7 +56,7 @@ def run_grid(
     tick: Callable[[], None] | None = None,
     tick_seconds: float = 0.5,
 ) -> list[dict]:
-    """Run every task, ``jobs`` at a time (default: the machine's cores); records in task order.
+    """Run every task, ``jobs`` at a time (default: the process's cores); records in task order.
 
     A task that fails (a kinid error or an unexpected exception in it, or its worker lost for
     good) gives a record with ``error``; the other tasks go on.
@@ -74,7 +74,7 @@ def run_grid(
         return []
     own = executor is None
     if own:
-        executor = ProcessPoolExecutor(max_workers=min(jobs or os.cpu_count() or 1, len(tasks)))
+        executor = ProcessPoolExecutor(max_workers=min(jobs or available_cores(), len(tasks)))
     records: list[dict | None] = [None] * len(tasks)
     try:
         index: dict[Future, int] = {
@@ -180,7 +180,7 @@ def grid_executor(
     """
     check_executor_options(jobs=jobs, scheduler=scheduler, cluster=cluster)
     if scheduler is None and cluster is None:
-        yield None, f"{jobs or os.cpu_count() or 1} local processes"
+        yield None, f"{jobs or available_cores()} local processes"
         return
     if cluster is not None:
         workers = parse_cluster(cluster)
