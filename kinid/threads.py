@@ -9,11 +9,18 @@ Two things make a torch run on a shared CPU slow out of proportion to the load:
   :func:`passive_openmp` sets ``OMP_WAIT_POLICY=PASSIVE`` (idle threads sleep) unless the user set
   it; OpenMP reads it once, when torch's library loads, so :mod:`kinid` calls it before it first
   imports torch.
-- **More threads than cores.** torch starts one thread per physical core of the machine, not per
-  core this process is allowed to run on (a ``taskset``, a container's CPU quota, a batch job's
-  allocation). :func:`configure_threads` caps the count at :func:`available_cores`.
+- **Threads that do not pay.** kinid's operations are small (mini-batches of 256 frames, a few
+  bodies): with two threads, even waiting passively, waking the second thread for each of them
+  cost more than it saved. ``benchmarks/bench_speed.py`` on the 2-core machine, one thread
+  against two: the demo 15.9 s against 15.5 s, the real hand 24.8 s against 28.0 s, the finger
+  12.6 s against 16.3 s, the 1-DOF knee 6.7 s against 9.1 s, at half the CPU time. So the command
+  line runs torch on :data:`DEFAULT_THREADS` thread unless told otherwise, and never on more
+  threads than the cores this process may run on (:func:`available_cores`: its affinity, a
+  container's CPU quota), which torch's own default (one per physical core of the machine) can
+  exceed.
 
-``KINID_THREADS`` (or ``kinid identify --threads``) sets the count explicitly.
+``KINID_THREADS`` (or ``kinid identify --threads``) sets the count explicitly (capped the same
+way only when it is not given).
 """
 
 from __future__ import annotations
@@ -22,10 +29,18 @@ import math
 import os
 from pathlib import Path
 
-__all__ = ["THREADS_ENV", "available_cores", "configure_threads", "passive_openmp"]
+__all__ = [
+    "DEFAULT_THREADS",
+    "THREADS_ENV",
+    "available_cores",
+    "configure_threads",
+    "passive_openmp",
+]
 
 THREADS_ENV = "KINID_THREADS"
 """Environment variable with the number of torch threads kinid uses."""
+DEFAULT_THREADS = 1
+"""torch threads of a ``kinid`` command when neither ``--threads`` nor ``KINID_THREADS`` says."""
 _CGROUP_CPU_MAX = Path("/sys/fs/cgroup/cpu.max")
 
 
@@ -67,8 +82,8 @@ def configure_threads(threads: int | None = None) -> int:
     """Set torch's intra-op thread count and return it.
 
     Args:
-        threads: The count; None takes ``KINID_THREADS`` when set, else torch's default capped
-            at :func:`available_cores`.
+        threads: The count; None takes ``KINID_THREADS`` when set, else
+            :data:`DEFAULT_THREADS` capped at :func:`available_cores`.
 
     Raises:
         ConfigError: ``threads`` (or ``KINID_THREADS``) is not a positive integer.
@@ -89,7 +104,7 @@ def configure_threads(threads: int | None = None) -> int:
             if threads < 1:
                 raise ConfigError(f"{THREADS_ENV}={text!r}: expected a positive number of threads")
         else:
-            threads = min(torch.get_num_threads(), available_cores())
+            threads = min(DEFAULT_THREADS, available_cores())
     if threads < 1:
         raise ConfigError(f"threads must be a positive number, got {threads}")
     if torch.get_num_threads() != threads:

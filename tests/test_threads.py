@@ -36,14 +36,33 @@ def test_a_wait_policy_the_user_set_is_kept():
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="needs CPU affinity (Linux)")
-def test_threads_are_capped_at_the_cores_the_process_may_use():
+def test_the_available_cores_are_the_processs_affinity():
     code = (
         "import os; os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})\n"
-        "import torch; torch.set_num_threads(4)\n"
-        "from kinid.threads import configure_threads, available_cores\n"
-        "print(available_cores(), configure_threads(), torch.get_num_threads())"
+        "from kinid.threads import available_cores\n"
+        "print(available_cores())"
     )
-    assert _python(code) == "1 1 1"
+    assert _python(code) == "1"
+
+
+def test_the_default_is_one_thread_whatever_torch_starts_with():
+    code = (
+        "import torch; torch.set_num_threads(4)\n"
+        "from kinid.threads import configure_threads\n"
+        "print(configure_threads(), torch.get_num_threads())"
+    )
+    assert _python(code) == "1 1"
+
+
+def test_the_default_is_capped_at_the_available_cores(monkeypatch):
+    before = torch.get_num_threads()
+    monkeypatch.setattr(threads, "DEFAULT_THREADS", 8)
+    monkeypatch.setattr(threads, "available_cores", lambda: 3)
+    try:
+        assert threads.configure_threads() == 3
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_kinid_threads_sets_the_count():

@@ -206,7 +206,8 @@ _OPTIONS = (
         "--threads",
         type=click.IntRange(min=1),
         default=None,
-        help="torch CPU threads [default: $KINID_THREADS, else the cores this process may use].",
+        help="torch CPU threads [default: $KINID_THREADS, else 1: kinid's small operations gain "
+        "nothing from more].",
     ),
     click.option(
         "--resume",
