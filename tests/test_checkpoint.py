@@ -38,7 +38,9 @@ from .conftest import REPO
 ROBOT = REPO / "models" / "knee_1dof.urdf"
 FRAMES = 300
 # 270 training frames in batches of 64: 5 steps an epoch
-CLI_ARGS = ("--epochs", "12", "--batch-size", "64", "--seed", "4", "--checkpoint-every", "0")
+# all 12 epochs (no plateau stop), so that the run is still inside the autoencoder when it is killed
+CLI_ARGS = ("--epochs", "12", "--plateau-patience", "0", "--batch-size", "64", "--seed", "4",
+            "--checkpoint-every", "0")  # fmt: skip
 
 
 @pytest.fixture(scope="module", autouse=True)
