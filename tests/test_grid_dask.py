@@ -189,3 +189,23 @@ def test_compare_on_a_running_scheduler_with_a_glob_of_recordings(tmp_path, take
     assert "4/4 done, 0 failed" in result.output
     assert {"A-take1", "B-take1"} == {p.name for p in (out / "recordings").iterdir()}
     assert (out / "val_mse_per_recording.png").exists()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_leaves_no_out_directory(monkeypatch, tmp_path):
+    import functools
+
+    import kinid.tools.grid as grid
+
+    monkeypatch.setattr(grid, "grid_executor", functools.partial(grid_executor, timeout=0.5))
+    data = tmp_path / "take.npz"
+    recording, _, _ = kinid.simulate(kinid.load_robot(KNEE), 50, seed=0)
+    kinid.write_recording(recording, data)
+    out = tmp_path / "grid"
+    result = CliRunner().invoke(
+        cli,
+        ["compare", "--robot", str(KNEE), "--data", str(data), "--scheduler", "tcp://127.0.0.1:9"]
+        + ["--out", str(out), "--seeds", "1", "-q"],
+    )
+    assert result.exit_code == 1
+    assert result.output.count("\n") == 1 and "no Dask scheduler answers" in result.output
+    assert not out.exists()

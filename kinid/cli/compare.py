@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import click
@@ -169,26 +170,31 @@ def compare(
         say(f"data: {path}: {read_recording(path, **read).summary()}")
     for robot in dict.fromkeys(t.robot for t in plan.pending):
         load_robot(robot)
-    open_grid_dir(out, tasks, plan)
-    if plan.finished:
-        rest = f"running the other {len(plan.pending)}" if plan.pending else "nothing to run"
-        say(
-            f"{out}: {len(plan.finished)} of {len(tasks)} runs finished before and are kept; "
-            f"{rest} (--force starts over)"
+    with contextlib.ExitStack() as stack:
+        executor, where = None, None
+        if plan.pending:  # an unreachable scheduler fails here, before --out is written
+            executor, where = stack.enter_context(
+                grid_executor(jobs=jobs, scheduler=scheduler, cluster=cluster)
+            )
+        open_grid_dir(out, tasks, plan)
+        if plan.finished:
+            rest = f"running the other {len(plan.pending)}" if plan.pending else "nothing to run"
+            say(
+                f"{out}: {len(plan.finished)} of {len(tasks)} runs finished before and are kept; "
+                f"{rest} (--force starts over)"
+            )
+        progress = GridProgress(
+            len(plan.pending),
+            skipped=len(plan.finished),
+            quiet=quiet,
+            show_recording=len(paths) > 1,
         )
-    progress = GridProgress(
-        len(plan.pending),
-        skipped=len(plan.finished),
-        quiet=quiet,
-        show_recording=len(paths) > 1,
-    )
-    if plan.pending:
-        with grid_executor(jobs=jobs, scheduler=scheduler, cluster=cluster) as (executor, where):
+        if plan.pending:
             say(f"running {len(plan.pending)} runs on {where}")
             run_grid(
                 plan.pending, jobs=jobs, executor=executor, progress=progress, tick=progress.tick
             )
-    progress.close()
+        progress.close()
     table = write_grid_outputs(out, tasks)
     if not quiet:
         click.echo(table)
