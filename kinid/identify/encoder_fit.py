@@ -19,6 +19,7 @@ from torch import Tensor
 
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
+from kinid.identify.train_state import cosine_factor
 
 __all__ = ["REFIT_EPOCHS", "REFIT_STEPS", "AngleFit", "fit_encoder_to_angles"]
 
@@ -109,9 +110,8 @@ def fit_encoder_to_angles(
         for first in range(0, len(frames), batch_size):
             rows = order[first : first + batch_size]
             fraction = (epoch * n_batches + first // batch_size) / max(total, 1)
-            cosine = 0.5 * (1.0 + math.cos(math.pi * fraction))
             for group in optimizer.param_groups:
-                group["lr"] = base_lr * (final_lr_fraction + (1.0 - final_lr_fraction) * cosine)
+                group["lr"] = base_lr * cosine_factor(fraction, final_lr_fraction)
             batch = dataset.batch(frames[rows.numpy()], device)
             error = (encoder(batch).mean - targets[rows.to(device)]) / scales
             loss = error.square().mean()
@@ -120,7 +120,8 @@ def fit_encoder_to_angles(
                 outcome.skipped += 1
                 continue
             loss.backward()
-            if not all(bool(torch.isfinite(p.grad).all()) for p in params if p.grad is not None):
+            norm = torch.nn.utils.clip_grad_norm_(params, math.inf)  # the norm only, no clipping
+            if not bool(torch.isfinite(norm)):
                 outcome.skipped += 1
                 continue
             optimizer.step()

@@ -20,6 +20,7 @@ __all__ = [
     "PLATEAU_PATIENCE",
     "REFINED_MAX_STEPS",
     "capped_epochs",
+    "cosine_factor",
     "HistoryRow",
     "LoopState",
     "TrainOutcome",
@@ -196,3 +197,8 @@ def capped_epochs(epochs: int, frames: int, batch_size: int, max_steps: int | No
         return epochs
     per_epoch = math.ceil(frames / batch_size)
     return min(epochs, max(1, math.ceil(max_steps / per_epoch)))
+
+
+def cosine_factor(fraction: float, final: float) -> float:
+    """The learning-rate factor of a cosine schedule at ``fraction`` of the run: 1 → ``final``."""
+    return final + (1.0 - final) * (0.5 * (1.0 + math.cos(math.pi * fraction)))

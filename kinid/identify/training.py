@@ -41,7 +41,7 @@ from kinid.identify.train_state import DEFAULT_EPOCHS as DEFAULT_EPOCHS
 from kinid.identify.train_state import PLATEAU_PATIENCE as PLATEAU_PATIENCE
 from kinid.identify.train_state import REFINED_MAX_STEPS as REFINED_MAX_STEPS
 from kinid.identify.train_state import HistoryRow as HistoryRow
-from kinid.identify.train_state import LoopState, capped_epochs
+from kinid.identify.train_state import LoopState, capped_epochs, cosine_factor
 from kinid.identify.train_state import TrainOutcome as TrainOutcome
 from kinid.identify.train_state import TrainSettings as TrainSettings
 
@@ -190,8 +190,7 @@ class Trainer:
 
     def _set_lr(self, fraction: float, backoff: float) -> float:
         s = self.settings
-        cosine = 0.5 * (1.0 + math.cos(math.pi * fraction))
-        factor = (s.final_lr_fraction + (1.0 - s.final_lr_fraction) * cosine) * backoff
+        factor = cosine_factor(fraction, s.final_lr_fraction) * backoff
         assert self.optimizer is not None
         for group in self.optimizer.param_groups:
             group["lr"] = group["base_lr"] * factor
