@@ -13,6 +13,7 @@ from torch import Tensor
 import kinid
 from kinid.geometry import translation
 from kinid.model.axis_joint import AxisJoint
+from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.joint_type import (
     AXES,
     TRANSLATION,
@@ -47,6 +48,17 @@ class PrismaticJoint(AxisJoint):
         basis = torch.cat([eye * 0, axis], 1).unsqueeze(0)  # (1, 3, 4): t = (q - ref) a
         base = torch.cat([eye, axis * 0], 1)  # (3, 4): R = I
         return q[:, :1] - self.ref, basis, base
+
+    def linear_terms_derivatives(self, q: Tensor) -> LinearTermsDerivatives:
+        # basis [0 | a]: by the raw axis through da/du = (I - a aᵀ) / |u|
+        coeffs, basis, base = self.linear_terms(q)
+        axis = self.axis
+        eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
+        by_raw = torch.zeros(3, 1, 3, 4, dtype=axis.dtype, device=axis.device)
+        by_raw[:, 0, :, 3] = ((eye - axis.unsqueeze(-1) * axis) / self.axis_raw.norm()).T
+        by_q = torch.ones_like(coeffs).unsqueeze(-1)
+        no_base = torch.zeros(3, 3, 4, dtype=axis.dtype, device=axis.device)
+        return LinearTermsDerivatives(coeffs, basis, base, by_q, {"axis_raw": (by_raw, no_base)})
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         m = q.shape[0]

@@ -19,6 +19,7 @@ from kinid.geometry import (
     translation,
 )
 from kinid.model.axis_joint import AxisJoint
+from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.joint_type import (
     AXES,
     POSITIONS,
@@ -61,6 +62,28 @@ class RevoluteJoint(AxisJoint):
         angle = q[:, 0] - self.ref
         coeffs = torch.stack([torch.sin(angle), 1 - torch.cos(angle)], dim=-1)  # (m, 2)
         return coeffs, basis, base
+
+    def linear_terms_derivatives(self, q: Tensor) -> LinearTermsDerivatives:
+        # d/da_i of K is skew(e_i) = G_i, of K² is G_i K + K G_i; by the raw axis through
+        # da/du = (I - a aᵀ) / |u|. By the point, only the translation column moves: -K e_j.
+        coeffs, basis, base = self.linear_terms(q)
+        angle = q[:, 0] - self.ref
+        by_q = torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1).unsqueeze(-1)
+        axis, point = self.axis, self.point.unsqueeze(-1)
+        eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
+        k, gens = skew(axis), skew(eye)  # (3, 3), (3, 3, 3)
+        by_axis = torch.stack(
+            [torch.cat([g, -(g @ point)], -1) for g in (gens, gens @ k + k @ gens)], dim=1
+        )  # (3, 2, 3, 4) by a_i
+        d_axis = (eye - axis.unsqueeze(-1) * axis) / torch.linalg.vector_norm(self.axis_raw)
+        by_raw = torch.einsum("ij,ikab->jkab", d_axis, by_axis)
+        by_point = torch.zeros(3, 2, 3, 4, dtype=axis.dtype, device=axis.device)
+        by_point[:, 0, :, 3] = -k.T
+        by_point[:, 1, :, 3] = -(k @ k).T
+        no_base = torch.zeros(3, 3, 4, dtype=axis.dtype, device=axis.device)
+        return LinearTermsDerivatives(
+            coeffs, basis, base, by_q, {"axis_raw": (by_raw, no_base), "point": (by_point, no_base)}
+        )
 
     def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
         coeffs, basis, base = self.linear_terms(q)

@@ -82,6 +82,8 @@ def _npz(path, arrays, **changes):
 def test_identify_writes_every_output_file(run_dir):
     assert sorted(p.name for p in run_dir.iterdir()) == sorted(OUTPUT_FILES)
     assert not [p for p in run_dir.parent.iterdir() if p.name.startswith(".")]  # no staging
+    for figure in ("training.png", "axes.png"):  # drawn by the figure worker
+        assert (run_dir / figure).read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
 
 
 def test_report_has_joints_metrics_config_versions_timing(run_dir):

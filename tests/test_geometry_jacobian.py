@@ -239,6 +239,9 @@ class _Branchy(RevoluteJoint):
             raise RuntimeError("vmap: this joint cannot be batched")
         return super().linear_terms(q)
 
+    def linear_terms_derivatives(self, q):
+        return None  # as a third-party type without closed forms: forward-mode AD
+
 
 class _BranchyPlugin:
     @staticmethod

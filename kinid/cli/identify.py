@@ -28,11 +28,14 @@ def identify(**opts) -> None:
     from kinid.runs.layout import check_output_dir, resume_command
     from kinid.runs.outputs import next_run_dir, write_run
     from kinid.threads import configure_threads
+    from kinid.tools.figure_worker import FigureWorker
     from kinid.tools.summary import summary_lines
 
     ctx = click.get_current_context()
     if opts["threads"] is not None:
         configure_threads(opts["threads"])
+    # draws the figures on another core: started now, it is warm when the run ends
+    figures = ctx.with_resource(FigureWorker())
     if opts["resume"] is not None:
         checkpoint = Checkpointer.open(opts["resume"], every=given(ctx, "checkpoint_every"))
         check_resume_options(ctx, opts, checkpoint)
@@ -87,7 +90,7 @@ def identify(**opts) -> None:
             )
         finally:
             progress.close()
-        warnings = write_run(run, out)
+        warnings = write_run(run, out, figures=figures)
     except KeyboardInterrupt:
         if checkpoint.saved is None:
             click.echo(

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from kinid.identify.adam import Adam
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
 from kinid.identify.train_state import cosine_factor
@@ -98,7 +99,7 @@ def fit_encoder_to_angles(
         return outcome
     device = targets.device
     base_lr = encoder.lr or lr
-    optimizer = torch.optim.Adam(params, lr=base_lr)
+    optimizer = Adam(params, lr=base_lr)
     scales = scales.to(targets)
     n_batches = math.ceil(len(frames) / batch_size)
     total = epochs * n_batches

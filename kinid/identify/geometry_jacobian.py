@@ -3,11 +3,11 @@
 The Levenberg-Marquardt refinement (:mod:`kinid.identify.refine`) needs, per chunk of frames,
 the Jacobians of the weighted, flattened pose residual by the geometry θ and by each frame's
 coordinates q. Pushing one tangent per column through the whole forward kinematics
-(:func:`kinid.identify.ik.forward_jacobian`) repeats the same products for every column. Here
-each column enters one local transform ``L`` of the product
+(:func:`kinid.identify.forward_ad.forward_jacobian`) repeats the same products for every
+column. Here each column enters one local transform ``L`` of the product
 (:mod:`kinid.identify.local_jacobians`), whose derivative ``dL`` comes from ``L`` alone
-(forward-mode AD on one joint, a closed form for the fixed transforms), and the pose of every
-tracked body ``b`` below it moves by
+(a closed form for the built-in joints and the fixed transforms, forward-mode AD on one
+joint for third-party ones), and the pose of every tracked body ``b`` below it moves by
 
     ``dP_b = W_before · dL · W_after⁻¹ · P_b = H · P_b``,
 
@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.ik import forward_jacobian
+from kinid.identify.forward_ad import forward_jacobian
 from kinid.identify.local_jacobians import (
     ChainFactors,
     UnsupportedChain,

@@ -1,57 +1,21 @@
 """Per-frame inverse kinematics with the geometry held fixed (batched Levenberg-Marquardt).
 
 Each frame's joint coordinates are independent given the geometry, so the normal equations are
-``(b, n_dof, n_dof)`` blocks solved all at once. Jacobians come from forward-mode AD, one
-Jacobian-vector product per DOF over the whole batch.
+``(b, n_dof, n_dof)`` blocks solved all at once. Jacobians by q are propagated along the chain's
+tree (:mod:`kinid.identify.geometry_jacobian`; forward-mode AD for chains it does not cover).
 """
 
 from __future__ import annotations
-
-import threading
 
 import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
+from kinid.identify.forward_ad import forward_jacobian
+from kinid.identify.geometry_jacobian import residual_jacobians
 from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 
-__all__ = ["solve_ik", "forward_jacobian"]
-
-_FORWARD_AD = threading.Lock()
-"""Forward-mode AD keeps process-wide state: runs in threads (``kinid compare`` with a thread
-pool) take turns."""
-
-
-def forward_jacobian(fn, x: Tensor, chunk: int | None = None) -> Tensor:
-    """Jacobian of ``fn`` by forward-mode AD: one batched Jacobian-vector product per column.
-
-    The columns' tangents are pushed through ``fn`` together (``torch.func.vmap`` over the
-    tangents, ``chunk`` at a time), which costs one batched pass instead of one pass per column.
-    A function that cannot be vmapped (e.g. a third-party joint type with data-dependent Python
-    control flow) falls back to one pass per column, with the same result.
-
-    Args:
-        fn: Maps ``x`` to an ``(m, k)`` residual.
-        x: ``(m, d)`` per-frame coordinates (row ``i`` of the output depends only on row ``i``)
-            or a ``(p,)`` parameter vector shared by all rows.
-        chunk: Most columns per batched pass (all when None).
-
-    Returns:
-        ``(m, k, d)`` or ``(m, k, p)``: the derivative of each residual row by each column.
-    """
-    n = x.shape[-1]
-    tangents = torch.zeros((n, *x.shape), dtype=x.dtype, device=x.device)
-    tangents.view(n, -1, n)[:, :, :] = torch.eye(n, dtype=x.dtype, device=x.device).unsqueeze(1)
-
-    def push(tangent: Tensor) -> Tensor:
-        return torch.func.jvp(fn, (x,), (tangent,))[1]
-
-    with _FORWARD_AD:
-        try:
-            columns = torch.func.vmap(push, chunk_size=chunk)(tangents)  # (n, m, k)
-        except RuntimeError:
-            columns = torch.stack([push(t) for t in tangents])
-    return columns.movedim(0, -1)
+__all__ = ["solve_ik", "forward_jacobian"]  # forward_jacobian: re-exported from forward_ad
 
 
 def solve_ik(
@@ -100,12 +64,18 @@ def solve_ik(
             pred = chain(qq, batch.anchor)
             return pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale).flatten(1)
 
+        no_theta = q.new_zeros(0)
+
+        def jacobian(qq: Tensor) -> Tensor:  # by q alone, along the tree (AD where it cannot)
+            scales = (pos_scale, rot_scale)
+            return residual_jacobians(chain, [], no_theta, qq, batch, None, *scales)[2]
+
         damping = torch.full((b,), 1e-3, dtype=q.dtype, device=q.device)
         r = residual(q)
         cost = r.square().sum(1)
         eye = torch.eye(n_dof, dtype=q.dtype, device=q.device)
         for _ in range(iterations):
-            jac = forward_jacobian(residual, q)  # (b, k, n_dof)
+            jac = jacobian(q)  # (b, k, n_dof)
             normal = jac.transpose(1, 2) @ jac
             grad = (jac.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1)
             scale = normal.diagonal(dim1=1, dim2=2).clamp(min=1e-12)

@@ -25,8 +25,9 @@ from torch import Tensor
 
 from kinid.geometry import quat_to_matrix
 from kinid.identify.chain import TrackedChain
-from kinid.identify.ik import _FORWARD_AD
+from kinid.identify.forward_ad import FORWARD_AD
 from kinid.model import kernel
+from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.kinematic_model import KinematicModel
 from kinid.model.rigid import RigidTransform
 
@@ -57,8 +58,14 @@ class _Motion(torch.nn.Module):
         self.inner = joint
         self.constant = constant
 
-    def forward(self, qj: Tensor) -> tuple[Tensor, ...]:
-        """``(coeffs (m, k), basis (k, 3, 4), base (3, 4))``, or ``(motion (m, 3, 4),)``."""
+    def forward(self, qj: Tensor, closed_form: bool = False):
+        """``(coeffs (m, k), basis (k, 3, 4), base (3, 4))``, or ``(motion (m, 3, 4),)``.
+
+        With ``closed_form``, the joint's :meth:`~kinid.JointType.linear_terms_derivatives`
+        (None where it has none).
+        """
+        if closed_form:
+            return None if self.constant else self.inner.linear_terms_derivatives(qj)
         terms = None if self.constant else self.inner.linear_terms(qj)
         if terms is None:
             return (kernel.affine(*self.inner.transform(qj)),)
@@ -291,11 +298,11 @@ def joint_jacobian(
     flat = torch.cat([v.reshape(-1) for v in factor.values(theta).values()] + [theta[:0]])
     sizes = [shape.numel() for _, shape, _ in factor.theta]
 
-    def value(pvec: Tensor, qj: Tensor) -> tuple[Tensor, ...]:
+    def value(pvec: Tensor, qj: Tensor, closed_form: bool = False):
         pieces = pvec.split(sizes)
         names = ["inner." + name for name, _, _ in factor.theta]
         state = {n: v.view(s) for n, v, (_, s, _) in zip(names, pieces, factor.theta, strict=True)}
-        return torch.func.functional_call(factor.motion, state, (qj,))
+        return torch.func.functional_call(factor.motion, state, (qj, closed_form))
 
     if factor.mimic is not None:
         gain, shift = factor.mimic
@@ -304,23 +311,27 @@ def joint_jacobian(
         qj = q[:, factor.q_columns[0] : factor.q_columns[-1] + 1]
     else:
         qj = q[:1, :0]  # a joint without DOF: a constant transform
+    n = factor.n_columns
+    slope = 1.0 if factor.mimic is None else factor.mimic[0]
+    if n and derivatives:
+        closed = _closed_form(factor, value(flat, qj, closed_form=True), slope)
+        if closed is not None:
+            return closed
     pieces = value(flat, qj)
     out = _motion(pieces)
-    n = factor.n_columns
     if n == 0 or not derivatives:
         return out, None
     n_theta = flat.numel()
     tangent_p = torch.zeros(n, n_theta, dtype=theta.dtype, device=theta.device)
     tangent_p[:n_theta] = torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
     tangent_q = torch.zeros((n, *qj.shape), dtype=qj.dtype, device=qj.device)
-    slope = 1.0 if factor.mimic is None else factor.mimic[0]
     for k in range(len(factor.q_columns)):
         tangent_q[n_theta + k, :, k] = slope  # a mimic's coordinate moves m× its leader's
 
     def push(tp: Tensor, tq: Tensor) -> tuple[Tensor, ...]:
         return torch.func.jvp(value, (flat, qj), (tp, tq))[1]
 
-    with _FORWARD_AD:
+    with FORWARD_AD:
         try:
             tangents = torch.func.vmap(push)(tangent_p, tangent_q)  # each (n, ...)
         except RuntimeError:  # a transform that cannot be vmapped: one pass per column
@@ -328,3 +339,26 @@ def joint_jacobian(
             tangents = tuple(torch.stack(parts) for parts in zip(*columns, strict=True))
     jac = _motion_tangents(pieces, tangents)  # (n, m, 3, 4)
     return out, jac.expand(n, out.shape[0], 3, 4).movedim(0, 1)
+
+
+def _closed_form(
+    factor: Factor, closed: LinearTermsDerivatives | None, slope: float
+) -> tuple[Tensor, Tensor] | None:
+    """:func:`joint_jacobian`'s result from a joint's closed-form derivatives.
+
+    None when the joint gives none, or leaves out a parameter in θ.
+    """
+    if closed is None or any(name not in closed.by_parameter for name, _, _ in factor.theta):
+        return None
+    pieces = (closed.coeffs, closed.basis, closed.base)
+    m, k = closed.coeffs.shape
+    n_q = len(factor.q_columns)
+    like = closed.basis
+    d_coeffs = like.new_zeros(factor.n_columns, m, k)
+    d_coeffs[factor.n_columns - n_q :] = slope * closed.coeffs_by_q[:, :, :n_q].permute(2, 0, 1)
+    no_q = (like.new_zeros(n_q, k, 3, 4), like.new_zeros(n_q, 3, 4))
+    by_theta = [closed.by_parameter[name] for name, _, _ in factor.theta] + [no_q]
+    d_basis = torch.cat([d for d, _ in by_theta])
+    d_base = torch.cat([d for _, d in by_theta])
+    jac = _motion_tangents(pieces, (d_coeffs, d_basis, d_base))  # (n, m, 3, 4)
+    return _motion(pieces), jac.movedim(0, 1)

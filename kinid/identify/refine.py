@@ -23,8 +23,8 @@ from torch import Tensor
 from kinid.identify.anderson import Anderson
 from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
+from kinid.identify.forward_ad import FORWARD_AD
 from kinid.identify.geometry_jacobian import residual_jacobian_chunks
-from kinid.identify.ik import _FORWARD_AD
 from kinid.identify.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -222,7 +222,7 @@ def refine(
                 g_t += r_vv.reshape(-1) @ jt.reshape(-1, n_theta)
                 g_q.append((jq.transpose(1, 2) @ r_vv.unsqueeze(-1)).squeeze(-1))
                 continue
-            with _FORWARD_AD:
+            with FORWARD_AD:
                 r0, jv = torch.func.jvp(weighted, (theta_vec, q_mat[s]), (step_t, step_q[s]))
             r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
             with torch.enable_grad():

@@ -30,6 +30,7 @@ import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError
+from kinid.identify.adam import Adam
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import Encoder
 from kinid.identify.metrics import (
@@ -150,7 +151,7 @@ class Trainer:
                 {"params": geometry, "lr": settings.geometry_lr, "base_lr": settings.geometry_lr}
             )
         self.params = enc + net + list(geometry)
-        self.optimizer = torch.optim.Adam(groups) if groups else None
+        self.optimizer = Adam(groups) if groups else None
         self.modules = torch.nn.ModuleList([chain, encoder, regularizer])
         step = max(1, len(dataset.train_frames) // EVAL_TRAIN_FRAMES)
         # (label, frames, their batch) of every evaluation, built once

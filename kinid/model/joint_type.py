@@ -35,6 +35,7 @@ import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError
+from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.joint_element import JointElement
 from kinid.model.spec import JointSpec
 
@@ -313,6 +314,13 @@ class JointType(torch.nn.Module, abc.ABC):
         ``1 - cos θ``; prismatic: ``q - ref``) return ``(coeffs (m, k), basis (k, 3, 4),
         base (3, 4))`` so the kernel can fold the fixed transform before the joint into ``basis``.
         The default, None, means "use :meth:`transform`".
+        """
+        return None
+
+    def linear_terms_derivatives(self, q: Tensor) -> LinearTermsDerivatives | None:
+        """Optional: :meth:`linear_terms` with their derivatives in closed form.
+
+        The default, None: forward-mode AD on the joint (:mod:`kinid.model.joint_derivatives`).
         """
         return None
 

@@ -33,6 +33,7 @@ from kinid.atomic import (
 from kinid.errors import ExportError
 from kinid.identify.run import IdentifyRun
 from kinid.runs.layout import REPORT_FILE, check_output_dir
+from kinid.tools.figure_worker import FigureWorker
 from kinid.tools.plotting import plot_axes_3d, plot_training
 
 __all__ = ["OUTPUT_FILES", "angles_csv", "history_csv", "next_run_dir", "write_run"]
@@ -105,7 +106,12 @@ def history_csv(run: IdentifyRun) -> str:
     return _csv_text(["stage", *(fields or [])], rows)
 
 
-def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> list[str]:
+def write_run(
+    run: IdentifyRun,
+    out_dir: str | Path,
+    force: bool = False,
+    figures: FigureWorker | None = None,
+) -> list[str]:
     """Write the run's files into ``out_dir`` atomically.
 
     Args:
@@ -113,6 +119,7 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
         out_dir: Target directory (created; parents too). When it is the directory the run
             checkpointed into, the files replace the checkpoint there (``force`` is not needed).
         force: Replace an existing non-empty directory.
+        figures: The drawing process to draw the figures in (None: this process).
 
     Returns:
         Warnings (a model format the identified model cannot be written in).
@@ -129,6 +136,10 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
 
     def write(staging: Path) -> None:
         report = dict(run.report)
+        # submitted first: a worker draws them while the rest is written
+        plot_training(run, staging / "training.png", worker=figures)
+        if run.initial is not None:
+            plot_axes_3d(run.initial, run.model, staging / "axes.png", worker=figures)
         exports = {}
         writers = (("identified.urdf", run.model.to_urdf), ("identified.xml", run.model.to_mjcf))
         for name, writer in writers:
@@ -141,9 +152,8 @@ def write_run(run: IdentifyRun, out_dir: str | Path, force: bool = False) -> lis
         report["exports"] = exports
         atomic_write_text(staging / "angles.csv", angles_csv(run))
         atomic_write_text(staging / "history.csv", history_csv(run))
-        plot_training(run, staging / "training.png")
-        if run.initial is not None:
-            plot_axes_3d(run.initial, run.model, staging / "axes.png")
+        if figures is not None:
+            figures.finish()
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
         atomic_write_text(staging / REPORT_FILE, text + "\n")
 

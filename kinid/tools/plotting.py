@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["plot_training"]
+from kinid.tools.figure_worker import FigureWorker, draw
+
+__all__ = ["plot_training", "plot_axes_3d", "training_figure_data", "axes_figure_data"]
 
 
 def _pyplot():
@@ -16,50 +18,48 @@ def _pyplot():
     return plt
 
 
-def plot_training(run, path: str | Path) -> None:
+def training_figure_data(run) -> dict:
+    """What ``training.png`` shows of a finished run, as plain data.
+
+    Args:
+        run: A finished :class:`kinid.identify.run.IdentifyRun`.
+
+    Returns:
+        The data :func:`kinid.tools.figure_drawing.draw_training` draws.
+    """
+    history = run.outcome.history
+    scales = run.report.get("loss_scales", {})
+    metrics = run.report.get("metrics", {})
+    return {
+        "epochs": [r.epoch for r in history],
+        "train_loss": [r.train_loss for r in history],
+        "val_loss": [r.val_loss for r in history],
+        "best_epoch": run.outcome.best_epoch,
+        "seconds": [r.time_s for r in history],
+        "val_pos_mm": [r.val_pos_rmse_mm for r in history],
+        "val_rot_deg": [r.val_rot_rmse_deg for r in history],
+        "loss_label": "loss (scaled residual², 1 = {:g} mm or {:g}°)".format(
+            1e3 * scales.get("pos_scale_m", float("nan")),
+            57.29577951308232 * scales.get("rot_scale_rad", float("nan")),
+        ),
+        "title": (
+            f"{run.model.name}: --reg {run.config.reg} --encoder {run.config.encoder}   "
+            f"val_mse {metrics.get('val_mse', float('nan')):.3g}, "
+            f"{metrics.get('val_pos_rmse_mm', float('nan')):.2f} mm, "
+            f"{metrics.get('val_rot_rmse_deg', float('nan')):.2f}°"
+        ),
+    }
+
+
+def plot_training(run, path: str | Path, worker: FigureWorker | None = None) -> None:
     """``training.png``: train/validation loss per epoch, and validation errors over time.
 
     Args:
         run: A finished :class:`kinid.identify.run.IdentifyRun`.
         path: PNG file to write.
+        worker: The drawing process to draw it in (None: this process).
     """
-    plt = _pyplot()
-    history = run.outcome.history
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    if history:
-        epochs = [r.epoch for r in history]
-        left.semilogy(epochs, [r.train_loss for r in history], label="train loss")
-        left.semilogy(epochs, [r.val_loss for r in history], label="validation loss")
-        left.axvline(run.outcome.best_epoch, color="grey", ls=":", label="kept state")
-        seconds = [r.time_s for r in history]
-        right.plot(seconds, [r.val_pos_rmse_mm for r in history], color="C2", label="position")
-        right.set_ylabel("validation position RMSE (mm)")
-        twin = right.twinx()
-        twin.plot(seconds, [r.val_rot_rmse_deg for r in history], color="C3", label="rotation")
-        twin.set_ylabel("validation rotation RMSE (deg)")
-        lines = right.get_lines() + twin.get_lines()
-        right.legend(lines, [line.get_label() for line in lines], loc="upper right")
-        left.legend()
-    else:
-        left.text(0.5, 0.5, "no training epochs", ha="center", va="center")
-    scales = run.report.get("loss_scales", {})
-    left.set_xlabel("epoch")
-    left.set_ylabel(
-        "loss (scaled residual², 1 = {:g} mm or {:g}°)".format(
-            1e3 * scales.get("pos_scale_m", float("nan")),
-            57.29577951308232 * scales.get("rot_scale_rad", float("nan")),
-        )
-    )
-    right.set_xlabel("training time (s)")
-    metrics = run.report.get("metrics", {})
-    fig.suptitle(
-        f"{run.model.name}: --reg {run.config.reg} --encoder {run.config.encoder}   "
-        f"val_mse {metrics.get('val_mse', float('nan')):.3g}, "
-        f"{metrics.get('val_pos_rmse_mm', float('nan')):.2f} mm, "
-        f"{metrics.get('val_rot_rmse_deg', float('nan')):.2f}°"
-    )
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    draw("training", training_figure_data(run), path, worker)
 
 
 def _read_csv(path: Path) -> list[dict]:
@@ -148,8 +148,62 @@ def plot_angle_trajectories(
     plt.close(fig)
 
 
+def axes_figure_data(
+    initial, identified, title: str = "", half_length: float | None = None
+) -> dict:
+    """What ``axes.png`` shows (arguments as :func:`plot_axes_3d`), as plain data.
+
+    Returns:
+        The data :func:`kinid.tools.figure_drawing.draw_axes` draws.
+    """
+    import numpy as np
+    import torch
+
+    with torch.no_grad():
+        q = torch.zeros(identified.n_dof, dtype=torch.float64)
+        poses = {n: p.numpy() for n, p in identified(q).items()}
+
+    def is_tracker(name: str) -> bool:  # trackers read back from a file are plain links
+        return identified.frame_kind(name) == "tracker" or name.endswith("__tracker")
+
+    bodies = [n for n in identified.frame_names if not is_tracker(n)]
+    bones = [
+        (poses[parent][:3, 3].tolist(), poses[name][:3, 3].tolist())
+        for name in bodies
+        if (parent := identified.parent(name)) is not None
+    ]
+    points = np.stack([poses[n][:3, 3] for n in bodies])
+    size = max(float(np.ptp(points, axis=0).max()), 0.05)
+    half_length = half_length or 0.08 * size
+    axes: dict[str, list] = {}
+    for model, label in ((initial, "initial"), (identified, "identified")):
+        with torch.no_grad():
+            frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
+        axes[label] = []
+        for joint_name, pose in frames.items():
+            pose = pose.numpy()
+            for line in model.joint(joint_name).lines():
+                if line.axis is None:
+                    continue
+                a = pose[:3, :3] @ line.axis
+                p = pose[:3, :3] @ line.point + pose[:3, 3]
+                axes[label].append(((p - half_length * a).tolist(), (p + half_length * a).tolist()))
+    centre = points.mean(0)
+    return {
+        "bones": bones,
+        "axes": axes,
+        "limits": [(float(c - size / 2), float(c + size / 2)) for c in centre],
+        "title": title or f"{identified.name}: joint axes, initial (dashed) vs identified",
+    }
+
+
 def plot_axes_3d(
-    initial, identified, path: str | Path, title: str = "", half_length: float | None = None
+    initial,
+    identified,
+    path: str | Path,
+    title: str = "",
+    half_length: float | None = None,
+    worker: FigureWorker | None = None,
 ) -> None:
     """The model's bodies at q = 0 with each joint axis drawn as a line, initial vs identified.
 
@@ -160,59 +214,6 @@ def plot_axes_3d(
         title: Figure title.
         half_length: Half the drawn length of each axis line, metres (default: 8 % of the
             model's size).
+        worker: The drawing process to draw it in (None: this process).
     """
-    import numpy as np
-    import torch
-
-    plt = _pyplot()
-    fig = plt.figure(figsize=(7.5, 6.5), constrained_layout=True)
-    ax = fig.add_subplot(projection="3d")
-    with torch.no_grad():
-        q = torch.zeros(identified.n_dof, dtype=torch.float64)
-        poses = {n: p.numpy() for n, p in identified(q).items()}
-
-    def is_tracker(name: str) -> bool:  # trackers read back from a file are plain links
-        return identified.frame_kind(name) == "tracker" or name.endswith("__tracker")
-
-    bodies = [n for n in identified.frame_names if not is_tracker(n)]
-    for name in bodies:
-        parent = identified.parent(name)
-        if parent is None:
-            continue
-        a, b = poses[parent][:3, 3], poses[name][:3, 3]
-        ax.plot(*np.stack([a, b]).T, color="0.3", lw=2.5, solid_capstyle="round")
-        ax.scatter(*b, color="0.3", s=12)
-    extent = np.stack([poses[n][:3, 3] for n in bodies])
-    size = max(float(np.ptp(extent, axis=0).max()), 0.05)
-    half_length = half_length or 0.08 * size
-    for model, style, label in ((initial, "--", "initial"), (identified, "-", "identified")):
-        with torch.no_grad():
-            frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
-        first = True
-        for joint_name, pose in frames.items():
-            pose = pose.numpy()
-            for line in model.joint(joint_name).lines():
-                if line.axis is None:
-                    continue
-                a = pose[:3, :3] @ line.axis
-                p = pose[:3, :3] @ line.point + pose[:3, 3]
-                segment = np.stack([p - half_length * a, p + half_length * a])
-                ax.plot(
-                    *segment.T,
-                    style,
-                    color="C0" if label == "identified" else "C3",
-                    lw=1.8,
-                    label=label if first else None,
-                )
-                first = False
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    points = np.stack([poses[n][:3, 3] for n in bodies])
-    centre, span = points.mean(0), max(float(np.ptp(points, axis=0).max()), 0.05)
-    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
-        setter(c - span / 2, c + span / 2)
-    ax.legend(loc="upper left")
-    ax.set_title(title or f"{identified.name}: joint axes, initial (dashed) vs identified")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    draw("axes", axes_figure_data(initial, identified, title, half_length), path, worker)

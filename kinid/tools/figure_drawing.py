@@ -1,0 +1,135 @@
+"""Drawing a run's figures from plain data (matplotlib, off-screen); also a drawing process.
+
+:mod:`kinid.tools.plotting` turns a run into plain data (numbers, lists, strings) and this module
+draws it, either in the same process or in a separate one that started while the run was still
+working (:mod:`kinid.tools.figure_worker`): importing matplotlib and drawing the first figure
+takes about a second, which on a second core costs a run nothing. Run as a script (by file, so
+that importing it does not import kinid or torch), it reads one JSON job per line on stdin
+(``{"figure": "training" | "axes", "path": ..., "data": {...}}``) and answers each with one
+line, ``ok`` or ``error: ...``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["draw_training", "draw_axes", "DRAWERS"]
+
+DPI = 110
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_training(data: dict, path: str | Path) -> None:
+    """``training.png``: losses per epoch (left), validation errors over time (right).
+
+    Args:
+        data: What :func:`kinid.tools.plotting.training_figure_data` gives.
+        path: PNG file to write.
+    """
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig.subplots_adjust(left=0.085, right=0.93, bottom=0.13, top=0.88, wspace=0.35)
+    if data["epochs"]:
+        left.semilogy(data["epochs"], data["train_loss"], label="train loss")
+        left.semilogy(data["epochs"], data["val_loss"], label="validation loss")
+        left.axvline(data["best_epoch"], color="grey", ls=":", label="kept state")
+        right.plot(data["seconds"], data["val_pos_mm"], color="C2", label="position")
+        right.set_ylabel("validation position RMSE (mm)")
+        twin = right.twinx()
+        twin.plot(data["seconds"], data["val_rot_deg"], color="C3", label="rotation")
+        twin.set_ylabel("validation rotation RMSE (deg)")
+        lines = right.get_lines() + twin.get_lines()
+        right.legend(lines, [line.get_label() for line in lines], loc="upper right")
+        left.legend()
+    else:
+        left.text(0.5, 0.5, "no training epochs", ha="center", va="center")
+    left.set_xlabel("epoch")
+    left.set_ylabel(data["loss_label"])
+    right.set_xlabel("training time (s)")
+    fig.suptitle(data["title"])
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def draw_axes(data: dict, path: str | Path) -> None:
+    """``axes.png``: the bodies at q = 0 and each joint axis, initial (dashed) vs identified.
+
+    Args:
+        data: What :func:`kinid.tools.plotting.axes_figure_data` gives.
+        path: PNG file to write.
+    """
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7.5, 6.5))
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.93)
+    ax = fig.add_subplot(projection="3d")
+    for a, b in data["bones"]:
+        ax.plot(*zip(a, b, strict=True), color="0.3", lw=2.5, solid_capstyle="round")
+        ax.scatter(*b, color="0.3", s=12)
+    for label, style, colour in (("initial", "--", "C3"), ("identified", "-", "C0")):
+        for k, (a, b) in enumerate(data["axes"][label]):
+            ax.plot(
+                *zip(a, b, strict=True),
+                style,
+                color=colour,
+                lw=1.8,
+                label=label if k == 0 else None,
+            )
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    setters = (ax.set_xlim, ax.set_ylim, ax.set_zlim)
+    for setter, (low, high) in zip(setters, data["limits"], strict=True):
+        setter(low, high)
+    ax.legend(loc="upper left")
+    ax.set_title(data["title"])
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+DRAWERS = {"training": draw_training, "axes": draw_axes}
+"""Figure kind → drawing function."""
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw once (fonts, the Agg canvas), so later figures are quick."""
+    import io
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(1, 1))
+    ax.plot([0, 1], [0, 1], label="x")
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+    plt.close(fig)
+
+
+def serve(stdin=sys.stdin, stdout=sys.stdout) -> None:
+    """Answer drawing jobs, one JSON line in and one line out each, until stdin closes."""
+    _warm_up()
+    stdout.write("ready\n")
+    stdout.flush()
+    for line in stdin:
+        try:
+            job = json.loads(line)
+            DRAWERS[job["figure"]](job["data"], job["path"])
+            answer = "ok"
+        except Exception as exc:  # noqa: BLE001 - reported to the caller, who draws it itself
+            answer = "error: " + f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        stdout.write(answer + "\n")
+        stdout.flush()
+
+
+if __name__ == "__main__":
+    try:
+        serve()
+    except (KeyboardInterrupt, BrokenPipeError):  # the run was interrupted: nothing to say
+        pass
