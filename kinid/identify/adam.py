@@ -16,6 +16,18 @@ import torch
 
 __all__ = ["Adam"]
 
+_TORCH_GROUP_KEYS = {
+    "weight_decay": 0,
+    "amsgrad": False,
+    "maximize": False,
+    "foreach": None,
+    "capturable": False,
+    "differentiable": False,
+    "fused": None,
+    "decoupled_weight_decay": False,
+}
+"""The settings ``torch.optim.Adam`` keeps per group, at the values this optimizer implements."""
+
 
 class Adam:
     """Adam (Kingma & Ba) over parameter groups, no weight decay, no amsgrad.
@@ -102,7 +114,8 @@ class Adam:
             for p in group["params"]:
                 index.setdefault(id(p), len(index))
                 ids.append(index[id(p)])
-            groups.append({**{k: v for k, v in group.items() if k != "params"}, "params": ids})
+            settings = {k: v for k, v in group.items() if k != "params"}
+            groups.append({**_TORCH_GROUP_KEYS, **settings, "params": ids})
         state = {}
         for group in self.param_groups:
             for p in group["params"]:
@@ -116,7 +129,8 @@ class Adam:
         The tensors are used as given (copy the dict first to keep it unchanged).
 
         Raises:
-            ValueError: The groups differ in number or size from this optimizer's.
+            ValueError: The groups differ in number or size from this optimizer's, or use a
+                setting of torch's Adam this one does not implement (weight decay, amsgrad...).
         """
         saved = state_dict["param_groups"]
         if len(saved) != len(self.param_groups) or any(
@@ -124,10 +138,14 @@ class Adam:
             for a, b in zip(saved, self.param_groups, strict=True)
         ):
             raise ValueError("the saved optimizer state has other parameter groups than this one")
+        for saved_group in saved:
+            for key, default in _TORCH_GROUP_KEYS.items():
+                if saved_group.get(key, default) != default:
+                    raise ValueError(f"the saved optimizer state uses {key}={saved_group[key]!r}")
         self.state = {}
         for saved_group, group in zip(saved, self.param_groups, strict=True):
             for key, value in saved_group.items():
-                if key == "params":
+                if key == "params" or key in _TORCH_GROUP_KEYS:
                     continue
                 group[key] = tuple(value) if key == "betas" else value
             for position, p in zip(saved_group["params"], group["params"], strict=True):
