@@ -29,7 +29,7 @@ class Normal:
     g_q: Tensor  # (m, d) frame gradients
     g_t: Tensor  # (p,) geometry gradient
     scores: Tensor  # (m, p) per-frame geometry scores (for the sandwich covariance)
-    jacobians: list | None = None  # per chunk (weighted residual, J_θ, J_q), when kept
+    jacobians: list | None = None  # per chunk its ChunkJacobian (jacobian_blocks), when kept
 
 
 def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:

@@ -8,11 +8,15 @@ the first time it runs; the built-in joint types and chains avoid it
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor
 
-__all__ = ["forward_jacobian", "FORWARD_AD"]
+from kinid.identify.batch import Batch
+from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
+
+__all__ = ["forward_jacobian", "autodiff_jacobians", "FORWARD_AD"]
 
 FORWARD_AD = threading.Lock()
 """Forward-mode AD keeps process-wide state: runs in threads (``kinid compare`` with a thread
@@ -49,3 +53,39 @@ def forward_jacobian(fn, x: Tensor, chunk: int | None = None) -> Tensor:
         except RuntimeError:
             columns = torch.stack([push(t) for t in tangents])
     return columns.movedim(0, -1)
+
+
+def autodiff_jacobians(
+    chain,
+    params: Sequence[torch.nn.Parameter],
+    theta: Tensor,
+    q: Tensor,
+    batch: Batch,
+    sqrt_weights: Tensor | None = None,
+    pos_scale: float = DEFAULT_POS_SCALE,
+    rot_scale: float = DEFAULT_ROT_SCALE,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The weighted residual and its Jacobians by forward-mode AD through the whole chain.
+
+    What :func:`kinid.identify.geometry_jacobian.residual_jacobians` gives (the same arguments),
+    for any chain.
+    """
+    lookup = {id(p): name for name, p in chain.named_parameters()}
+    names = [lookup[id(p)] for p in params]
+    shapes = [p.shape for p in params]
+    sizes = [p.numel() for p in params]
+
+    def weighted(tt: Tensor, qq: Tensor) -> Tensor:
+        values = [v.reshape(s) for v, s in zip(tt.split(sizes), shapes, strict=True)]
+        state = dict(zip(names, values, strict=True))
+        pred = torch.func.functional_call(chain, state, (qq, batch.anchor))
+        out = pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale)
+        if sqrt_weights is not None:
+            out = out * sqrt_weights
+        return out.reshape(qq.shape[0], -1)
+
+    with torch.no_grad():
+        residual = weighted(theta, q)
+        jq = forward_jacobian(lambda qq: weighted(theta, qq), q)
+        jt = forward_jacobian(lambda tt: weighted(tt, q), theta)
+    return residual, jt, jq

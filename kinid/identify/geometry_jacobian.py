@@ -30,7 +30,8 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import forward_jacobian
+from kinid.identify.forward_ad import autodiff_jacobians
+from kinid.identify.jacobian_blocks import BodyBlock, ChunkJacobian
 from kinid.identify.local_jacobians import (
     ChainFactors,
     UnsupportedChain,
@@ -41,7 +42,12 @@ from kinid.identify.local_jacobians import (
 from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 from kinid.model import kernel
 
-__all__ = ["residual_jacobians", "residual_jacobian_chunks", "autodiff_jacobians"]
+__all__ = [
+    "residual_jacobians",
+    "residual_jacobian_chunks",
+    "residual_jacobian_blocks",
+    "autodiff_jacobians",
+]
 
 _ROWS = [0, 1, 2] + [r for r in range(3) for _ in range(3)]
 _COLS = [3, 3, 3] + [s for _ in range(3) for s in range(3)]
@@ -98,14 +104,13 @@ def _signs(plan: ChainFactors) -> list[list[tuple[int, float]]]:
     return out
 
 
-def _assemble(
+def _blocks(
     rows: Tensor, h: Tensor, entries: list[list[tuple[int, int, float]]], widths: tuple[int, int]
-) -> tuple[Tensor, Tensor]:
-    """The ``(c, 12 n, p)`` and ``(c, 12 n, d)`` Jacobians: ``±rows_b · H_j`` in their columns.
+) -> list[BodyBlock]:
+    """Per body, ``±rows_b · H_j`` over the columns that move it (:class:`BodyBlock`).
 
-    Per body, the columns that move it are gathered and multiplied in one batched product,
-    then added into their columns (a column reached twice, a mimic joint below its leader,
-    sums).
+    Per body, the columns that move it are gathered and multiplied in one batched product; a
+    column reached twice (a mimic joint below its leader) sums.
 
     Args:
         rows: ``(c, n, 12, 12)`` row maps (:func:`_row_maps`).
@@ -115,28 +120,34 @@ def _assemble(
             columns, then q's ``d``).
         widths: ``(p, d)``.
     """
-    c, n = rows.shape[:2]
-    p, d = widths
-    jt = torch.empty(c, 12 * n, p, dtype=h.dtype, device=h.device).zero_()
-    jq = torch.empty(c, 12 * n, d, dtype=h.dtype, device=h.device).zero_()
+    p = widths[0]
+    device = h.device
+    out = []
     for body, items in enumerate(entries):
         if not items:
             continue
-        items = sorted(items, key=lambda item: item[1])  # θ's columns first, then q's
         pick, target, sign = (list(column) for column in zip(*items, strict=True))
-        chosen = h[:, torch.tensor(pick, device=h.device)]  # (c, k, 12)
+        chosen = h[:, torch.tensor(pick, device=device)]  # (c, k, 12)
         if any(value != 1.0 for value in sign):
-            chosen = chosen * torch.tensor(sign, dtype=h.dtype, device=h.device)[:, None]
+            chosen = chosen * torch.tensor(sign, dtype=h.dtype, device=device)[:, None]
         block = torch.bmm(rows[:, body], chosen.transpose(1, 2))  # (c, 12, k)
-        split = sum(column < p for column in target)
-        for out, part, columns in (
-            (jt, block[..., :split], target[:split]),
-            (jq, block[..., split:], [column - p for column in target[split:]]),
-        ):
-            if columns:
-                index = torch.tensor(columns, device=h.device)
-                out[:, 12 * body : 12 * body + 12].index_add_(2, index, part)
-    return jt, jq
+        columns = sorted(set(target))  # θ's columns first, then q's
+        if len(columns) < len(target):  # a column reached twice: sum its parts
+            where = torch.tensor([columns.index(t) for t in target], device=device)
+            block = block.new_zeros(*block.shape[:2], len(columns)).index_add_(2, where, block)
+        else:
+            block = block[..., torch.tensor([target.index(t) for t in columns], device=device)]
+        split = sum(column < p for column in columns)
+        out.append(
+            BodyBlock(
+                slice(12 * body, 12 * body + 12),
+                torch.tensor(columns[:split], dtype=torch.long, device=device),
+                torch.tensor([column - p for column in columns[split:]], device=device),
+                block[..., :split],
+                block[..., split:],
+            )
+        )
+    return out
 
 
 def _products(lefts: list[Tensor], jacs: list[Tensor], rights: list[Tensor], width: int) -> Tensor:
@@ -206,7 +217,7 @@ def _chunk(
     batch: Batch,
     sqrt_weights: Tensor | None,
     scales: tuple[float, float],
-) -> tuple[Tensor, Tensor, Tensor]:
+) -> ChunkJacobian:
     """:func:`residual_jacobians` of ``frames`` (``batch`` and ``sqrt_weights``: just those)."""
     plan = locals_.plan
     c, n_bodies = len(batch), len(plan.ends)
@@ -244,8 +255,8 @@ def _chunk(
     if sqrt_weights is not None:
         residual = residual * sqrt_weights
     rows = _row_maps(poses, _weights(batch, sqrt_weights, poses.dtype), pos_scale, rot_scale)
-    jt, jq = _assemble(rows, h, entries, (n_theta, locals_.n_dof))
-    return residual.reshape(c, -1), jt, jq
+    widths = (n_theta, locals_.n_dof)
+    return ChunkJacobian(residual.reshape(c, -1), _blocks(rows, h, entries, widths), widths)
 
 
 def residual_jacobians(
@@ -286,7 +297,7 @@ def residual_jacobians(
     return next(iter(chunks))
 
 
-def residual_jacobian_chunks(
+def residual_jacobian_blocks(
     chain,
     params: Sequence[torch.nn.Parameter],
     theta: Tensor,
@@ -296,8 +307,8 @@ def residual_jacobian_chunks(
     sqrt_weights: Tensor | None = None,
     pos_scale: float = DEFAULT_POS_SCALE,
     rot_scale: float = DEFAULT_ROT_SCALE,
-) -> Iterator[tuple[Tensor, Tensor, Tensor]]:
-    """:func:`residual_jacobians` of each slice of frames in ``pieces``, in turn.
+) -> Iterator[ChunkJacobian]:
+    """:func:`residual_jacobians` of each slice of frames in ``pieces``, in turn, as blocks.
 
     The joints' local derivatives and the poses along the tree are computed once for all the
     frames (small: ``(m, k, 3, 4)`` per joint); only the Jacobians themselves, the large part,
@@ -315,7 +326,9 @@ def residual_jacobian_chunks(
         rot_scale: As :func:`residual_jacobians`.
 
     Yields:
-        ``(residual, jt, jq)`` of each slice, as :func:`residual_jacobians` gives them.
+        Each slice's :class:`~kinid.identify.jacobian_blocks.ChunkJacobian` (one block per
+        tracked body over the columns that move it; one dense block where the chain falls back
+        to forward-mode AD).
     """
     q = q.to(theta.dtype)
     try:
@@ -323,8 +336,10 @@ def residual_jacobian_chunks(
     except UnsupportedChain:
         for rows in pieces:
             weights = None if sqrt_weights is None else sqrt_weights[rows]
-            yield autodiff_jacobians(
-                chain, params, theta, q[rows], batch[rows], weights, pos_scale, rot_scale
+            yield ChunkJacobian.from_dense(
+                *autodiff_jacobians(
+                    chain, params, theta, q[rows], batch[rows], weights, pos_scale, rot_scale
+                )
             )
         return
     with torch.no_grad():
@@ -336,33 +351,19 @@ def residual_jacobian_chunks(
         yield out
 
 
-def autodiff_jacobians(
+def residual_jacobian_chunks(
     chain,
     params: Sequence[torch.nn.Parameter],
     theta: Tensor,
     q: Tensor,
     batch: Batch,
+    pieces: Sequence[slice],
     sqrt_weights: Tensor | None = None,
     pos_scale: float = DEFAULT_POS_SCALE,
     rot_scale: float = DEFAULT_ROT_SCALE,
-) -> tuple[Tensor, Tensor, Tensor]:
-    """What :func:`residual_jacobians` gives, by forward-mode AD through the whole chain."""
-    lookup = {id(p): name for name, p in chain.named_parameters()}
-    names = [lookup[id(p)] for p in params]
-    shapes = [p.shape for p in params]
-    sizes = [p.numel() for p in params]
-
-    def weighted(tt: Tensor, qq: Tensor) -> Tensor:
-        values = [v.reshape(s) for v, s in zip(tt.split(sizes), shapes, strict=True)]
-        state = dict(zip(names, values, strict=True))
-        pred = torch.func.functional_call(chain, state, (qq, batch.anchor))
-        out = pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale)
-        if sqrt_weights is not None:
-            out = out * sqrt_weights
-        return out.reshape(qq.shape[0], -1)
-
-    with torch.no_grad():
-        residual = weighted(theta, q)
-        jq = forward_jacobian(lambda qq: weighted(theta, qq), q)
-        jt = forward_jacobian(lambda tt: weighted(tt, q), theta)
-    return residual, jt, jq
+) -> Iterator[tuple[Tensor, Tensor, Tensor]]:
+    """:func:`residual_jacobian_blocks` as dense ``(residual, jt, jq)`` per slice."""
+    for chunk in residual_jacobian_blocks(
+        chain, params, theta, q, batch, pieces, sqrt_weights, pos_scale, rot_scale
+    ):
+        yield (chunk.residual, *chunk.dense())

@@ -24,7 +24,7 @@ from kinid.identify.anderson import Anderson
 from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
 from kinid.identify.forward_ad import FORWARD_AD
-from kinid.identify.geometry_jacobian import residual_jacobian_chunks
+from kinid.identify.geometry_jacobian import residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -216,11 +216,11 @@ def refine(
             weighted = weighted_on(s, weights)
             ahead = weighted(theta_vec + h * step_t, q_mat[s] + h * step_q[s])
             if jacobians is not None:
-                r0, jt, jq = jacobians
-                jv = jt @ step_t + (jq @ step_q[s].unsqueeze(-1)).squeeze(-1)
-                r_vv = (2.0 / h) * ((ahead - r0) / h - jv)
-                g_t += r_vv.reshape(-1) @ jt.reshape(-1, n_theta)
-                g_q.append((jq.transpose(1, 2) @ r_vv.unsqueeze(-1)).squeeze(-1))
+                jv = jacobians.apply(step_t, step_q[s])
+                r_vv = (2.0 / h) * ((ahead - jacobians.residual) / h - jv)
+                part_t, part_q = jacobians.apply_transpose(r_vv)
+                g_t += part_t
+                g_q.append(part_q)
                 continue
             with FORWARD_AD:
                 r0, jv = torch.func.jvp(weighted, (theta_vec, q_mat[s]), (step_t, step_q[s]))
@@ -235,7 +235,7 @@ def refine(
     def normal_equations(theta_vec: Tensor, q_mat: Tensor, weights: Tensor) -> Normal:
         u, w, g_q, scores = [], [], [], []
         v = torch.zeros(n_theta, n_theta, dtype=theta.dtype, device=theta.device)
-        chunks = residual_jacobian_chunks(
+        chunks = residual_jacobian_blocks(
             chain,
             params,
             theta_vec,
@@ -248,15 +248,15 @@ def refine(
         )
         keep = settings.geodesic and m * k * (n_theta + n_dof) <= settings.keep_elements
         kept = []
-        for rw, jt, jq in chunks:  # (c, k), (c, k, p), (c, k, d)
-            u.append(jq.transpose(1, 2) @ jq)
-            w.append(jt.transpose(1, 2) @ jq)
-            flat = jt.reshape(-1, n_theta)
-            v += flat.T @ flat
-            g_q.append((jq.transpose(1, 2) @ rw.unsqueeze(-1)).squeeze(-1))
-            scores.append((rw.unsqueeze(1) @ jt).squeeze(1))
+        for jacobian in chunks:
+            terms = jacobian.normal_terms()
+            u.append(terms.u)
+            w.append(terms.w)
+            v += terms.v
+            g_q.append(terms.g_q)
+            scores.append(terms.scores)
             if keep:
-                kept.append((rw, jt, jq))
+                kept.append(jacobian)
         scores_t = torch.cat(scores)
         return Normal(
             torch.cat(u),

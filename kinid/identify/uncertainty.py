@@ -1,7 +1,7 @@
 """Standard errors of the reported joint geometry from a covariance of the parameters.
 
 The reported axes and points (:func:`kinid.identify.joint_geometry.joint_geometry`) are functions of
-the geometry parameters θ; their Jacobian is taken by central differences and the covariance of θ
+the geometry parameters θ; their Jacobian is taken by forward differences and the covariance of θ
 (from :func:`kinid.identify.refine.refine`) propagated through it. The axis error is the RMS angle
 of the unit axis (degrees), the point error the RMS displacement of the line perpendicular to the
 axis (mm).
@@ -74,7 +74,7 @@ def joint_std(
         covariance: ``(p, p)`` covariance of the flattened ``params``.
         tracked: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
         world_from_model: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
-        step: Central-difference step on each parameter.
+        step: Forward-difference step on each parameter.
         null_space: ``(p, k)`` directions the data leave free. A reported quantity that moves
             along one of them is not determined by the data: its std is ``inf`` (the
             covariance's pseudo-inverse would give it zero). Gauge directions move none.
@@ -90,14 +90,12 @@ def joint_std(
                 param.copy_(value.reshape(param.shape))
 
     try:
-        for i in range(flat.numel()):
-            columns = []
-            for sign in (1.0, -1.0):
-                moved = flat.clone()
-                moved[i] += sign * step
-                assign(moved)
-                columns.append(_flatten(joint_geometry(model, tracked, world_from_model))[0])
-            jacobian[:, i] = (columns[0] - columns[1]) / (2 * step)
+        for i in range(flat.numel()):  # forward differences: ~1e-7 relative, plenty for a std
+            moved = flat.clone()
+            moved[i] += step
+            assign(moved)
+            ahead = _flatten(joint_geometry(model, tracked, world_from_model))[0]
+            jacobian[:, i] = (ahead - base) / step
     finally:
         assign(flat)
     cov = jacobian @ covariance.detach().cpu().double().numpy() @ jacobian.T
