@@ -22,8 +22,13 @@ from kinid.geometry import quat_to_matrix
 from kinid.identify.batch import Batch
 from kinid.identify.chain import REGISTRATION, TrackedChain
 from kinid.identify.dataset import PoseDataset
-from kinid.identify.geometry_jacobian import residual_jacobian_chunks, residual_jacobians
+from kinid.identify.geometry_jacobian import (
+    residual_jacobian_blocks,
+    residual_jacobian_chunks,
+    residual_jacobians,
+)
 from kinid.identify.ik import forward_jacobian
+from kinid.identify.jacobian_blocks import ChunkJacobian
 from kinid.identify.local_jacobians import UnsupportedChain, chain_factors, quat_matrix_derivative
 from kinid.identify.metrics import pose_residual
 from kinid.model.kinematic_model import TRACKER
@@ -314,3 +319,40 @@ def test_the_quaternion_derivative_matches_autodiff(values):
     quat = torch.tensor(values, dtype=torch.float64)
     expected = torch.func.jacfwd(quat_to_matrix)(quat).movedim(-1, 0)  # (4, 3, 3)
     assert torch.allclose(quat_matrix_derivative(quat), expected, atol=1e-12, rtol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["hand", "hand_registered", "mimic", "universal"])
+def test_body_blocks_give_the_dense_normal_equations_and_products(name, register_plugin, tmp_path):
+    """Per-body blocks: the same JᵀJ, Jᵀr and J·δ, Jᵀy as the dense Jacobians (mimic sums)."""
+    if name == "universal":
+        register_plugin(universal_joint, name="universal")
+    rng = np.random.default_rng([17, CASES.index(name)])
+    chain, params, batch = _case(name, rng, tmp_path)
+    theta, q, sqrt_w = _inputs(chain, params, batch, rng)
+    (chunk,) = residual_jacobian_blocks(
+        chain, params, theta, q, batch, [slice(0, FRAMES)], sqrt_w, POS_SCALE, ROT_SCALE
+    )
+    assert len(chunk.blocks) > 1  # one per body that moves
+    jt, jq = chunk.dense()
+    _assert_close((chunk.residual, jt, jq), reference(chain, params, theta, q, batch, sqrt_w))
+    blocked = (chunk, ChunkJacobian.from_dense(chunk.residual, jt, jq))
+    r = chunk.residual
+    want = {
+        "u": jq.transpose(1, 2) @ jq,
+        "w": jt.transpose(1, 2) @ jq,
+        "v": jt.reshape(-1, jt.shape[-1]).T @ jt.reshape(-1, jt.shape[-1]),
+        "g_q": (jq.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1),
+        "scores": (r.unsqueeze(1) @ jt).squeeze(1),
+    }
+    step_t = torch.tensor(rng.normal(size=jt.shape[-1]))
+    step_q = torch.tensor(rng.normal(size=q.shape))
+    y = torch.tensor(rng.normal(size=r.shape))
+    for jacobian in blocked:
+        terms = jacobian.normal_terms()
+        for key, value in want.items():
+            torch.testing.assert_close(getattr(terms, key), value, rtol=1e-12, atol=1e-9)
+        moved = jt @ step_t + (jq @ step_q.unsqueeze(-1)).squeeze(-1)
+        torch.testing.assert_close(jacobian.apply(step_t, step_q), moved, rtol=1e-12, atol=1e-9)
+        g_t, g_q = jacobian.apply_transpose(y)
+        torch.testing.assert_close(g_t, y.reshape(-1) @ jt.reshape(-1, jt.shape[-1]))
+        torch.testing.assert_close(g_q, (jq.transpose(1, 2) @ y.unsqueeze(-1)).squeeze(-1))

@@ -83,17 +83,16 @@ class ChunkJacobian:
         c = self.residual.shape[0]
         p, d = self.widths
         new = self.residual.new_zeros
-        u, w, v, g_q, scores = new(c, d, d), new(c, p, d), new(p, p), new(c, d), new(c, p)
+        u, w, v, g_q, scores = new(c, d * d), new(c, p * d), new(p * p), new(c, d), new(c, p)
         for b in self.blocks:
             r = self.residual[:, b.rows].unsqueeze(1)  # (c, 1, rows)
-            jt_t = b.jt.transpose(1, 2)  # (c, s, rows)
             flat = b.jt.reshape(-1, b.jt.shape[-1])
-            v[b.theta[:, None], b.theta[None, :]] += flat.T @ flat
-            w[:, b.theta[:, None], b.q[None, :]] += jt_t @ b.jq
-            u[:, b.q[:, None], b.q[None, :]] += b.jq.transpose(1, 2) @ b.jq
-            g_q[:, b.q] += (r @ b.jq).squeeze(1)
-            scores[:, b.theta] += (r @ b.jt).squeeze(1)
-        return NormalTerms(u, w, v, g_q, scores)
+            v.index_add_(0, _pairs(b.theta, b.theta, p), (flat.T @ flat).reshape(-1))
+            w.index_add_(1, _pairs(b.theta, b.q, d), (b.jt.transpose(1, 2) @ b.jq).flatten(1))
+            u.index_add_(1, _pairs(b.q, b.q, d), (b.jq.transpose(1, 2) @ b.jq).flatten(1))
+            g_q.index_add_(1, b.q, (r @ b.jq).squeeze(1))
+            scores.index_add_(1, b.theta, (r @ b.jt).squeeze(1))
+        return NormalTerms(u.view(c, d, d), w.view(c, p, d), v.view(p, p), g_q, scores)
 
     def apply(self, step_t: Tensor, step_q: Tensor) -> Tensor:
         """``J_θ δθ + J_q δq``: ``(c, k)`` for ``δθ (p,)`` and ``δq (c, d)``."""
@@ -113,3 +112,8 @@ class ChunkJacobian:
             g_t[b.theta] += y.reshape(-1) @ b.jt.reshape(-1, b.jt.shape[-1])
             g_q[:, b.q] += (y.unsqueeze(1) @ b.jq).squeeze(1)
         return g_t, g_q
+
+
+def _pairs(rows: Tensor, columns: Tensor, width: int) -> Tensor:
+    """Flat indices ``rows[i] · width + columns[j]`` of a block, row-major."""
+    return (rows.unsqueeze(1) * width + columns.unsqueeze(0)).reshape(-1)
