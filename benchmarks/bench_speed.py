@@ -8,10 +8,10 @@ Cases (issue 14's table):
   0.5 mm / 0.2° noise, tracker offsets, 2 % dropouts, a start 10° and 5 mm off);
 - ``knee``: the 1-DOF knee, 5000 simulated frames, the same way.
 
-Each run is ``kinid identify`` in a subprocess (what a user gets), one at a time; its stage
-timings come from ``report.json``. With ``--load`` every case also runs next to a CPU-bound
-process (a busy Python loop), to check that a run slows roughly in proportion to the load
-(``kinid.threads``). ``--threads`` sets ``KINID_THREADS`` for the runs.
+Each run is ``kinid identify`` in a subprocess (what a user gets), one at a time, with kinid's
+bytecode cached (as after a first run); its stage timings come from ``report.json``. With
+``--load`` every case also runs next to a CPU-bound process (a busy Python loop), to check that
+a run slows roughly in proportion to the load (``kinid.threads``). ``--threads`` sets ``KINID_THREADS`` for the runs.
 
     python benchmarks/bench_speed.py [--cases demo,hand,finger,knee] [--load] [--threads N]
         [--out speed.json] [-- extra identify options]
@@ -20,6 +20,7 @@ process (a busy Python loop), to check that a run slows roughly in proportion to
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import multiprocessing
 import os
@@ -122,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.threads is not None:
         os.environ["KINID_THREADS"] = str(args.threads)
+    # as after a first run: kinid's bytecode is cached (PYTHONDONTWRITEBYTECODE would make every
+    # run compile every module again, a few tenths of a second a run)
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    compileall.compile_dir(REPO / "kinid", quiet=1)
+    compileall.compile_dir(REPO / "plugins", quiet=1)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for case in args.cases.split(","):
