@@ -23,6 +23,7 @@ from kinid.identify.batch import Batch
 from kinid.identify.chain import REGISTRATION, TrackedChain
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.geometry_jacobian import (
+    entries_per_frame,
     residual_jacobian_blocks,
     residual_jacobian_chunks,
     residual_jacobians,
@@ -333,6 +334,8 @@ def test_body_blocks_give_the_dense_normal_equations_and_products(name, register
         chain, params, theta, q, batch, [slice(0, FRAMES)], sqrt_w, POS_SCALE, ROT_SCALE
     )
     assert len(chunk.blocks) > 1  # one per body that moves
+    held = sum(b.jt[0].numel() + b.jq[0].numel() for b in chunk.blocks)
+    assert entries_per_frame(chain, params, q.shape[1]) == held  # what chunks are sized by
     jt, jq = chunk.dense()
     _assert_close((chunk.residual, jt, jq), reference(chain, params, theta, q, batch, sqrt_w))
     blocked = (chunk, ChunkJacobian.from_dense(chunk.residual, jt, jq))

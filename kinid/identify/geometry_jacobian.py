@@ -46,6 +46,7 @@ __all__ = [
     "residual_jacobians",
     "residual_jacobian_chunks",
     "residual_jacobian_blocks",
+    "entries_per_frame",
     "autodiff_jacobians",
 ]
 
@@ -295,6 +296,25 @@ def residual_jacobians(
         chain, params, theta, q, batch, whole, sqrt_weights, pos_scale, rot_scale
     )
     return next(iter(chunks))
+
+
+def entries_per_frame(chain, params: Sequence[torch.nn.Parameter], n_dof: int) -> int:
+    """Jacobian entries one frame holds in :func:`residual_jacobian_blocks`' body blocks.
+
+    Each tracked body's 12 rows over the θ and q columns that move it (``12 · bodies · (p + d)``
+    when the chain falls back to dense forward-mode AD).
+    """
+    n_theta = sum(p.numel() for p in params)
+    try:
+        plan = chain_factors(chain, params)
+    except UnsupportedChain:
+        return 12 * len(chain.bodies) * (n_theta + n_dof)
+    columns: list[set[int]] = [set() for _ in plan.ends]
+    for factor, sign in zip(plan.factors, _signs(plan), strict=True):
+        moved = {*factor.theta_columns, *(n_theta + j for j in factor.q_columns)}
+        for body, _ in sign:
+            columns[body] |= moved
+    return 12 * sum(len(c) for c in columns)
 
 
 def residual_jacobian_blocks(

@@ -24,7 +24,7 @@ from kinid.identify.anderson import Anderson
 from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
 from kinid.identify.forward_ad import FORWARD_AD
-from kinid.identify.geometry_jacobian import residual_jacobian_blocks
+from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
@@ -49,7 +49,9 @@ class RefineSettings:
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
-            about this many ``residual × (parameter + DOF)`` entries, so memory stays bounded).
+            about this many entries of their body blocks,
+            :func:`kinid.identify.geometry_jacobian.entries_per_frame`, so memory stays
+            bounded; 8 M: 64 MB in float64).
         keep_elements: The normal equations keep every chunk's Jacobians for the geodesic
             acceleration's products when they have at most this many entries in all (60 M:
             480 MB in float64); above it those products are recomputed by automatic
@@ -73,7 +75,7 @@ class RefineSettings:
     chi2_tolerance: float = 1e-2
     pos_scale: float = 1e-3
     rot_scale: float = math.radians(0.25)
-    chunk_elements: int = 4_000_000
+    chunk_elements: int = 8_000_000
     keep_elements: int = 60_000_000
     geodesic: bool = True
     anderson: bool = True
@@ -174,8 +176,8 @@ def refine(
     q = q.detach().to(theta.dtype).clone()
     m, n_dof, n_theta = q.shape[0], q.shape[1], theta.numel()
     outcome = RefineOutcome()
-    k = 12 * batch.world.shape[1]
-    chunk = max(1, settings.chunk_elements // max(1, k * (n_theta + n_dof)))
+    per_frame = entries_per_frame(chain, params, n_dof)
+    chunk = max(1, settings.chunk_elements // max(1, per_frame))
     pieces = [slice(i, min(i + chunk, m)) for i in range(0, m, chunk)]
 
     def pack(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
@@ -246,7 +248,7 @@ def refine(
             settings.pos_scale,
             settings.rot_scale,
         )
-        keep = settings.geodesic and m * k * (n_theta + n_dof) <= settings.keep_elements
+        keep = settings.geodesic and m * per_frame <= settings.keep_elements
         kept = []
         for jacobian in chunks:
             terms = jacobian.normal_terms()
