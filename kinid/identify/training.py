@@ -58,8 +58,9 @@ __all__ = [
 
 MAX_BACKOFFS = 6
 """Non-finite steps tolerated (each halves the learning rate) before the stage gives up."""
-EVAL_TRAIN_FRAMES = 1000
-"""Training frames (evenly spaced) used for the training metrics of the history."""
+EVAL_TRAIN_FRAMES = 500
+"""Most training frames (evenly spaced) used for the training metrics of the history (they are
+only shown: the validation metrics choose the kept state and the plateau)."""
 
 
 def encode_frames(
@@ -153,7 +154,7 @@ class Trainer:
         self.params = enc + net + list(geometry)
         self.optimizer = Adam(groups) if groups else None
         self.modules = torch.nn.ModuleList([chain, encoder, regularizer])
-        step = max(1, len(dataset.train_frames) // EVAL_TRAIN_FRAMES)
+        step = max(1, math.ceil(len(dataset.train_frames) / EVAL_TRAIN_FRAMES))
         # (label, frames, their batch) of every evaluation, built once
         self._eval_sets = tuple(
             (label, frames, dataset.batch(frames, self.device))
