@@ -22,11 +22,14 @@ Cases: ``knee_1dof`` (femur, tibia tracked), ``knee_3dof`` (femur, tibia; two un
 intermediate bodies), ``finger_4dof`` (every segment tracked), ``arm_6dof`` (only base and flange).
 Noise levels: ``0.1`` (0.1 mm / 0.1°), ``0.5`` (0.5 mm / 0.2°), ``1.0`` (1.0 mm / 0.3°).
 
-Writes ``--out`` (JSON, every run and entry) and prints markdown tables. Runs one thing at a
+Writes ``--out`` (JSON, every run and entry) and prints markdown tables: first the distribution
+over the recordings (``--seeds N``: N independently simulated recordings per case, each with
+its own motion, tracker offsets, dropouts and start errors) of each gauge-free entry's error
+relative to that recording's floor, then the RMS over recordings and every run. Runs one thing at a
 time; set ``OMP_NUM_THREADS`` to control the threads (the subprocess inherits the environment).
 
     python benchmarks/bench_accuracy.py [--cases knee_1dof,finger_4dof] [--noise 0.5]
-        [--frames 5000] [--seeds 1] [--out results.json] [--quick]
+        [--frames 5000] [--seeds 10] [--out results.json] [--quick] [--tables results.json]
 """
 
 from __future__ import annotations
@@ -370,6 +373,58 @@ def tables(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def distributions(rows: list[dict]) -> str:
+    """Markdown: per case and gauge-free entry, the distribution over recordings (seeds).
+
+    Per recording the identify error is divided by that recording's floor (the estimator
+    started at the truth); the table gives the share of recordings within 1.5× the floor, the
+    median and worst ratio, and the share whose error is over 3 reported standard errors.
+    """
+    paired: dict = {}
+    for row in rows:
+        if "error" in row:
+            continue
+        for joint, sides in row["joints"].items():
+            for side, entry in sides.items():
+                key = (row["case"], row["noise"], joint, side)
+                paired.setdefault(key, {}).setdefault(row["seed"], {})[row["method"]] = entry
+    lines = [
+        "| case | noise | joint (side) | recordings | axis ≤1.5× floor | axis ×floor median "
+        "(worst) | line ≤1.5× floor | line ×floor median (worst) | > 3 std |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (case, level, joint, side), seeds in paired.items():
+        both = [m for m in seeds.values() if "identify" in m and "floor" in m]
+        if not both:
+            continue
+        ratios = {}
+        for kind in ("axis_deg", "line_mm"):
+            ratios[kind] = sorted(m["identify"][kind] / max(m["floor"][kind], 1e-12) for m in both)
+        over = 0
+        for m in both:
+            found = m["identify"]
+            z = [
+                _ratio(found["axis_deg"], found["axis_std_deg"]),
+                _ratio(found["line_mm"], found["line_std_mm"]),
+            ]
+            over += any(v is not None and v > 3.0 for v in z)
+        noise = "{} mm / {}°".format(*NOISE[level])
+
+        def share(values: list[float]) -> str:
+            return f"{100.0 * sum(v <= 1.5 for v in values) / len(values):.0f} %"
+
+        def spread(values: list[float]) -> str:
+            return f"{_fmt(float(np.median(values)), 2)} ({_fmt(values[-1], 2)})"
+
+        lines.append(
+            f"| {case} | {noise} | {joint} ({side}) | {len(both)} "
+            f"| {share(ratios['axis_deg'])} | {spread(ratios['axis_deg'])} "
+            f"| {share(ratios['line_mm'])} | {spread(ratios['line_mm'])} "
+            f"| {100.0 * over / len(both):.0f} % |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -386,7 +441,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ARG",
         help="extra argument for kinid identify (repeatable; default: none, the CLI defaults)",
     )
+    parser.add_argument(
+        "--tables", type=Path, default=None, help="print the tables of an earlier --out and stop"
+    )
     args = parser.parse_args(argv)
+    if args.tables is not None:
+        rows = json.loads(args.tables.read_text())["rows"]
+        print(distributions(rows) + "\n\n" + tables(rows))
+        return 0
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     levels = [n.strip() for n in args.noise.split(",") if n.strip()]
     frames = args.frames
@@ -403,6 +465,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name} noise {level} seed {seed} ...", file=sys.stderr, flush=True)
                 rows.extend(run_case(name, level, frames, seed, args.identify_arg))
                 args.out.write_text(json.dumps({"rows": rows}, indent=2) + "\n")
+    print(distributions(rows))
+    print()
     print(tables(rows))
     return 0
 

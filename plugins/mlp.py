@@ -53,8 +53,6 @@ REFINED_HIDDEN = (128, 128, 64)
 """Hidden widths when a refinement follows (the reference's ``256,256,128,64`` otherwise)."""
 TREE_BLOCK = 15
 """Tree features per body: rotation vector (3), rotation matrix (9), translation (3)."""
-MAX_CACHED_INPUTS = 20_000_000
-"""Largest training-input table (entries) kept in memory instead of recomputed per batch."""
 
 
 def _choice(valid):
@@ -139,12 +137,6 @@ class MLPEncoder(Encoder):
             mean, std = torch.zeros(features.shape[1]), torch.ones(features.shape[1])
         self.register_buffer("input_mean", mean.to(net_dtype))
         self.register_buffer("input_std", std.to(net_dtype))
-        # the inputs of the training frames, computed once (they are the data's, not learned)
-        train_index = context.train.index
-        cache = features.numel() <= MAX_CACHED_INPUTS and torch.equal(
-            train_index.cpu(), torch.arange(len(train_index))
-        )
-        self.register_buffer("train_inputs", features.to(net_dtype) if cache else None, False)
         # which DOFs each local network predicts
         owners = context.dof_bodies if scope != "all" else []
         bodies = sorted({b for b in owners if b >= 0})
@@ -218,17 +210,8 @@ class MLPEncoder(Encoder):
             features.append(block * mask.unsqueeze(1).to(block.dtype))
         return torch.cat(features, dim=1)
 
-    def _inputs(self, batch: Batch) -> Tensor:
-        """The network's inputs of ``batch``, from :attr:`train_inputs` for training frames."""
-        cached = self.train_inputs
-        if cached is not None and len(batch) and bool((batch.index >= 0).all()):
-            features = cached[batch.index]
-        else:
-            features = self._features(batch).to(self.input_mean.dtype)
-        return (features - self.input_mean) / self.input_std
-
     def forward(self, batch: Batch) -> Latent:
-        x = self._inputs(batch)
+        x = (self._features(batch).to(self.input_mean.dtype) - self.input_mean) / self.input_std
         b, n_dof = x.shape[0], self.context.n_dof
         variational = self.context.variational
         mean = torch.zeros(b, n_dof, dtype=self.q_center.dtype, device=self.q_center.device)

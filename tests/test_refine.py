@@ -93,7 +93,11 @@ def test_a_joint_the_data_does_not_move_is_reported_poorly_determined():
     true = kinid.load_robot(REPO / "models" / "knee_2dof.xml")
     true.joint("knee_rotation").range = (-0.0005, 0.0005)  # simulate keeps inside the range
     recording, _, _ = kinid.simulate(true, 800, seed=2, track=["femur", "tibia"])
-    config = IdentifyConfig(refine=True, warmup_epochs=3, train=TrainSettings(epochs=2))
+    # without the exploration: it finds an optimum 420 residual variances lower where both
+    # hinges share the motion, and the still one is then poorly determined for another cause
+    config = IdentifyConfig(
+        refine=True, explore=False, warmup_epochs=3, train=TrainSettings(epochs=2)
+    )
     run = identify(kinid.load_robot(REPO / "models" / "knee_2dof.xml"), recording, config)
     joints = run.report["joints"]
     # which of the two hinges carries the flexion is not determined by such data (either can,

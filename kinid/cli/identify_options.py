@@ -177,6 +177,13 @@ _OPTIONS = (
         "squares).",
     ),
     click.option(
+        "--explore/--no-explore",
+        default=True,
+        show_default=True,
+        help="Restart the refinement from the other functional starts of tracked pairs with "
+        "several hinges (which hinge gets the data's axis, and its sense); keep the lowest cost.",
+    ),
+    click.option(
         "--learn",
         default=None,
         metavar="GROUPS",

@@ -38,6 +38,7 @@ _CONFIG_OPTIONS = (
     "init",
     "refine",
     "robust",
+    "explore",
     "refine_iterations",
     "warmup_epochs",
     "refit_epochs",

@@ -87,6 +87,9 @@ class IdentifyConfig:
     plain least squares."""
     refine_iterations: int = 100
     """Most Levenberg-Marquardt iterations (it stops on convergence)."""
+    explore: bool = True
+    """After the refinement, restart it from the other functional starts of every tracked pair
+    with several hinges and keep the lowest cost (:mod:`kinid.identify.explore`)."""
     warmup_epochs: int | None = None
     """Epochs fitting only the encoder to the starting geometry (and, without a refinement, to
     a changed gauge it cannot follow exactly); None is :data:`REFINED_WARMUP_EPOCHS` before a

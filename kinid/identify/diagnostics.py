@@ -81,13 +81,15 @@ def _best_side_per_line(std: dict, kind: str) -> list[float]:
     return [min(values[k] for values in sides if k < len(values)) for k in range(count)]
 
 
-def identifiability(std: dict, entry: dict | None = None) -> str:
+def identifiability(std: dict, entry: dict | None = None, ambiguity: str | None = None) -> str:
     """``well determined`` or a short reason why the data does not pin the joint down.
 
     Args:
         std: The joint's standard errors.
         entry: Its report entry, with ``range_of_motion_deg`` and ``nearest_axis`` when known,
             which name the likely cause.
+        ambiguity: Why another optimum that fits as well puts the joint elsewhere
+            (:mod:`kinid.identify.explore`); the joint is then poorly determined for that cause.
     """
     reasons = []
     axis, line = _best_side_per_line(std, "axis"), _best_side_per_line(std, "point")
@@ -100,10 +102,10 @@ def identifiability(std: dict, entry: dict | None = None) -> str:
         reasons.append(f"axis std {max(axis):.1g}° > {POORLY_DETERMINED_DEG:g}°")
     if line and max(line) > POORLY_DETERMINED_MM:
         reasons.append(f"line std {max(line):.2g} mm > {POORLY_DETERMINED_MM:g} mm")
-    if not reasons:
+    if not reasons and ambiguity is None:
         return "well determined"
     entry = entry or {}
-    causes = []
+    causes = [] if ambiguity is None else [ambiguity]
     motion = entry.get("range_of_motion_deg")
     if motion is not None and motion < SMALL_MOTION_DEG:
         causes.append(f"it moves only {motion:.2g}° in the data")
@@ -112,4 +114,6 @@ def identifiability(std: dict, entry: dict | None = None) -> str:
         causes.append(f"its axis is {nearest['angle_deg']:.2g}° from {nearest['joint']}'s")
     if not causes:
         causes.append("too little motion, or redundant with another joint")
+    if not reasons:
+        return "poorly determined: " + "; ".join(causes)
     return "poorly determined: " + ", ".join(reasons) + " (" + "; ".join(causes) + ")"

@@ -33,7 +33,12 @@ DOMINANT_PLANARITY = 0.8
 """Share of the relative rotation one hinge of several must carry to start on the data's axis."""
 
 
-def functional_start(run: IdentifyRun) -> dict:
+def functional_start(
+    run: IdentifyRun,
+    choices: dict[str, tuple[int, float]] | None = None,
+    angles: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
+    only: set[str] | None = None,
+) -> dict:
     """An analytic start from the data: functional joint lines and tracker offsets.
 
     Tracked bodies are visited parent first. For each tracked body below a tracked parent:
@@ -54,9 +59,23 @@ def functional_start(run: IdentifyRun) -> dict:
     runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
     trackers.
 
+    Args:
+        run: The run (its model and trackers are set in place).
+        choices: Per tracked child body of a pair with several hinge lines, ``(line, sense)``:
+            put the functional axis on that line of the pair's list (``pairs[child]["hinges"]``
+            of the result) even when it is not dominant, with the data's axis as found
+            (``sense`` +1) or reversed (-1). The exploration stage
+            (:mod:`kinid.identify.explore`) starts from these.
+        angles: Filled, when given, with ``column → (frames, q)``: the placed hinge's angle in
+            each usable training frame (the functional angle about its axis, in the joint's
+            coordinate), a start for per-frame IK.
+        only: Tracked child bodies whose pairs are placed (None: every pair); the others keep
+            their geometry and trackers.
+
     Returns:
         ``{"method": "file"}``, or ``{"method": "functional", "pairs": {...}}`` with the
-        diagnostics of each pair (joint placed, axis planarity, pivot RMS).
+        diagnostics of each pair (joint placed, axis planarity, pivot RMS; ``hinges``, the
+        pair's hinge lines, where it has several).
 
     Raises:
         ConfigError: ``--init functional`` on a chain without a tracked root segment.
@@ -78,11 +97,20 @@ def functional_start(run: IdentifyRun) -> dict:
         pending.extend(below)
     pairs = {}
     for child in order[1:]:
-        pairs[chain.bodies[child]] = _start_pair(run, parents[child], child)
+        if only is not None and chain.bodies[child] not in only:
+            continue
+        choice = (choices or {}).get(chain.bodies[child])
+        pairs[chain.bodies[child]] = _start_pair(run, parents[child], child, choice, angles)
     return {"method": "functional", "pairs": pairs}
 
 
-def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
+def _start_pair(
+    run: IdentifyRun,
+    parent: int,
+    child: int,
+    choice: tuple[int, float] | None = None,
+    angles: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> dict:
     """Functional start of one tracked pair (see :func:`functional_start`)."""
     chain, model = run.chain, run.model
     parent_name, child_name = chain.bodies[parent], chain.bodies[child]
@@ -106,6 +134,8 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         return info
     axis_a = None
     hinges = [(f, j, k) for f, j in moving for k in _turning_lines(model.joint(j))]
+    if len(hinges) > 1:
+        info["hinges"] = [f"{j}" if model.joint(j).ndof == 1 else f"{j}[{k}]" for _, j, k in hinges]
     if hinges and len(hinges) == sum(model.joint(j).ndof for _, j in moving):
         try:
             axis_a, _, planarity = hinge_axis(relative)
@@ -113,7 +143,11 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
         except DataError as exc:
             info["note"] = f"no functional axis ({exc}): file geometry"
         else:
-            if len(hinges) > 1 and planarity < DOMINANT_PLANARITY:
+            if choice is not None:  # an exploration start: this line, this sense
+                chosen = hinges[choice[0] % len(hinges)]
+                info.update(joint=chosen[1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
+                info["choice"] = {"line": choice[0], "sense": choice[1]}
+            elif len(hinges) > 1 and planarity < DOMINANT_PLANARITY:
                 info["note"] = (
                     f"{len(hinges)} hinge lines and no dominant one (planarity {planarity:.2f}): "
                     "file geometry"
@@ -122,6 +156,8 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
             else:  # one hinge, or one that carries most of the motion (a knee's flexion)
                 chosen = _closest_hinge(model, parent_name, hinges, axis_a)
                 info.update(joint=chosen[1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
+            if axis_a is not None and len(hinges) > 1:
+                info["line"] = hinges.index(chosen)
     with torch.no_grad():
         q0 = model.qpos0()
         zeros = torch.zeros(model.n_dof, dtype=torch.float64)
@@ -138,6 +174,8 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
             point_m = in_parent[:3, :3] @ line.point + in_parent[:3, 3]
             if float(axis_a @ axis_m) < 0:  # the data fix the line, not its sense
                 axis_a = -axis_a
+            if choice is not None and choice[1] < 0:
+                axis_a = -axis_a
             if parent == chain.anchor:  # move the whole chain: the anchor's offset is a gauge
                 rotation = rotation_between(axis_m, axis_a)
                 measured_from_body = np.eye(4)
@@ -152,10 +190,13 @@ def _start_pair(run: IdentifyRun, parent: int, child: int) -> dict:
                 axis_new = to_joint[:3, :3] @ axis_p
                 point_new = to_joint[:3, :3] @ pivot_p + to_joint[:3, 3]
                 module.set_line(k, axis_new, point_new)
-            reference, q_reference = _reference_angle(rel, axis_a, model, joint, line.dof)
+            reference, q_reference, offsets = _reference_angle(rel, axis_a, model, joint, line.dof)
+            column = model.joint_columns(joint)[line.dof]
             q0 = q0.clone()
-            q0[model.joint_columns(joint)[line.dof]] = q_reference
+            q0[column] = q_reference
             info["reference_angle_deg"] = math.degrees(q_reference)
+            if angles is not None:
+                angles[column] = (frames[usable], q_reference + offsets)
         else:
             reference = _central_frame(rel)
         body_names = [parent_name, child_name]
@@ -196,14 +237,15 @@ def _closest_hinge(model, parent: str, hinges: list[tuple[str, str, int]], axis:
 
 def _reference_angle(
     rel: np.ndarray, axis: np.ndarray, model, joint: str, dof: int
-) -> tuple[int, float]:
-    """The frame of median angle about ``axis``, and the angle to give the joint's DOF ``dof``.
+) -> tuple[int, float, np.ndarray]:
+    """The frame of median angle about ``axis`` and the angle to give the joint's DOF ``dof``.
 
-    The data's angles are known up to an offset. It is chosen so that the middle of the observed
-    range of motion falls on the middle of the DOF's range in the model (its reference
-    position when unlimited): a knee that flexes 0-110° in the data starts as one that flexes
-    within the model's 0-120°, not shifted by half its range. With several joints between the
-    two bodies that offset is not a gauge: the other joints' axes sit at the model's angles.
+    Also every frame's angle about ``axis`` relative to that frame. The data's angles are known
+    up to an offset. It is chosen so that the middle of the observed range of motion falls on
+    the middle of the DOF's range in the model (its reference position when unlimited): a knee
+    that flexes 0-110° in the data starts as one that flexes within the model's 0-120°, not
+    shifted by half its range. With several joints between the two bodies that offset is not a
+    gauge: the other joints' axes sit at the model's angles.
     """
     reference = rel[len(rel) // 2, :3, :3]
     angle = rotation_vectors(rel[:, :3, :3] @ reference.T) @ axis
@@ -215,7 +257,7 @@ def _reference_angle(
     if limits is not None and all(math.isfinite(v) for v in limits):
         centre = 0.5 * (limits[0] + limits[1])
     observed_centre = 0.5 * (float(relative.max()) + float(relative.min()))
-    return median, centre - observed_centre
+    return median, centre - observed_centre, relative
 
 
 def _central_frame(rel: np.ndarray) -> int:

@@ -116,12 +116,15 @@ class RefineOutcome:
     """``(m,)`` numpy indices of the frames refined (set by the run's refine stage), or None."""
     angles: Tensor | None = None
     """``(m, n_dof)`` refined coordinates of those frames (set by the run's refine stage)."""
+    dof: float = math.nan
+    """Residual degrees of freedom (6 per informative pair, less the coordinates and the
+    parameters): ``cost_end / dof`` is the residual variance, the unit of a Δχ²."""
 
 
 SETTLED_STEPS = 3
+"""Consecutive steps below ``chi2_tolerance`` that end the refinement."""
 STRAIGHT = 0.05
 """Acceleration-to-speed ratio of an accepted step below which the geodesic term is dropped."""
-"""Consecutive steps below ``chi2_tolerance`` that end the refinement."""
 MAX_ATTEMPTS = 30
 """Damping increases tried per iteration before the point counts as a minimum."""
 DAMPING_UP = 2.0
@@ -374,6 +377,7 @@ def refine(
             param.copy_(value)
         outcome.cost_end = cost
         informative = batch.mask & (r.norm(dim=-1) > 1e-6)
+        outcome.dof = max(6.0 * float(informative.sum()) - n_dof * m - n_theta, 1.0)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
         outcome.weights = weights

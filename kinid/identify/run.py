@@ -12,6 +12,9 @@
    (:class:`kinid.identify.training.Trainer`).
 4. ``refine`` (``refine=True``, the default): Levenberg-Marquardt on geometry and angles
    (:mod:`kinid.identify.refine`) with robust weights, and the standard errors of the joints.
+   ``explore`` (``explore=True``, the default): for tracked pairs with several hinges, the
+   refinement restarted from the other functional starts, the lowest cost kept, optima that fit
+   as well reported (:mod:`kinid.identify.explore`).
 5. ``gauge``: the canonical gauge (:mod:`kinid.identify.gauge`: point, axis sense, angle offset);
    the encoder follows it, and is refitted to the refined geometry.
 6. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames,
@@ -48,6 +51,7 @@ from kinid.identify.refine import RefineOutcome
 from kinid.identify.regularizer import Regularizer
 from kinid.identify.stages.autoencoder import AutoencoderStage
 from kinid.identify.stages.base import Stage
+from kinid.identify.stages.explore import ExploreStage
 from kinid.identify.stages.gauge import GaugeStage
 from kinid.identify.stages.initial_guess import InitialGuessStage
 from kinid.identify.stages.prepare import PrepareStage
@@ -150,6 +154,11 @@ class IdentifyRun:
     """What the gauge stage changed."""
     refit: AngleFit | None = _saved(Saved.VALUE, default=None)
     """What the gauge stage's refit of the encoder to the refined coordinates did, if it ran."""
+    start_state: dict | None = _saved(Saved.VALUE, default=None)
+    """The chain's state before the initial guess (file geometry, trackers at their first
+    offsets): where the exploration's restarts begin."""
+    exploration: dict | None = _saved(Saved.VALUE, default=None)
+    """What the explore stage found (:func:`kinid.identify.explore.explore`), if it ran."""
     refine_progress: Callable[[int, float], None] | None = None
     """Called with ``(iteration, cost)`` during the refinement."""
     checkpoint: Checkpointer | None = None
@@ -161,6 +170,7 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     InitialGuessStage(),
     AutoencoderStage(),
     RefineStage(),
+    ExploreStage(),
     GaugeStage(),
     ReportStage(),
 )

@@ -53,6 +53,9 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
             f"refinement: {refinement['iterations']} iterations, {state}, on "
             f"{refinement['frames']} frames; {outliers} outlier frames left out"
         )
+    exploration = report.get("exploration")
+    if exploration:
+        lines.append(_exploration_line(exploration))
     timing = {k: v for k, v in report.get("timing", {}).items() if k != "total"}
     if timing:
         lines.append(
@@ -60,6 +63,20 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
         )
     lines.append(f"wrote {out}/: " + ", ".join(sorted(files)))
     return lines
+
+
+def _exploration_line(exploration: Mapping) -> str:
+    """How many starts and distinct optima the exploration found, what it kept, by how much."""
+    count = exploration["distinct_optima"]
+    text = (
+        f"exploration: {exploration['starts']} starts, {count} distinct "
+        f"optim{'um' if count == 1 else 'a'}; kept {exploration['kept']}"
+    )
+    others = [o for o in exploration["optima"] if not o["same_as_kept"]]
+    if others:
+        nearest = min(others, key=lambda o: o["delta_chi2"])
+        text += f" (next: {nearest['start']}, Δχ² {nearest['delta_chi2']:.3g} worse)"
+    return text
 
 
 def _joint_parts(name: str, joint: Mapping) -> list[str]:

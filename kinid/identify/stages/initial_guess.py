@@ -31,6 +31,7 @@ class InitialGuessStage:
     def run(self, run: IdentifyRun) -> None:
         """Set the run's ``initial_guess``, ``warmup`` and ``start_metrics``."""
         config = run.config
+        run.start_state = {k: v.detach().clone() for k, v in run.chain.state_dict().items()}
         run.initial_guess = functional_start(run)
         device = run.model.frame_transforms[0].pos.device
         # the encoder starts at the angles the functional start gave its reference frames

@@ -16,7 +16,7 @@ from kinid.identify.uncertainty import joint_std
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
-__all__ = ["REJECT_OUTLIERS", "RefineStage", "refinement_report"]
+__all__ = ["REJECT_OUTLIERS", "RefineStage", "refine_settings", "refinement_report"]
 
 REJECT_OUTLIERS = 10.0
 """Residual norm, in medians, above which the refinement leaves a (frame, body) pair out."""
@@ -39,19 +39,12 @@ class RefineStage:
         """Set the run's ``refinement`` and ``joint_std`` (the geometry is refined in place)."""
         if not run.config.refine or not run.geometry:
             return
-        dataset, chain, train = run.dataset, run.chain, run.config.train
+        dataset, chain = run.dataset, run.chain
         device = run.model.frame_transforms[0].pos.device
         frames = evenly_spaced(dataset.train_frames, run.config.refine_frames)
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
-        settings = RefineSettings(
-            huber=RefineSettings.huber if run.config.robust else 0.0,
-            reject=REJECT_OUTLIERS if run.config.robust else 0.0,
-            pos_scale=train.pos_scale,
-            rot_scale=train.rot_scale,
-            max_iterations=run.config.refine_iterations,
-            progress=run.refine_progress,
-        )
+        settings = refine_settings(run)
         angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
         run.refinement.frames = frames
         run.refinement.angles = angles
@@ -64,6 +57,19 @@ class RefineStage:
             world_from_model(chain),
             null_space=run.refinement.null_space,
         )
+
+
+def refine_settings(run: IdentifyRun) -> RefineSettings:
+    """The refinement's settings from the run's configuration (robust weights, scales)."""
+    train = run.config.train
+    return RefineSettings(
+        huber=RefineSettings.huber if run.config.robust else 0.0,
+        reject=REJECT_OUTLIERS if run.config.robust else 0.0,
+        pos_scale=train.pos_scale,
+        rot_scale=train.rot_scale,
+        max_iterations=run.config.refine_iterations,
+        progress=run.refine_progress,
+    )
 
 
 def refinement_report(run: IdentifyRun) -> dict | None:

@@ -56,6 +56,7 @@ class ReportStage:
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,
             "refinement": refinement_report(run),
+            "exploration": run.exploration,
             "gauge": None if run.gauge is None else run.gauge.as_dict(),
             "training_loss": VARIATIONAL_LOSS if run.regularizer.variational else TRAINING_LOSS,
             "loss_scales": {
@@ -90,10 +91,12 @@ def _joints(run: IdentifyRun, tracked: dict[str, str], registration: np.ndarray 
     """``joints``: geometry in the measured frames, diagnostics, standard errors, verdicts."""
     joints = joint_geometry(run.model, tracked, registration)
     diagnose(run.model, run.angles, joints)
+    ambiguous = (run.exploration or {}).get("ambiguous_joints", {})
     for name, std in (run.joint_std or {}).items():
         if name in joints:
             joints[name]["std"] = std
-            joints[name]["identifiability"] = identifiability(std, joints[name])
+            verdict = identifiability(std, joints[name], ambiguous.get(name))
+            joints[name]["identifiability"] = verdict
     return joints
 
 
