@@ -150,6 +150,8 @@ def _run_identify(data: Path, start: Path, work: Path, extra: list[str]) -> dict
         "refinement": {k: refinement.get(k) for k in ("iterations", "converged")}
         if refinement
         else None,
+        "timing": report.get("timing"),
+        "exploration": _exploration(report.get("exploration")),
         "identifiability": {
             name: entry["identifiability"]
             for name, entry in report.get("joints", {}).items()
@@ -157,6 +159,14 @@ def _run_identify(data: Path, start: Path, work: Path, extra: list[str]) -> dict
         },
         "joints": _entries(compare_joints(report, truth), report.get("joints")),
     }
+
+
+def _exploration(found: dict | None) -> dict | None:
+    """The explore stage's summary: starts, distinct optima, what it kept, its seconds."""
+    if not found:
+        return None
+    keys = ("starts", "refined", "distinct_optima", "kept", "seconds", "ambiguous_joints")
+    return {key: found.get(key) for key in keys}
 
 
 def _noise_floor(case: Case, recording, truth: dict, q: np.ndarray) -> dict:

@@ -17,9 +17,10 @@ functional axis, in either sense — and keeps the lowest refinement cost:
    residual variances above the run's own optimum's on those frames is dropped, and so is one that
    lands on the same optimum (cost within :data:`SAME_CHI2` and gauge-free joints within their
    standard errors);
-3. the others are refined on every frame, as the refine stage does. Costs are compared with each
-   pair's residual capped (:data:`REJECT_CAP` medians): a robust cost would reward an optimum
-   for leaving out what it cannot fit;
+3. the others (at most :data:`MAX_REFINED`, the lowest screened costs) are refined on every
+   frame, as the refine stage does. Costs are compared with each pair's residual capped
+   (:data:`REJECT_CAP` medians): a robust cost would reward an optimum for leaving out what it
+   cannot fit;
 4. the lowest cost is kept. Another optimum within :data:`AMBIGUOUS_CHI2` (Δχ², in residual
    variances) is as plausible: the joints on which the two disagree by more than their standard
    error are reported poorly determined, with that cause, and their standard errors grow to
@@ -67,6 +68,8 @@ this many residual variances."""
 START_FACTOR = 5.0
 """A start whose cost before any step is over this many times the run's own optimum's on the
 screened frames is dropped without screening (the few steps would not bring it back)."""
+MAX_REFINED = 2
+"""Most starts refined on every frame (the lowest screened costs): each costs a refinement."""
 SAME_CHI2 = 1.0
 """Optima whose costs differ by less than this many residual variances, and whose joints agree
 within their standard errors, are the same optimum (reached to a different precision)."""
@@ -217,6 +220,12 @@ def explore(run: IdentifyRun) -> dict | None:
         )
         if verdict == "refined":
             promising.append((start, placed, _state(chain), cost, here))
+    promising.sort(key=lambda item: item[3])
+    for start, *_ in promising[MAX_REFINED:]:  # two with lower screened costs go on
+        for entry in tried:
+            if entry["start"] == start.label:
+                entry["outcome"] = "not refined (others screened lower)"
+    promising = promising[:MAX_REFINED]
     optima = [_Optimum(DEFAULT_LABEL, kept, main, _comparable_cost_at(run, kept, main, batch, cap))]
     for start, placed, state, *_ in promising:
         chain.load_state_dict(state)
