@@ -21,10 +21,11 @@ functional axis, in either sense — and keeps the lowest refinement cost:
    frame, as the refine stage does. Costs are compared with each pair's residual capped
    (:data:`REJECT_CAP` medians): a robust cost would reward an optimum for leaving out what it
    cannot fit;
-4. the lowest cost is kept. Another optimum within :data:`AMBIGUOUS_CHI2` (Δχ², in residual
-   variances) is as plausible: the joints on which the two disagree by more than their standard
-   error are reported poorly determined, with that cause, and their standard errors grow to
-   cover the difference.
+4. the lowest cost is kept (the run's own optimum stays when the lowest is the same optimum
+   within :data:`SAME_CHI2`, reached to another precision). Another optimum within
+   :data:`AMBIGUOUS_CHI2` (Δχ², in residual variances) is as plausible: the joints on which the
+   two disagree by more than their standard error are reported poorly determined, with that
+   cause, and their standard errors grow to cover the difference.
 """
 
 from __future__ import annotations
@@ -235,7 +236,14 @@ def explore(run: IdentifyRun) -> dict | None:
         cost = _comparable_cost(run, refined, batch, cap)
         optima.append(_Optimum(start.label, _state(chain), outcome, cost))
     best = min(optima, key=lambda o: o.cost)
-    if best is not optima[0]:
+    own = optima[0]
+    if best is not own and (best.cost - own.cost) / (own.outcome.cost_end / own.outcome.dof) > (
+        -SAME_CHI2
+    ):
+        chain.load_state_dict(best.state)
+        if not _differences(_geometry(run), _geometry_at(run, own.state), std):
+            best = own  # the same optimum reached to another precision: the run's own stays
+    if best is not own:
         chain.load_state_dict(best.state)
         run.refinement = best.outcome
         run.joint_std = _std(run, best.outcome)
@@ -299,6 +307,12 @@ def _cap(run: IdentifyRun, angles, batch) -> float:
 def _comparable_cost_at(run: IdentifyRun, state: dict, outcome, batch, cap: float) -> float:
     run.chain.load_state_dict(state)
     return _comparable_cost(run, outcome.angles, batch, cap)
+
+
+def _geometry_at(run: IdentifyRun, state: dict) -> dict:
+    """The joint geometry of the chain in ``state`` (the chain is left in it)."""
+    run.chain.load_state_dict(state)
+    return _geometry(run)
 
 
 def _geometry(run: IdentifyRun) -> dict:
