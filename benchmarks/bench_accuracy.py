@@ -388,7 +388,8 @@ def distributions(rows: list[dict]) -> str:
 
     Per recording the identify error is divided by that recording's floor (the estimator
     started at the truth); the table gives the share of recordings within 1.5× the floor, the
-    median and worst ratio, and the share whose error is over 3 reported standard errors.
+    median and worst ratio, the RMS error over the recordings against the floor's RMS (the
+    Monte Carlo noise floor), and the share whose error is over 3 reported standard errors.
     """
     paired: dict = {}
     for row in rows:
@@ -400,8 +401,9 @@ def distributions(rows: list[dict]) -> str:
                 paired.setdefault(key, {}).setdefault(row["seed"], {})[row["method"]] = entry
     lines = [
         "| case | noise | joint (side) | recordings | axis ≤1.5× floor | axis ×floor median "
-        "(worst) | line ≤1.5× floor | line ×floor median (worst) | > 3 std |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "(worst) | line ≤1.5× floor | line ×floor median (worst) | RMS ×RMS floor (axis / line) "
+        "| > 3 std |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (case, level, joint, side), seeds in paired.items():
         both = [m for m in seeds.values() if "identify" in m and "floor" in m]
@@ -426,10 +428,15 @@ def distributions(rows: list[dict]) -> str:
         def spread(values: list[float]) -> str:
             return f"{_fmt(float(np.median(values)), 2)} ({_fmt(values[-1], 2)})"
 
+        monte_carlo = [
+            _ratio(_rms([m["identify"][k] for m in both]), _rms([m["floor"][k] for m in both]))
+            for k in ("axis_deg", "line_mm")
+        ]
         lines.append(
             f"| {case} | {noise} | {joint} ({side}) | {len(both)} "
             f"| {share(ratios['axis_deg'])} | {spread(ratios['axis_deg'])} "
             f"| {share(ratios['line_mm'])} | {spread(ratios['line_mm'])} "
+            f"| {_fmt(monte_carlo[0], 2)} / {_fmt(monte_carlo[1], 2)} "
             f"| {100.0 * over / len(both):.0f} % |"
         )
     return "\n".join(lines)

@@ -11,7 +11,8 @@ Cases (issue 14's table):
 Each run is ``kinid identify`` in a subprocess (what a user gets), one at a time, with kinid's
 bytecode cached (as after a first run); its stage timings come from ``report.json``. With
 ``--load`` every case also runs next to a CPU-bound process (a busy Python loop), to check that
-a run slows roughly in proportion to the load (``kinid.threads``). ``--threads`` sets ``KINID_THREADS`` for the runs.
+a run slows roughly in proportion to the load (``kinid.threads``). ``--threads`` sets
+``KINID_THREADS`` for the runs.
 
     python benchmarks/bench_speed.py [--cases demo,hand,finger,knee] [--load] [--threads N]
         [--out speed.json] [-- extra identify options]
