@@ -53,6 +53,8 @@ REFINED_HIDDEN = (128, 128, 64)
 """Hidden widths when a refinement follows (the reference's ``256,256,128,64`` otherwise)."""
 TREE_BLOCK = 15
 """Tree features per body: rotation vector (3), rotation matrix (9), translation (3)."""
+MAX_CACHED = 20_000_000
+"""Largest table of the training frames' inputs (entries) kept instead of recomputed per step."""
 
 
 def _choice(valid):
@@ -137,6 +139,10 @@ class MLPEncoder(Encoder):
             mean, std = torch.zeros(features.shape[1]), torch.ones(features.shape[1])
         self.register_buffer("input_mean", mean.to(net_dtype))
         self.register_buffer("input_std", std.to(net_dtype))
+        # the training frames' poses and their inputs, reused while the batches hold those poses
+        cache = features.numel() <= MAX_CACHED
+        self._train = context.train if cache else None
+        self._train_inputs = features.to(net_dtype) if cache else None
         # which DOFs each local network predicts
         owners = context.dof_bodies if scope != "all" else []
         bodies = sorted({b for b in owners if b >= 0})
@@ -210,8 +216,24 @@ class MLPEncoder(Encoder):
             features.append(block * mask.unsqueeze(1).to(block.dtype))
         return torch.cat(features, dim=1)
 
+    def _inputs(self, batch: Batch) -> Tensor:
+        """The network's inputs of ``batch``.
+
+        Training frames take theirs from the table built at the start, when the batch holds
+        exactly their poses (a caller may pass edited or other poses).
+        """
+        cached, train = self._train_inputs, self._train
+        index = batch.index
+        if cached is not None and train is not None and len(batch) and bool((index >= 0).all()):
+            rows = index.to(train.world.device)
+            same = torch.equal(batch.world, train.world[rows].to(batch.world))
+            if same and torch.equal(batch.mask, train.mask[rows].to(batch.mask)):
+                return (cached[rows].to(self.input_mean.device) - self.input_mean) / self.input_std
+        features = self._features(batch).to(self.input_mean.dtype)
+        return (features - self.input_mean) / self.input_std
+
     def forward(self, batch: Batch) -> Latent:
-        x = (self._features(batch).to(self.input_mean.dtype) - self.input_mean) / self.input_std
+        x = self._inputs(batch)
         b, n_dof = x.shape[0], self.context.n_dof
         variational = self.context.variational
         mean = torch.zeros(b, n_dof, dtype=self.q_center.dtype, device=self.q_center.device)

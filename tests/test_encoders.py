@@ -142,3 +142,18 @@ def test_the_mlp_widths_follow_the_pipeline_unless_given(hand_recording, config,
     run = _prepared(hand_recording, **config)
     assert list(run.encoder.options["hidden"]) == hidden
     assert [w.shape[-1] for w in run.encoder.local.weights][:-1] == hidden
+
+
+def test_the_mlp_reuses_the_training_inputs_only_for_the_same_poses(hand_recording):
+    run = _prepared(hand_recording)
+    encoder = run.encoder
+    batch = run.dataset.batch(run.dataset.train_frames[5:40])
+    cached = encoder(batch).mean
+    table, encoder._train_inputs = encoder._train_inputs, None
+    computed = encoder(batch).mean
+    encoder._train_inputs = table
+    assert torch.equal(cached, computed)  # the table holds what the features give
+    batch.world[:, 2, :, 3] += 0.01  # an edited batch of training frames: computed afresh
+    moved = encoder(batch).mean
+    encoder._train_inputs = None
+    assert torch.equal(moved, encoder(batch).mean) and not torch.equal(moved, cached)
