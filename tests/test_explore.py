@@ -121,3 +121,39 @@ def test_the_terminal_says_what_the_exploration_found(swapped_knee):
     line = next(x for x in done.output.splitlines() if x.startswith("exploration:"))
     assert "6 starts" in line and "distinct optima" in line and "knee_flexion" in line
     assert "Δχ²" in line and "explore" in done.output  # and its stage time
+
+
+def test_a_run_stopped_before_the_exploration_resumes_to_the_same_result(swapped_knee):
+    """The exploration restarts from ``start_state``, which the checkpoint keeps."""
+    import kinid
+    from kinid.identify.config import IdentifyConfig
+    from kinid.identify.run import DEFAULT_STAGES, identify
+    from kinid.identify.training import TrainSettings
+    from kinid.recording.io import read_recording
+    from kinid.runs.checkpoint import Checkpointer
+
+    class StopOnce:
+        name = "stop once"
+        rerun_on_resume = False
+
+        def run(self, run):  # Ctrl-C in a checkpointed run, not once it is resumed
+            if run.checkpoint is not None and not run.checkpoint.resuming:
+                raise KeyboardInterrupt
+
+    at = [stage.name for stage in DEFAULT_STAGES].index("explore")
+    stages = (*DEFAULT_STAGES[:at], StopOnce(), *DEFAULT_STAGES[at:])
+    config = IdentifyConfig(warmup_epochs=2, refit_epochs=2, train=TrainSettings(epochs=3))
+    recording = read_recording(swapped_knee / "sim" / "data.npz")
+    robot = swapped_knee / "swapped.xml"
+    reference = identify(kinid.load_robot(robot), recording, config, stages=stages)
+    out = swapped_knee / "stopped"
+    with pytest.raises(KeyboardInterrupt):
+        checkpoint = Checkpointer(out, every=0)
+        identify(kinid.load_robot(robot), recording, config, stages=stages, checkpoint=checkpoint)
+    checkpoint = Checkpointer.open(out)
+    assert checkpoint.saved == "after the refine stage"
+    run = identify(kinid.load_robot(robot), recording, config, stages=stages, checkpoint=checkpoint)
+    found, expected = run.report["exploration"], reference.report["exploration"]
+    assert found["kept"] == expected["kept"] and "knee_flexion" in found["kept"]
+    assert [o["cost"] for o in found["optima"]] == [o["cost"] for o in expected["optima"]]
+    assert run.report["joints"] == reference.report["joints"]
