@@ -107,3 +107,14 @@ def screw_plugin(register_plugin):
     if not pm.is_registered(kinid_screw):
         register_plugin(kinid_screw, name="screw")
     return kinid_screw
+
+
+class StopOnce:
+    """A stage that interrupts a checkpointed run (Ctrl-C), but not once it is resumed."""
+
+    name = "stop once"
+    rerun_on_resume = False
+
+    def run(self, run):
+        if run.checkpoint is not None and not run.checkpoint.resuming:
+            raise KeyboardInterrupt

@@ -33,7 +33,7 @@ from kinid.runs.layout import CHECKPOINT_FILE, INPUTS_FILE
 from kinid.runs.outputs import OUTPUT_FILES
 from kinid.tools.simulate import simulate
 
-from .conftest import REPO
+from .conftest import REPO, StopOnce
 
 ROBOT = REPO / "models" / "knee_1dof.urdf"
 FRAMES = 300
@@ -217,14 +217,6 @@ def test_a_run_stopped_in_a_late_stage_resumes_with_every_result_and_attribute(r
 
         def run(self, run):  # a plain (non-tensor) attribute, as the gauge stage changes
             run.model.joint("knee_flexion").range = (-1.0, 2.5)
-
-    class StopOnce:
-        name = "stop once"
-        rerun_on_resume = False
-
-        def run(self, run):  # Ctrl-C in a checkpointed run, not once it is resumed
-            if run.checkpoint is not None and not run.checkpoint.resuming:
-                raise KeyboardInterrupt
 
     stages = (*DEFAULT_STAGES[:-1], Widen(), StopOnce(), DEFAULT_STAGES[-1])
     config = _config("ae", "mlp")

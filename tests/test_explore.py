@@ -22,6 +22,8 @@ from kinid.identify.explore import _widen
 from kinid.identify.restarts import starts
 from kinid.tools.evaluate import compare_joints
 
+from .conftest import StopOnce
+
 REPO = Path(__file__).resolve().parents[1]
 FAST = ["--epochs", "3", "--warmup-epochs", "2", "--refit-epochs", "2", "-q"]
 
@@ -131,14 +133,6 @@ def test_a_run_stopped_before_the_exploration_resumes_to_the_same_result(swapped
     from kinid.identify.training import TrainSettings
     from kinid.recording.io import read_recording
     from kinid.runs.checkpoint import Checkpointer
-
-    class StopOnce:
-        name = "stop once"
-        rerun_on_resume = False
-
-        def run(self, run):  # Ctrl-C in a checkpointed run, not once it is resumed
-            if run.checkpoint is not None and not run.checkpoint.resuming:
-                raise KeyboardInterrupt
 
     at = [stage.name for stage in DEFAULT_STAGES].index("explore")
     stages = (*DEFAULT_STAGES[:at], StopOnce(), *DEFAULT_STAGES[at:])

@@ -12,7 +12,8 @@ functional axis, in either sense — and keeps the lowest refinement cost:
    (:func:`kinid.identify.restarts.restart`: its hinges and the trackers below set back to the
    model file's, placed by the functional start with that choice), its frames' angles from the
    placed hinge's functional angle and IK;
-2. it is screened: refined on :data:`SCREEN_FRAMES` evenly spaced frames for at most
+2. it is screened: dropped when its cost before any step is over :data:`START_FACTOR` times the
+   run's own, else refined on :data:`SCREEN_FRAMES` evenly spaced frames for at most
    :data:`SCREEN_ITERATIONS` steps. A start whose cost there is over :data:`SCREEN_MARGIN`
    residual variances above the run's own optimum's on those frames is dropped, and so is one that
    lands on the same optimum (cost within :data:`SAME_CHI2` and gauge-free joints within their
@@ -44,7 +45,8 @@ from kinid.identify.joint_geometry import joint_geometry
 from kinid.identify.metrics import pose_residual
 from kinid.identify.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.restarts import angles_by_ik, restart, starts
-from kinid.identify.uncertainty import joint_std
+from kinid.identify.stages.base import world_from_model
+from kinid.identify.stages.refine import refine_settings, refined_joint_std
 from kinid.tools.evaluate import compare_joints
 
 if TYPE_CHECKING:
@@ -98,9 +100,16 @@ def _state(chain) -> dict:
 
 
 def _settings(run: IdentifyRun, **changes) -> RefineSettings:
-    from kinid.identify.stages.refine import refine_settings
-
     return replace(refine_settings(run), progress=None, **changes)
+
+
+def _squared_norms(run: IdentifyRun, angles, batch) -> torch.Tensor:
+    """``(m, n)`` squared scaled residual norm of each (frame, body) pair at ``angles``."""
+    train = run.config.train
+    with torch.no_grad():
+        pred = run.chain(angles.to(batch.world), batch.anchor)
+        r = pose_residual(pred, batch.world, batch.mask, train.pos_scale, train.rot_scale)
+    return r.square().sum(-1)
 
 
 def _comparable_cost(run: IdentifyRun, angles, batch, cap: float) -> float:
@@ -110,11 +119,19 @@ def _comparable_cost(run: IdentifyRun, angles, batch, cap: float) -> float:
     fit); capped at the same value for all, leaving a pair out is no cheaper than fitting it
     badly.
     """
-    train = run.config.train
-    with torch.no_grad():
-        pred = run.chain(angles.to(batch.world), batch.anchor)
-        r = pose_residual(pred, batch.world, batch.mask, train.pos_scale, train.rot_scale)
-    return float(r.square().sum(-1).clamp(max=cap * cap).sum())
+    return float(_squared_norms(run, angles, batch).clamp(max=cap * cap).sum())
+
+
+def _cap(squared: torch.Tensor, mask: torch.Tensor) -> float:
+    """:data:`REJECT_CAP` times the median residual norm of the informative pairs.
+
+    An anchor's pairs, which the fit reproduces exactly, are left out.
+    """
+    norms = squared.sqrt()
+    informative = mask & (norms > 1e-6)
+    if not bool(informative.any()):
+        return 1.0
+    return REJECT_CAP * float(norms[informative].median())
 
 
 def _differences(a: dict, b: dict, std: dict) -> dict[str, dict]:
@@ -183,7 +200,8 @@ def explore(run: IdentifyRun) -> dict | None:
     frames = np.asarray(main.frames)
     kept = _state(chain)
     batch = run.dataset.batch(frames, device)
-    cap = _cap(run, main.angles, batch)
+    own_squared = _squared_norms(run, main.angles, batch)
+    cap = _cap(own_squared, batch.mask)
     screen = evenly_spaced(frames, SCREEN_FRAMES)
     rows = torch.as_tensor(np.searchsorted(frames, screen))
     screen_batch = run.dataset.batch(screen, device)
@@ -227,7 +245,7 @@ def explore(run: IdentifyRun) -> dict | None:
             if entry["start"] == start.label:
                 entry["outcome"] = "not refined (others screened lower)"
     promising = promising[:MAX_REFINED]
-    optima = [_Optimum(DEFAULT_LABEL, kept, main, _comparable_cost_at(run, kept, main, batch, cap))]
+    optima = [_Optimum(DEFAULT_LABEL, kept, main, float(own_squared.clamp(max=cap * cap).sum()))]
     for start, placed, state, *_ in promising:
         chain.load_state_dict(state)
         q = angles_by_ik(run, placed, main.angles, frames, batch)
@@ -235,25 +253,19 @@ def explore(run: IdentifyRun) -> dict | None:
         outcome.frames, outcome.angles = frames, refined
         cost = _comparable_cost(run, refined, batch, cap)
         optima.append(_Optimum(start.label, _state(chain), outcome, cost))
-    best = min(optima, key=lambda o: o.cost)
-    own = optima[0]
-    if best is not own and (best.cost - own.cost) / (own.outcome.cost_end / own.outcome.dof) > (
-        -SAME_CHI2
+    geometry = {optimum.label: _geometry_at(run, optimum.state) for optimum in optima}
+    best, own = min(optima, key=lambda o: o.cost), optima[0]
+    own_variance = own.outcome.cost_end / own.outcome.dof
+    if (best.cost - own.cost) / own_variance > -SAME_CHI2 and not _differences(
+        geometry[best.label], geometry[own.label], std
     ):
-        chain.load_state_dict(best.state)
-        if not _differences(_geometry(run), _geometry_at(run, own.state), std):
-            best = own  # the same optimum reached to another precision: the run's own stays
+        best = own  # the same optimum reached to another precision: the run's own stays
+    chain.load_state_dict(best.state)
     if best is not own:
-        chain.load_state_dict(best.state)
         run.refinement = best.outcome
-        run.joint_std = _std(run, best.outcome)
+        run.joint_std = refined_joint_std(run, best.outcome)
         std = copy.deepcopy(run.joint_std)
     variance = best.outcome.cost_end / best.outcome.dof
-    geometry = {}
-    for optimum in optima:
-        chain.load_state_dict(optimum.state)
-        geometry[optimum.label] = _geometry(run)
-    chain.load_state_dict(best.state)
     entries, ambiguous = [], {}
     for optimum in optima:
         delta = (optimum.cost - best.cost) / variance
@@ -291,24 +303,6 @@ def explore(run: IdentifyRun) -> dict | None:
     }
 
 
-def _cap(run: IdentifyRun, angles, batch) -> float:
-    """:data:`REJECT_CAP` times the median residual norm of the run's own optimum."""
-    train = run.config.train
-    with torch.no_grad():
-        pred = run.chain(angles.to(batch.world), batch.anchor)
-        norms = pose_residual(pred, batch.world, batch.mask, train.pos_scale, train.rot_scale)
-    norms = norms.norm(dim=-1)
-    informative = batch.mask & (norms > 1e-6)
-    if not bool(informative.any()):
-        return 1.0
-    return REJECT_CAP * float(norms[informative].median())
-
-
-def _comparable_cost_at(run: IdentifyRun, state: dict, outcome, batch, cap: float) -> float:
-    run.chain.load_state_dict(state)
-    return _comparable_cost(run, outcome.angles, batch, cap)
-
-
 def _geometry_at(run: IdentifyRun, state: dict) -> dict:
     """The joint geometry of the chain in ``state`` (the chain is left in it)."""
     run.chain.load_state_dict(state)
@@ -317,22 +311,4 @@ def _geometry_at(run: IdentifyRun, state: dict) -> dict:
 
 def _geometry(run: IdentifyRun) -> dict:
     tracked = dict(zip(run.chain.bodies, run.chain.trackers, strict=True))
-    return joint_geometry(run.model, tracked, _registration(run.chain))
-
-
-def _std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
-    tracked = dict(zip(run.chain.bodies, run.chain.trackers, strict=True))
-    return joint_std(
-        run.model,
-        run.geometry,
-        outcome.covariance,
-        tracked,
-        _registration(run.chain),
-        null_space=outcome.null_space,
-    )
-
-
-def _registration(chain) -> np.ndarray | None:
-    from kinid.identify.stages.base import world_from_model
-
-    return world_from_model(chain)
+    return joint_geometry(run.model, tracked, world_from_model(run.chain))

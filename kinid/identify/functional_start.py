@@ -144,7 +144,7 @@ def _start_pair(
             info["note"] = f"no functional axis ({exc}): file geometry"
         else:
             if choice is not None:  # an exploration start: this line, this sense
-                chosen = hinges[choice[0] % len(hinges)]
+                chosen = hinges[choice[0]]
                 info.update(joint=chosen[1], axis_planarity=planarity, pivot_rms_mm=pivot_rms)
                 info["choice"] = {"line": choice[0], "sense": choice[1]}
             elif len(hinges) > 1 and planarity < DOMINANT_PLANARITY:

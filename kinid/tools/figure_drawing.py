@@ -15,12 +15,13 @@ import json
 import sys
 from pathlib import Path
 
-__all__ = ["draw_training", "draw_axes", "DRAWERS"]
+__all__ = ["draw_training", "draw_axes", "DRAWERS", "pyplot"]
 
 DPI = 110
 
 
-def _pyplot():
+def pyplot():
+    """Matplotlib's pyplot on the off-screen Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -36,7 +37,7 @@ def draw_training(data: dict, path: str | Path) -> None:
         data: What :func:`kinid.tools.plotting.training_figure_data` gives.
         path: PNG file to write.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     fig.subplots_adjust(left=0.085, right=0.93, bottom=0.13, top=0.88, wspace=0.35)
     if data["epochs"]:
@@ -68,7 +69,7 @@ def draw_axes(data: dict, path: str | Path) -> None:
         data: What :func:`kinid.tools.plotting.axes_figure_data` gives.
         path: PNG file to write.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(7.5, 6.5))
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.93)
     ax = fig.add_subplot(projection="3d")
@@ -104,7 +105,7 @@ def _warm_up() -> None:
     """Import matplotlib and draw once (fonts, the Agg canvas), so later figures are quick."""
     import io
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(1, 1))
     ax.plot([0, 1], [0, 1], label="x")
     ax.legend()

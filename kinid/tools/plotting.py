@@ -4,18 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from kinid.tools.figure_drawing import pyplot
 from kinid.tools.figure_worker import FigureWorker, draw
 
 __all__ = ["plot_training", "plot_axes_3d", "training_figure_data", "axes_figure_data"]
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def training_figure_data(run) -> dict:
@@ -76,7 +68,7 @@ def plot_loss_curves(runs: dict[tuple[str, str], list[Path]], path: str | Path) 
         runs: ``(model label, regularizer)`` → run directories (one per seed).
         path: PNG file to write.
     """
-    plt = _pyplot()
+    plt = pyplot()
     models = sorted({model for model, _ in runs})
     regs = sorted({reg for _, reg in runs})
     fig, axes = plt.subplots(
@@ -118,7 +110,7 @@ def plot_angle_trajectories(
     """
     import math
 
-    plt = _pyplot()
+    plt = pyplot()
     tables = {label: _read_csv(Path(d) / "angles.csv") for label, d in runs.items()}
     first = next(iter(tables.values()))
     joints = [c for c in first[0] if c != "time"] if first else []

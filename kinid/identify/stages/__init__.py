@@ -2,5 +2,5 @@
 
 :mod:`~kinid.identify.stages.base` holds the :class:`~kinid.identify.stages.base.Stage` protocol
 and what several stages share; ``prepare``, ``initial_guess``, ``autoencoder``, ``refine``,
-``gauge`` and ``report`` are the default pipeline's stages.
+``explore``, ``gauge`` and ``report`` are the default pipeline's stages.
 """

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from kinid.identify.dataset import evenly_spaced
-from kinid.identify.refine import RefineSettings, refine
+from kinid.identify.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.training import encode_frames
 from kinid.identify.uncertainty import joint_std
@@ -16,7 +16,13 @@ from kinid.identify.uncertainty import joint_std
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
-__all__ = ["REJECT_OUTLIERS", "RefineStage", "refine_settings", "refinement_report"]
+__all__ = [
+    "REJECT_OUTLIERS",
+    "RefineStage",
+    "refine_settings",
+    "refined_joint_std",
+    "refinement_report",
+]
 
 REJECT_OUTLIERS = 10.0
 """Residual norm, in medians, above which the refinement leaves a (frame, body) pair out."""
@@ -48,15 +54,20 @@ class RefineStage:
         angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
         run.refinement.frames = frames
         run.refinement.angles = angles
-        tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
-        run.joint_std = joint_std(
-            run.model,
-            run.geometry,
-            run.refinement.covariance,
-            tracked,
-            world_from_model(chain),
-            null_space=run.refinement.null_space,
-        )
+        run.joint_std = refined_joint_std(run, run.refinement)
+
+
+def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
+    """The joints' standard errors from a refinement's covariance, at the chain's geometry."""
+    chain = run.chain
+    return joint_std(
+        run.model,
+        run.geometry,
+        outcome.covariance,
+        dict(zip(chain.bodies, chain.trackers, strict=True)),
+        world_from_model(chain),
+        null_space=outcome.null_space,
+    )
 
 
 def refine_settings(run: IdentifyRun) -> RefineSettings:
