@@ -46,6 +46,34 @@ def test_the_worker_draws_what_this_process_draws(tmp_path):
         assert drawn == (tmp_path / f"here-{name}.png").read_bytes()
 
 
+def test_answers_written_before_finish_are_all_read(tmp_path, monkeypatch):
+    """The worker may answer 'ready' and every figure before finish() asks: none is waited for.
+
+    (A buffered readline after select took both lines at once, and the next select then waited
+    ANSWER_TIMEOUT_S for an answer that had already come: a 2-minute stall of identify.)
+    """
+    import time
+
+    import kinid.tools.figure_worker as figure_worker
+
+    monkeypatch.setattr(figure_worker, "ANSWER_TIMEOUT_S", 20.0)
+    with FigureWorker() as worker:
+        worker.submit("training", TRAINING, tmp_path / "training.png")
+        worker.submit("axes", AXES, tmp_path / "axes.png")
+        deadline = time.monotonic() + 20
+        while not (tmp_path / "axes.png").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2)  # its answers are in the pipe
+        monkeypatch.setitem(figure_drawing.DRAWERS, "training", _must_not_draw_here)
+        monkeypatch.setitem(figure_drawing.DRAWERS, "axes", _must_not_draw_here)
+        worker.finish()
+        assert worker._process is not None  # both answers read: it is still there
+
+
+def _must_not_draw_here(data, path):
+    raise AssertionError("drawn in this process: the worker's answer was not read")
+
+
 def test_a_dead_worker_leaves_the_figures_to_this_process(tmp_path):
     with FigureWorker() as worker:
         worker._process.kill()

@@ -15,6 +15,7 @@ import select
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 from kinid.tools import figure_drawing
@@ -37,6 +38,7 @@ class FigureWorker:
         self._process: subprocess.Popen | None = None
         self._ready = False
         self._pending: list[dict] = []
+        self._lines = b""  # what the worker wrote and was not yet read as an answer
         if start and os.name == "posix":  # waits on the pipe with select()
             self._start()
 
@@ -97,15 +99,28 @@ class FigureWorker:
             figure_drawing.DRAWERS[job["figure"]](job["data"], job["path"])
 
     def _answer(self) -> str:
-        """The worker's next line ("" when it has none within :data:`ANSWER_TIMEOUT_S`)."""
+        """The worker's next line ("" when it has none within :data:`ANSWER_TIMEOUT_S`).
+
+        Read from the pipe's descriptor into :attr:`_lines`: a buffered ``readline`` after
+        ``select`` would take several answers into its buffer at once, and the next ``select``
+        would then wait for an answer that already came.
+        """
         stdout = self._process.stdout if self._process is not None else None
         if stdout is None:
             return ""
+        deadline = time.monotonic() + ANSWER_TIMEOUT_S
         try:
-            ready, _, _ = select.select([stdout], [], [], ANSWER_TIMEOUT_S)
-            return stdout.readline().strip() if ready else ""
+            while b"\n" not in self._lines:
+                left = deadline - time.monotonic()
+                ready, _, _ = select.select([stdout], [], [], max(left, 0.0))
+                chunk = os.read(stdout.fileno(), 65536) if ready else b""
+                if not chunk:  # timed out, or the worker is gone
+                    return ""
+                self._lines += chunk
         except (OSError, ValueError):
             return ""
+        line, _, self._lines = self._lines.partition(b"\n")
+        return line.decode("utf-8", "replace").strip()
 
     def _stop(self) -> None:
         process, self._process = self._process, None
