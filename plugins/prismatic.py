@@ -71,12 +71,12 @@ class PrismaticJoint(AxisJoint):
 
     def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
         spec = self.to_spec()
-        limits = self.range if self.range is not None else (-1e3, 1e3)
+        # unlimited: a <limit> with effort and velocity only, which yourdfpy reads as unlimited
         step = UrdfStep(
             origin=translation(-self.ref * spec.axis),
             type="prismatic",
             axis=spec.axis,
-            limits=limits,
+            limits=self.range,
         )
         return [step], np.eye(4)
 

@@ -245,7 +245,6 @@ _BODY = '<mujoco>\n<worldbody>\n<body name="b">\n{}\n</body>\n</worldbody>\n</mu
 BAD = {
     "malformed": ("<mujoco>\n<worldbody>\n</mujoco>\n", ModelFileError, ["bad.xml:3", "malformed"]),
     "root": ("<robot/>", ModelStructureError, ["bad.xml:1", "<robot>", "<mujoco>"]),
-    "no_worldbody": ("<mujoco/>", ModelStructureError, ["bad.xml", "<worldbody>"]),
     "short_pos": (
         _BODY.format('<site name="s" pos="1 2"/>'),
         ModelFileError,
@@ -296,10 +295,35 @@ BAD = {
         ModelStructureError,
         ["bad.xml:5", '<joint name="j">', "duplicate"],
     ),
-    "site_named_like_body": (
-        _BODY.format('<site name="b"/>'),
+    "replicate": (
+        _BODY.format('<replicate count="2" offset="0.1 0 0"><geom size="0.1"/></replicate>'),
+        ModelFileError,
+        ["bad.xml:4", "<replicate>", "not supported", "expand it first"],
+    ),
+    "attach": (
+        _BODY.format('<attach model="arm" body="base" prefix="a_"/>'),
+        ModelFileError,
+        ["bad.xml:4", "<attach>", "not supported"],
+    ),
+    "composite": (
+        _BODY.format('<composite type="cable" count="4 1 1"/>'),
+        ModelFileError,
+        ["bad.xml:4", "<composite>", "not supported"],
+    ),
+    "flexcomp": (
+        _BODY.format('<flexcomp name="f" type="grid" count="2 2 1"/>'),
+        ModelFileError,
+        ["bad.xml:4", '<flexcomp name="f">', "not supported"],
+    ),
+    "duplicate_site": (
+        _BODY.format('<site name="s"/><site name="s"/>'),
         ModelStructureError,
-        ["bad.xml:4", '<site name="b">', "duplicate"],
+        ["bad.xml:4", '<site name="s">', "duplicate site name"],
+    ),
+    "coordinate_global": (
+        '<mujoco><compiler coordinate="global"/><worldbody/></mujoco>',
+        ModelFileError,
+        ["bad.xml:1", "<compiler>", "global coordinates are not supported"],
     ),
     "missing_include": (
         _BODY.format('<include file="nowhere.xml"/>'),

@@ -196,12 +196,6 @@ BAD = {
         ["j1", "<limit>", "lower"],
         None,
     ),
-    "mimic_missing": (
-        f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{GHOST_MIMIC}</robot>',
-        ModelStructureError,
-        ["j2", "ghost"],
-        None,
-    ),
     "no_joint_name": (
         f'<robot name="r">{LINKS}<joint type="fixed"><parent link="a"/>'
         '<child link="b"/></joint></robot>',
@@ -249,3 +243,45 @@ def test_unknown_joint_type_lists_urdf_types(tmp_path: Path) -> None:
     assert str(path) in message and "<joint name='j1'>" in message and "'planar'" in message
     for known in ("revolute", "continuous", "prismatic", "fixed", "floating"):
         assert known in info.value.available
+
+
+# --- what yourdfpy reads, kinid reads -----------------------------------------------------------
+
+
+def test_mimic_of_a_missing_joint_is_held_at_its_offset_as_yourdfpy_does(tmp_path: Path) -> None:
+    ghost = _joint(
+        "j2", "b", "c", extra='<origin xyz="0.1 0 0"/><mimic joint="ghost" offset="0.7"/>'
+    )
+    path = _write(tmp_path, f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{ghost}</robot>')
+    model = kinid.load_robot(path)
+    assert model.joint_names == ["j1"]  # j2 has no coordinate: it is held
+    assert model.joint("j2").type_name == "fixed"
+    q = torch.tensor([[0.0], [0.4], [-1.2]], dtype=torch.float64)
+    assert max_fk_error(path, model, q) <= 1e-12
+    c = model.forward(torch.zeros(1, dtype=torch.float64))["c"].detach().numpy()
+    assert np.allclose(c[:2, :2], [[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+
+
+def test_limit_without_lower_and_upper_is_unlimited(tmp_path: Path) -> None:
+    wheel = _joint("w", "a", "b", extra='<limit effort="5" velocity="3"/>')
+    slide = _joint("s", "b", "c", kind="prismatic", extra='<limit effort="5" velocity="3"/>')
+    path = _write(tmp_path, f'<robot name="r">{LINKS}{wheel}{slide}</robot>')
+    model = kinid.load_robot(path)
+    assert torch.isinf(model.joint_ranges()).all()
+    out = tmp_path / "out.urdf"
+    model.to_urdf(out)
+    again = kinid.load_robot(out)
+    assert torch.isinf(again.joint_ranges()).all()  # written back without lower/upper
+    model.to_mjcf(tmp_path / "out.xml")  # MuJoCo compiles it (checked on export): unlimited
+    assert torch.isinf(kinid.load_robot(tmp_path / "out.xml").joint_ranges()).all()
+
+
+def test_mimic_on_a_fixed_joint_is_kept_in_the_urdf_and_couples_nothing(tmp_path: Path) -> None:
+    fixed = _joint("f", "b", "c", kind="fixed", extra='<mimic joint="j1"/>')
+    path = _write(tmp_path, f'<robot name="r">{LINKS}{_joint("j1", "a", "b")}{fixed}</robot>')
+    model = kinid.load_robot(path)
+    assert model.mimic_of("f") is None
+    model.to_mjcf(tmp_path / "out.xml")  # no equality on a joint MuJoCo never sees
+    assert "<equality" not in (tmp_path / "out.xml").read_text()
+    model.to_urdf(tmp_path / "out.urdf")
+    assert '<mimic joint="j1"/>' in (tmp_path / "out.urdf").read_text()

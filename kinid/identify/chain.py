@@ -77,7 +77,7 @@ class TrackedChain(torch.nn.Module):
                 param.requires_grad_(False)
             self.registration = None
         else:
-            dtype = model.frame_transforms[0].pos.dtype
+            dtype = model.dtype
             self.registration = RigidTransform([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]).to(dtype)
 
     def _find_anchor(self) -> int | None:

@@ -196,7 +196,7 @@ def explore(run: IdentifyRun) -> dict | None:
     if not candidates or main is None or run.start_state is None or main.angles is None:
         return None
     began = time.perf_counter()
-    chain, device = run.chain, run.model.frame_transforms[0].pos.device
+    chain, device = run.chain, run.model.device
     frames = np.asarray(main.frames)
     kept = _state(chain)
     batch = run.dataset.batch(frames, device)

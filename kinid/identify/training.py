@@ -68,7 +68,7 @@ def encode_frames(
 ):
     """Encoded joint coordinates ``(len(frames), n_dof)`` and predicted poses, in chunks."""
     qs, preds = [], []
-    device = chain.model.frame_transforms[0].pos.device
+    device = chain.model.device
     with torch.no_grad():
         for start in range(0, len(frames), chunk):
             batch = dataset.batch(frames[start : start + chunk], device)
@@ -135,8 +135,8 @@ class Trainer:
         settings = replace(settings, epochs=epochs)
         self.settings = settings
         self.generator = generator
-        self.device = chain.model.frame_transforms[0].pos.device
-        dtype = chain.model.frame_transforms[0].pos.dtype
+        self.device = chain.model.device
+        dtype = chain.model.dtype
         self._q_scale = coordinate_scales(chain.model, settings.pos_scale, settings.rot_scale)
         self._q_scale = self._q_scale.to(self.device, dtype)
         net = [p for p in regularizer.parameters() if p.requires_grad]

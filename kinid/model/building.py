@@ -175,7 +175,8 @@ def model_spec(model: KinematicModel) -> ModelSpec:
             joint = model.joint_modules[slot.module_index].to_spec()
             if slot.mimic is not None:
                 leader_column, gain, offset = slot.mimic
-                joint.mimic = MimicSpec(model._column_owner(leader_column), gain, offset)
+                owner = next(n for n, c in model._joint_columns.items() if leader_column in c)
+                joint.mimic = MimicSpec(owner, gain, offset)
             joints.append(joint)
         frames.append(
             FrameSpec(

@@ -389,7 +389,9 @@ def axis_joint_mjcf(spec: JointSpec, mjcf_type: str) -> MjcfJoint:
     }
     if spec.ref != 0.0:
         attrs["ref"] = fmt_float(spec.ref)
-    if spec.range is not None:
+    if spec.range is not None and spec.range[0] < spec.range[1]:
         attrs["limited"] = "true"
         attrs["range"] = fmt_vec(spec.range)
+    # an empty range (URDF exporters write lower = upper = 0 for "not set") is written unlimited:
+    # MuJoCo refuses range[0] >= range[1]
     return MjcfJoint(attrs)

@@ -110,3 +110,34 @@ def run(model, q: Tensor, root_poses, wanted: list[int]) -> list[Tensor | None]:
             pose = _apply_joint(pose, module, qj)
         world[index] = pose if parent_pose is None else compose(parent_pose, pose)
     return world
+
+
+def joint_frame_poses(model, q: Tensor | None = None) -> dict[str, Tensor]:
+    """:meth:`kinid.KinematicModel.joint_frame_poses`: each joint's frame, world pose at ``q``."""
+    dtype, device = model.dtype, model.device
+    if q is None:
+        q = torch.zeros(model.n_dof, dtype=dtype, device=device)
+    q = torch.as_tensor(q).to(dtype=dtype, device=device).reshape(1, model.n_dof)
+    parents = sorted({p for p in model._parents if p >= 0})
+    world = model.forward_affine(q, frames=[model.frame_names[i] for i in parents])
+    out: dict[str, Tensor] = {}
+    eye = torch.eye(3, 4, dtype=dtype, device=device)
+    for index, slots in enumerate(model._frame_joints):
+        if not slots:
+            continue
+        parent = model._parents[index]
+        pose = eye if parent < 0 else world[model.frame_names[parent]][0]
+        pose = compose(pose, affine(*model.frame_transforms[index]()))
+        for slot in slots:
+            module = model.joint_modules[slot.module_index]
+            out[module.name] = homogeneous(pose)
+            if module.floating:
+                continue
+            if slot.mimic is not None:
+                leader, gain, offset = slot.mimic
+                qj = q[:, leader : leader + 1] * gain + offset
+            else:
+                qj = q[:, list(slot.columns)]
+            rot, trans = module.transform(qj)
+            pose = compose(pose, affine(rot[0], trans[0]))
+    return out

@@ -19,6 +19,7 @@ from torch import Tensor
 from kinid.errors import DuplicateNameError, UnknownNameError
 from kinid.model import kernel
 from kinid.model.building import JointSlot, build_tree, model_spec
+from kinid.model.frame_names import resolve_frame_name
 from kinid.model.joint_type import AXES, POSITIONS, JointType
 from kinid.model.rigid import RigidTransform
 from kinid.model.spec import FrameSpec, ModelSpec
@@ -70,6 +71,18 @@ class KinematicModel(torch.nn.Module):
         self._frame_index: dict[str, int] = tree.frame_index
         self._floating = tree.floating_frames()
         """Indices of the frames a floating joint drives (fixed after construction)."""
+        # follows .to(dtype/device) like the parameters, also in a model with no frames
+        self.register_buffer("_anchor", torch.zeros((), dtype=torch.float64), persistent=False)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        """The floating-point type of the model's geometry (float64 unless converted)."""
+        return self._anchor.dtype
+
+    @property
+    def device(self) -> torch.device:
+        """The device of the model's geometry."""
+        return self._anchor.device
 
     # --- construction ------------------------------------------------------------------------
 
@@ -98,7 +111,6 @@ class KinematicModel(torch.nn.Module):
         name = name or f"{body}__tracker"
         if name in self._frame_index:
             raise DuplicateNameError("body", name, context=self.name)
-        ref = self.frame_transforms[0].pos
         frame = FrameSpec(
             name=name,
             parent=body,
@@ -112,7 +124,7 @@ class KinematicModel(torch.nn.Module):
         self._frames.append(frame)
         self._parents.append(self._frame_index[body])
         self.frame_transforms.append(
-            RigidTransform(frame.pos, frame.quat).to(ref.dtype).to(ref.device)
+            RigidTransform(frame.pos, frame.quat).to(self.dtype).to(self.device)
         )
         self._frame_joints.append([])
         return name
@@ -146,7 +158,8 @@ class KinematicModel(torch.nn.Module):
             for slot in slots:
                 if slot.module_index == index and slot.mimic is not None:
                     leader, gain, offset = slot.mimic
-                    return self._column_owner(leader), gain, offset
+                    owner = next(n for n, c in self._joint_columns.items() if leader in c)
+                    return owner, gain, offset
         return None
 
     def parent(self, frame: str) -> str | None:
@@ -191,10 +204,24 @@ class KinematicModel(torch.nn.Module):
                     out[column] = torch.tensor(limits, dtype=torch.float64)
         return out
 
-    def _check_frame(self, name: str) -> int:
-        if name not in self._frame_index:
+    def resolve_frame(self, name: str) -> str:
+        """The frame ``name`` addresses: its own name, or one qualified by a kind.
+
+        ``body:``, ``link:``, ``site:`` or ``tracker:`` and a name (:mod:`kinid.model.frame_names`;
+        a site named like a body is the frame ``site:NAME``, the bare name the body).
+
+        Raises:
+            UnknownNameError: No such frame (lists the model's frames).
+        """
+        found = resolve_frame_name(
+            name, self._frame_index, lambda n: self._frames[self._frame_index[n]].kind
+        )
+        if found is None:
             raise UnknownNameError("body", name, self.frame_names, context=self.name)
-        return self._frame_index[name]
+        return found
+
+    def _check_frame(self, name: str) -> int:
+        return self._frame_index[self.resolve_frame(name)]
 
     # --- parameter groups --------------------------------------------------------------------
 
@@ -280,8 +307,7 @@ class KinematicModel(torch.nn.Module):
         frames: Sequence[str] | None = None,
     ) -> dict[str, Tensor]:
         """Like :meth:`forward` but returns affine ``(m, 3, 4)`` poses ``[R | t]``."""
-        ref = self.frame_transforms[0].pos
-        q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device)
+        q = torch.as_tensor(q).to(dtype=self.dtype, device=self.device)
         single = q.ndim == 1
         if single:
             q = q.unsqueeze(0)
@@ -298,7 +324,7 @@ class KinematicModel(torch.nn.Module):
         world = kernel.run(self, q, root_poses, self._needed_frames(frames))
         out: dict[str, Tensor] = {}
         for name in self.frame_names if frames is None else frames:
-            pose = world[self._frame_index[name]].expand(q.shape[0], 3, 4)
+            pose = world[self._check_frame(name)].expand(q.shape[0], 3, 4)
             out[name] = pose[0] if single else pose
         return out
 
@@ -314,33 +340,7 @@ class KinematicModel(torch.nn.Module):
         Returns:
             Joint name → ``(4, 4)`` world pose at ``q`` (floating roots at their file pose).
         """
-        ref = self.frame_transforms[0].pos
-        if q is None:
-            q = torch.zeros(self.n_dof, dtype=ref.dtype, device=ref.device)
-        q = torch.as_tensor(q).to(dtype=ref.dtype, device=ref.device).reshape(1, self.n_dof)
-        parents = sorted({p for p in self._parents if p >= 0})
-        world = self.forward_affine(q, frames=[self.frame_names[i] for i in parents])
-        out: dict[str, Tensor] = {}
-        eye = torch.eye(3, 4, dtype=ref.dtype, device=ref.device)
-        for index, slots in enumerate(self._frame_joints):
-            if not slots:
-                continue
-            parent = self._parents[index]
-            pose = eye if parent < 0 else world[self.frame_names[parent]][0]
-            pose = kernel.compose(pose, kernel.affine(*self.frame_transforms[index]()))
-            for slot in slots:
-                module = self.joint_modules[slot.module_index]
-                out[module.name] = kernel.homogeneous(pose)
-                if module.floating:
-                    continue
-                if slot.mimic is not None:
-                    leader, gain, offset = slot.mimic
-                    qj = q[:, leader : leader + 1] * gain + offset
-                else:
-                    qj = q[:, list(slot.columns)]
-                rot, trans = module.transform(qj)
-                pose = kernel.compose(pose, kernel.affine(rot[0], trans[0]))
-        return out
+        return kernel.joint_frame_poses(self, q)
 
     def _needed_frames(self, frames: Sequence[str] | None) -> list[int]:
         if frames is None:
@@ -359,33 +359,41 @@ class KinematicModel(torch.nn.Module):
         """The current (learned) geometry as a :class:`ModelSpec`."""
         return model_spec(self)
 
-    def _column_owner(self, column: int) -> str:
-        for name, columns in self._joint_columns.items():
-            if column in columns:
-                return name
-        raise KeyError(column)
+    def to_urdf(self, path: str | Path, floating_base: str = "joint") -> None:
+        """Write the current geometry as URDF (the ``urdf`` format), read back by yourdfpy.
 
-    def to_urdf(self, path: str | Path) -> None:
-        """Write the current geometry as URDF (full float64 precision), with the ``urdf`` format.
+        ``floating_base="root"`` writes a floating body as the root link (for pinocchio, pk):
+        :func:`kinid.model.formats.urdf_writer.write_urdf`.
 
         Raises:
-            ExportError: A joint cannot be expressed in URDF (e.g. a ball joint).
-            UnknownNameError: No plugin registers the ``urdf`` model format.
+            ExportError: A joint URDF cannot express (a ball joint), or the check failed.
         """
+        from kinid.model.formats.urdf_writer import write_urdf
         from kinid.plugins.manager import model_formats
 
+        if floating_base != "joint":
+            return write_urdf(self, Path(path), floating_base)
         model_formats().get("urdf", context="to_urdf")().write(self, Path(path))
 
     def to_mjcf(self, path: str | Path) -> None:
-        """Write the current geometry as MJCF that MuJoCo compiles, with the ``mjcf`` format.
+        """Write the current geometry as MJCF (the ``mjcf`` format), compiled by MuJoCo.
 
         Raises:
-            ExportError: A joint cannot be expressed in MJCF.
-            UnknownNameError: No plugin registers the ``mjcf`` model format.
+            ExportError: A joint MJCF cannot express, or MuJoCo's check failed.
         """
         from kinid.plugins.manager import model_formats
 
         model_formats().get("mjcf", context="to_mjcf")().write(self, Path(path))
+
+    def to_pk_chain(self, dtype: torch.dtype | None = None, device=None):
+        """The current geometry as a ``pytorch_kinematics.Chain`` (:mod:`kinid.model.pk_interop`).
+
+        Raises:
+            ExportError: A joint pytorch-kinematics cannot express (a ball joint).
+        """
+        from kinid.model.pk_interop import to_pk_chain
+
+        return to_pk_chain(self, dtype=dtype, device=device)
 
     def extra_repr(self) -> str:
         """Name, frame count and q's columns, shown in the module's repr."""

@@ -36,9 +36,9 @@ class GaugeStage:
         fix = canonicalize(run.model, run.initial, run.chain)
         run.gauge = fix
         exact = True
-        device = run.model.frame_transforms[0].pos.device
+        device = run.model.device
         if fix.changes_angles:
-            dtype = run.model.frame_transforms[0].pos.dtype
+            dtype = run.model.dtype
             scale = torch.as_tensor(fix.scale, dtype=dtype, device=device)
             offset = torch.as_tensor(fix.offset, dtype=dtype, device=device)
             exact = run.encoder.reparametrize(scale, offset)

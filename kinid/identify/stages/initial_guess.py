@@ -33,7 +33,7 @@ class InitialGuessStage:
         config = run.config
         run.start_state = {k: v.detach().clone() for k, v in run.chain.state_dict().items()}
         run.initial_guess = functional_start(run)
-        device = run.model.frame_transforms[0].pos.device
+        device = run.model.device
         # the encoder starts at the angles the functional start gave its reference frames
         offset = torch.zeros(run.model.n_dof, dtype=torch.float64)
         for pair in run.initial_guess.get("pairs", {}).values():
@@ -43,7 +43,7 @@ class InitialGuessStage:
                     run.model.qpos0()[column]
                 )
         if bool(offset.any()):
-            dtype = run.model.frame_transforms[0].pos.dtype
+            dtype = run.model.dtype
             run.encoder.reparametrize(
                 torch.ones_like(offset).to(device, dtype), offset.to(device, dtype)
             )

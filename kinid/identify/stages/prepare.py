@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.errors import ConfigError, DataError
+from kinid.errors import ConfigError, DataError, UnknownNameError
 from kinid.identify.chain import REGISTRATION, TrackedChain
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import EncoderContext
@@ -47,6 +47,7 @@ class PrepareStage:
         torch.manual_seed(config.seed)
         run.generator = torch.Generator().manual_seed(config.seed)
         device = torch.device(config.device)
+        run.recording = _frame_names(run.model, run.recording)
         run.chain = TrackedChain(run.model, run.recording.bodies)
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
         check_units(run)
@@ -113,3 +114,16 @@ def check_units(run: IdentifyRun) -> None:
             f"{guess}",
             path=run.recording.source,
         )
+
+
+def _frame_names(model, recording):
+    """The recording with kind-qualified body names (``body:torso``) renamed to model frames."""
+    renames = {}
+    for name in recording.bodies:
+        try:
+            frame = model.resolve_frame(name)
+        except UnknownNameError:
+            continue  # the chain names it, with the model's frames
+        if frame != name:
+            renames[name] = frame
+    return recording.rename(renames) if renames else recording

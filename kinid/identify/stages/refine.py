@@ -46,7 +46,7 @@ class RefineStage:
         if not run.config.refine or not run.geometry:
             return
         dataset, chain = run.dataset, run.chain
-        device = run.model.frame_transforms[0].pos.device
+        device = run.model.device
         frames = evenly_spaced(dataset.train_frames, run.config.refine_frames)
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)

@@ -1,49 +1,54 @@
-"""Names of an MJCF file's bodies, sites and joints, as MuJoCo gives them.
+"""Names of an MJCF file's bodies, sites and joints, as MuJoCo gives them, as kinid frame names.
+
+MuJoCo keeps one namespace per element type: a site may be named like a body (dm_control's
+models do it all the time). kinid's frames (bodies and sites alike) share one namespace, so a site
+whose name a body also has becomes the frame ``site:<name>``; every other body and site keeps its
+own name. The site's own name stays in ``FrameSpec.attrs["mjcf_name"]`` for writing back.
 
 An unnamed body is called ``body_<id>`` with MuJoCo's body id (first body = 1), an unnamed joint
 ``joint_<id>`` and an unnamed site ``site_<id>`` with MuJoCo's joint / site ids (0-based, in body
-order, world sites first); should such a name be taken, ``_2``, ``_3``... is appended. Bodies and
-sites share kinid's frame namespace, so a site named like a body is refused.
+order, world sites first); should such a name be taken, ``_2``, ``_3``... is appended.
 """
 
 from __future__ import annotations
 
 from kinid.errors import ModelStructureError
 
-__all__ = ["name_all"]
+__all__ = ["name_all", "SITE_PREFIX", "qualified_site_name"]
+
+SITE_PREFIX = "site:"
+"""Prefix of the frame name of a site that shares its name with a body."""
+
+
+def qualified_site_name(name: str, body_names: set[str]) -> str:
+    """The frame name of a site called ``name`` in a model whose bodies are ``body_names``."""
+    return SITE_PREFIX + name if name in body_names else name
 
 
 def name_all(bodies: list) -> None:
     """Name every body, site and joint of the reader's bodies (world first) in place.
 
+    Sets ``item.name`` (the kinid frame or joint name) and, on sites, ``item.xml_name`` (the
+    name written in the file, or None).
+
     Raises:
-        ModelStructureError: Duplicate names.
+        ModelStructureError: Two bodies, two sites or two joints with one name.
     """
     sites = [s for b in bodies for s in b.sites]
     joints = [j for b in bodies for j in b.joints]
-    frame_names: dict[str, str] = {}  # name -> kind, across bodies and sites
-    for kind, items in (("body", bodies[1:]), ("site", sites)):
-        for item in items:
-            name = (item.explicit if kind == "body" else item.attrs.get("name")) or None
-            if name is None:
-                continue
-            if name in frame_names:
-                other = frame_names[name]
-                note = "" if other == kind else " (bodies and sites share kinid's frame names)"
-                raise item.where.error(
-                    f"duplicate name {name!r}: a {other} has it{note}", ModelStructureError
-                )
-            frame_names[name] = kind
-            item.name = name
-    joint_names: set[str] = set()
-    for item in joints:
-        name = item.attrs.get("name")
-        if name:
-            if name in joint_names:
-                raise item.where.error(f"duplicate joint name {name!r}", ModelStructureError)
-            joint_names.add(name)
-            item.name = name
-    taken = set(frame_names)
+    body_names = _explicit(bodies[1:], lambda b: b.explicit, "body")
+    site_names = _explicit(sites, lambda s: s.attrs.get("name") or None, "site")
+    for body in bodies[1:]:
+        body.name = body.explicit or ""
+    taken = set(body_names)
+    for site in sites:
+        site.xml_name = site.attrs.get("name") or None
+        site.name = qualified_site_name(site.xml_name, body_names) if site.xml_name else ""
+        taken.add(site.name)
+    taken.update(site_names)
+    joint_names = _explicit(joints, lambda j: j.attrs.get("name") or None, "joint")
+    for joint in joints:
+        joint.name = joint.attrs.get("name") or ""
     for prefix, items, names in (
         ("body", bodies[1:], taken),
         ("site", sites, taken),
@@ -54,6 +59,19 @@ def name_all(bodies: list) -> None:
                 item.name = _fresh(f"{prefix}_{index}", names)
                 names.add(item.name)
     bodies[0].name = "world"
+
+
+def _explicit(items: list, name_of, kind: str) -> set[str]:
+    """The names given in the file to ``items`` (all of one element type), checked unique."""
+    seen: set[str] = set()
+    for item in items:
+        name = name_of(item)
+        if name is None:
+            continue
+        if name in seen:
+            raise item.where.error(f"duplicate {kind} name {name!r}", ModelStructureError)
+        seen.add(name)
+    return seen
 
 
 def _fresh(name: str, taken: set[str]) -> str:

@@ -79,8 +79,18 @@ class Compiler:
         """These settings changed by the attributes of a ``<compiler>`` element.
 
         Raises:
-            ModelFileError: A bad ``angle``, ``eulerseq`` or ``autolimits`` value.
+            ModelFileError: A bad ``angle``, ``eulerseq`` or ``autolimits`` value, or
+                ``coordinate="global"`` (which MuJoCo no longer reads either).
         """
+        coordinate = attrs.get("coordinate", "local")
+        if coordinate != "local":
+            raise where.error(
+                f"coordinate={coordinate!r}: global coordinates are not supported (MuJoCo "
+                "refuses them too; load and save the model in MuJoCo 2.3.3 or older to convert "
+                "it to local coordinates)"
+                if coordinate == "global"
+                else f"coordinate={coordinate!r}; expected 'local'"
+            )
         degree, seq, auto = self.degree, attrs.get("eulerseq", self.eulerseq), self.autolimits
         angle = attrs.get("angle")
         if angle is not None:

@@ -10,10 +10,19 @@ Frames of the spec, in order: the world body's sites (parent None), then every b
 order (depth-first pre-order, world = id 0) each followed by its sites (``kind="site"``). The
 world body itself is not a frame.
 
-Names: an unnamed body is called ``body_<id>`` with MuJoCo's body id (first body = 1), an unnamed
-joint ``joint_<id>`` and an unnamed site ``site_<id>`` with MuJoCo's joint / site ids (0-based,
-in body order, world sites first); should such a name be taken, ``_2``, ``_3``... is appended.
-Bodies and sites share kinid's frame namespace, so a site named like a body is refused.
+Names (:mod:`kinid.model.formats.mjcf_names`): bodies, sites and joints each have their own
+namespace, as in MuJoCo; a site named like a body is the frame ``site:<name>``. An unnamed body
+is called ``body_<id>`` with MuJoCo's body id (first body = 1), an unnamed joint ``joint_<id>``
+and an unnamed site ``site_<id>`` with MuJoCo's joint / site ids (0-based, in body order, world
+sites first); should such a name be taken, ``_2``, ``_3``... is appended. Every frame's MuJoCo id
+(body id, or site id) is ``FrameSpec.attrs["mjcf_id"]``, a site's name in the file
+``FrameSpec.attrs["mjcf_name"]``.
+
+``<compiler coordinate="global">`` is refused, as MuJoCo refuses it; ``<replicate>``,
+``<attach>``, ``<composite>`` and ``<flexcomp>`` are refused with one line naming the element.
+Everything else the reader does not model kinematically (assets, actuators, sensors, tendons,
+contacts, keyframes, options) is left to the MJCF export, which edits the source file
+(:mod:`kinid.model.formats.mjcf_patch`).
 
 Units: with ``angle="degree"`` (MuJoCo's default) the ``ref``/``range``/``springref`` of joint
 types whose ``angular`` flag is set (hinge, ball, and plugin types that say so) are converted to
@@ -64,7 +73,15 @@ from kinid.model.formats.mjcf_orientation import (
 from kinid.model.joint_element import MJCF, JointElement
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 
-__all__ = ["read_mjcf", "MJCF_GEOMS", "MJCF_INERTIAL", "MJCF_BODY", "MJCF_SITE"]
+__all__ = [
+    "read_mjcf",
+    "MJCF_GEOMS",
+    "MJCF_INERTIAL",
+    "MJCF_BODY",
+    "MJCF_SITE",
+    "MJCF_ID",
+    "MJCF_NAME",
+]
 
 MJCF_GEOMS = "mjcf_geoms"
 """``FrameSpec.attrs`` key: list of geom attribute dicts in the body frame."""
@@ -74,6 +91,10 @@ MJCF_BODY = "mjcf_body"
 """``FrameSpec.attrs`` key: other ``<body>`` attributes (``mocap``, ``gravcomp``...)."""
 MJCF_SITE = "mjcf_site"
 """``FrameSpec.attrs`` key of a site: its attributes after defaults other than name and pose."""
+MJCF_ID = "mjcf_id"
+"""``FrameSpec.attrs`` key: the frame's MuJoCo id (a body id for bodies, a site id for sites)."""
+MJCF_NAME = "mjcf_name"
+"""``FrameSpec.attrs`` key of a named site: its name in the file (the frame may be ``site:...``)."""
 
 _JOINT_OWN = {"name", "type", "pos", "axis", "ref", "range", "limited", "class"}
 _BODY_OWN = {"name", "pos", "childclass", *ORIENTATION_ATTRS}
@@ -93,6 +114,7 @@ class _Item:
     name: str = ""
     element: etree._Element | None = None  # a joint's element (for its type's read_spec)
     frame: np.ndarray | None = None  # (4, 4) a joint's <frame> in its body
+    xml_name: str | None = None  # a site's name in the file
 
 
 @dataclass
@@ -121,7 +143,7 @@ def read_mjcf(path: str | Path) -> ModelSpec:
 
     Raises:
         ModelFileError: Unreadable or malformed file (with its line), a bad number or attribute.
-        ModelStructureError: No ``<worldbody>``, a wrong root element, duplicate names, an unknown
+        ModelStructureError: A wrong root element, duplicate names, an unknown
             default class, a misplaced free joint, a bad include.
         UnknownNameError: A joint type that no plugin reads from MJCF.
     """
@@ -159,9 +181,8 @@ class _Reader:
             if element.tag == "default":
                 self.defaults.add_section(element, path, self.source)
         worlds = [(el, p) for el, p in sections if el.tag == "worldbody"]
-        if not worlds:
-            raise ModelStructureError("no <worldbody> element", path=self.path, element="<mujoco>")
-        world = _Body(0, None, "world", self.where(worlds[0][0], worlds[0][1]), *IDENTITY)
+        # no <worldbody> (a file of assets or defaults): MuJoCo compiles it to the world alone
+        world = _Body(0, None, "world", self.where(root, self.path), *IDENTITY)
         self.bodies.append(world)
         pending: list[tuple[etree._Element, Path, np.ndarray, np.ndarray, str | None]] = []
         for element, path in worlds:
@@ -338,6 +359,7 @@ class _Reader:
 
     def _spec(self, root: etree._Element) -> ModelSpec:
         frames = []
+        site_id = 0
         for body in self.bodies:
             if body.id > 0:
                 parent = self.bodies[body.parent].name if body.parent else None
@@ -349,12 +371,16 @@ class _Reader:
                         quat=body.quat,
                         joints=body.specs,
                         kind="body",
-                        attrs=body.attrs,
+                        attrs={**body.attrs, MJCF_ID: body.id},
                     )
                 )
             parent = body.name if body.id > 0 else None
             for site in body.sites:
                 extra = {k: v for k, v in site.attrs.items() if k not in _SITE_OWN}
+                attrs = {MJCF_SITE: extra, MJCF_ID: site_id}
+                site_id += 1
+                if site.xml_name is not None:
+                    attrs[MJCF_NAME] = site.xml_name
                 frames.append(
                     FrameSpec(
                         name=site.name,
@@ -362,7 +388,7 @@ class _Reader:
                         pos=site.pos,
                         quat=site.quat,
                         kind="site",
-                        attrs={MJCF_SITE: extra},
+                        attrs=attrs,
                     )
                 )
         name = root.get("model") or self.path.stem

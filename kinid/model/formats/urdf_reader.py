@@ -26,7 +26,7 @@ import numpy as np
 from lxml import etree
 
 from kinid.errors import ModelFileError, ModelStructureError
-from kinid.geometry import np_matrix_to_quat
+from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
 from kinid.model.joint_element import URDF, JointElement
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 from kinid.plugins.manager import joint_types
@@ -274,7 +274,10 @@ def _frame(
             value = reader.number(limit, key, None, where)
             if value is not None:
                 jattrs[f"urdf:{key}"] = limit.get(key)
-        if kind in ("revolute", "prismatic"):
+        if kind in ("revolute", "prismatic") and (
+            "lower" in limit.attrib or "upper" in limit.attrib
+        ):
+            # as yourdfpy: a <limit> with only effort/velocity (wheels) leaves the joint unlimited
             lower = reader.number(limit, "lower", "0", where)
             upper = reader.number(limit, "upper", "0", where)
             joint_range = (lower, upper)
@@ -287,15 +290,35 @@ def _frame(
         jattrs[JOINT_EXTRA] = "".join(extra)
     mimic = None
     mimic_el = joint.find("mimic")
-    if mimic_el is not None:
+    if mimic_el is not None and kind == "fixed":
+        # a fixed joint has no coordinate to couple (the Talos URDFs have such mimics): the
+        # element is kept for writing back, but couples nothing
+        kept = jattrs.get(JOINT_EXTRA, "") + etree.tostring(mimic_el, encoding="unicode").strip()
+        jattrs[JOINT_EXTRA] = kept
+    elif mimic_el is not None and mimic_el.get("joint") not in joint_names:
+        # yourdfpy holds such a joint at q = offset; so does kinid, as a fixed joint there
+        offset = reader.number(mimic_el, "offset", "0", where)
+        held = _held_motion(kind, axis, offset)
+        origin_pose = np.eye(4)
+        origin_pose[:3, :3], origin_pose[:3, 3] = rpy_to_matrix(rpy), xyz
+        pose = origin_pose @ held
+        jattrs["urdf:held"] = f"{kind} joint mimicking {mimic_el.get('joint')!r}, which is absent"
+        kept = jattrs.get(JOINT_EXTRA, "") + etree.tostring(mimic_el, encoding="unicode").strip()
+        jattrs[JOINT_EXTRA] = kept
+        cls = reader.registry.for_format("urdf_types", "fixed", context=f"{reader.path}: {where}")
+        spec = JointSpec(name=name, type=cls.type_name, axis=axis, attrs=jattrs)
+        spec = cls.read_spec(spec, JointElement(URDF, joint, dict(joint.attrib), str(reader.path)))
+        return FrameSpec(
+            name=child,
+            parent=parent,
+            pos=pose[:3, 3],
+            quat=np_matrix_to_quat(pose[:3, :3]),
+            joints=[spec],
+            kind="link",
+            attrs=attrs,
+        )
+    elif mimic_el is not None:
         leader = mimic_el.get("joint")
-        if leader not in joint_names:
-            raise reader.error(
-                f"mimic of joint {leader!r}, which does not exist",
-                mimic_el,
-                f"{where}: <mimic>",
-                structure=True,
-            )
         mimic = MimicSpec(
             leader,
             reader.number(mimic_el, "multiplier", "1", where),
@@ -309,3 +332,14 @@ def _frame(
     return FrameSpec(
         name=child, parent=parent, pos=xyz, quat=quat, joints=[spec], kind="link", attrs=attrs
     )
+
+
+def _held_motion(kind: str, axis: np.ndarray, value: float) -> np.ndarray:
+    """The (4, 4) motion of a ``kind`` joint along unit ``axis`` at coordinate ``value``."""
+    out = np.eye(4)
+    unit = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 0 else axis
+    if kind in ("revolute", "continuous"):
+        out[:3, :3] = np_quat_to_matrix(np_axis_angle_quat(unit, value))
+    elif kind == "prismatic":
+        out[:3, 3] = unit * value
+    return out
