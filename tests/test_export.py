@@ -12,6 +12,7 @@ from lxml import etree
 
 import kinid
 from kinid.errors import ExportError
+from kinid.model.consumers import mujoco_fk_error
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 from tests.test_urdf_reader import random_q, yourdfpy_poses
 
@@ -193,34 +194,11 @@ def mujoco_error(
 ) -> float:
     """Largest difference between MuJoCo's ``mj_kinematics`` of ``path`` and kinid's FK of model.
 
-    Every frame of ``model`` but ``world`` must be a body or site of the file unless not ``strict``
-    (unnamed elements of a hand-written source file).
+    Frames are matched as kinid reads ``path`` (unnamed elements by their MuJoCo ids), through
+    :func:`kinid.model.consumers.mujoco_fk_error`, which the corpus tests check on third-party
+    files; ``strict`` is kept for the callers (every frame must be in the file either way).
     """
-    mj = mujoco.MjModel.from_xml_path(str(path))
-    data = mujoco.MjData(mj)
-    ours = poses(model, q)
-    worst = 0.0
-    for row in range(q.shape[0]):
-        data.qpos[:] = mujoco_qpos(mj, model, q[row].numpy())
-        mujoco.mj_kinematics(mj, data)
-        for name in model.frame_names:
-            if name == "world":
-                continue
-            body = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, name)
-            if body >= 0:
-                pos, rot = data.xpos[body], data.xmat[body].reshape(3, 3)
-            else:
-                site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, name)
-                if site < 0 and not strict:
-                    continue
-                assert site >= 0, f"{name} is neither a body nor a site of {path}"
-                pos, rot = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
-            worst = max(
-                worst,
-                float(np.abs(ours[name][row][:3, 3] - pos).max()),
-                float(np.abs(ours[name][row][:3, :3] - rot).max()),
-            )
-    return worst
+    return mujoco_fk_error(path, model, q)
 
 
 def yourdfpy_error(path: Path, model: kinid.KinematicModel, q: torch.Tensor) -> float:

@@ -17,10 +17,16 @@ The XML is written here with :func:`kinid.formatting.fmt_vec` (full float64 prec
 - A mimic joint ``q1 = m·q2 + o`` becomes ``<equality><joint joint1=q1 joint2=q2
   polycoef="c0 m 0 0 0"/>`` with ``c0 = m·ref2 + o − ref1`` (MuJoCo's
   ``q1 − ref1 = c0 + c1·(q2 − ref2)``).
-- Every body gets an ``<inertial>``: the one the MJCF reader kept (``FrameSpec.attrs
-  ["mjcf_inertial"]``), else the link's URDF ``<inertial>`` when MuJoCo accepts it, else a tiny
-  one (``mass="0.001"``) so that kinematic-only models compile. Geoms kept by the MJCF reader
-  (``FrameSpec.attrs["mjcf_geoms"]``) are written back unless they need assets (meshes, hfields).
+- Inertials: the one the MJCF reader kept (``FrameSpec.attrs["mjcf_inertial"]``), else the
+  link's URDF ``<inertial>`` with its mass as written (an inertia MuJoCo would refuse, zero or
+  unbalanced as URDFs often have, is replaced by the nearest one it accepts). A body with joints
+  and no mass of its own nor on the joint-free bodies welded to it gets a tiny one
+  (``mass="0.001"``), so that kinematic-only models compile; other bodies get none. Geoms kept by
+  the MJCF reader (``FrameSpec.attrs["mjcf_geoms"]``) are written back unless they need assets
+  (meshes, hfields).
+
+This writer is used for models without an MJCF source (URDF files, models built in memory); a
+model read from an MJCF file is exported by editing that file (:mod:`mjcf_patch`).
 """
 
 from __future__ import annotations
@@ -30,11 +36,11 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinid.atomic import atomic_write_xml
+from kinid.atomic import atomic_write_path
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
-from kinid.geometry import matrix_pos_quat, pose_matrix
-from kinid.model.formats.mjcf_reader import MJCF_BODY, MJCF_GEOMS, MJCF_INERTIAL
+from kinid.geometry import matrix_pos_quat, np_matrix_to_quat, pose_matrix
+from kinid.model.formats.mjcf_reader import MJCF_BODY, MJCF_GEOMS, MJCF_INERTIAL, MJCF_NAME
 from kinid.model.formats.urdf_reader import URDF_ELEMENTS, rpy_to_matrix
 from kinid.model.spec import FrameSpec, ModelSpec
 
@@ -71,17 +77,38 @@ def _urdf_inertial(frame: FrameSpec) -> dict[str, str] | None:
             full = np.array([float(i.get(k, "0")) for k in keys])
         except (AttributeError, TypeError, ValueError):
             return None
+        if not (np.isfinite(mass) and mass > 0 and np.all(np.isfinite(full))):
+            return None
         tensor = np.array(
             [[full[0], full[3], full[4]], [full[3], full[1], full[5]], [full[4], full[5], full[2]]]
         )
-        eig = np.linalg.eigvalsh(tensor)
-        if not (mass > 0 and eig[0] > 0 and 2 * eig.max() <= eig.sum() * (1 + 1e-9)):
-            return None
         rot = rpy_to_matrix(rpy)
         body = rot @ tensor @ rot.T  # MJCF's fullinertia is in the body frame, with no quat
-        values = (body[0, 0], body[1, 1], body[2, 2], body[0, 1], body[0, 2], body[1, 2])
-        return {"pos": fmt_vec(xyz), "mass": fmt_float(mass), "fullinertia": fmt_vec(values)}
+        eig = np.linalg.eigvalsh(body)
+        if eig[0] > 0 and 2 * eig.max() <= eig.sum() * (1 - 1e-12):
+            values = (body[0, 0], body[1, 1], body[2, 2], body[0, 1], body[0, 2], body[1, 2])
+            return {"pos": fmt_vec(xyz), "mass": fmt_float(mass), "fullinertia": fmt_vec(values)}
+        return {"pos": fmt_vec(xyz), "mass": fmt_float(mass), **_acceptable_inertia(body)}
     return None
+
+
+def _acceptable_inertia(tensor: np.ndarray) -> dict[str, str]:
+    """The nearest inertia MuJoCo accepts (positive, triangle inequality), as quat+diaginertia.
+
+    URDFs often carry zero or unbalanced inertias; the link's mass is kept as written.
+    """
+    eig, vec = np.linalg.eigh(tensor)
+    if np.linalg.det(vec) < 0:
+        vec[:, 2] = -vec[:, 2]
+    floor = max(float(np.abs(eig).max()) * 1e-6, 1e-12)
+    eig = np.maximum(eig, floor)
+    eig[2] = min(eig[2], (eig[0] + eig[1]) * (1 - 1e-9))
+    eig = np.maximum(eig, floor)
+    return {"quat": fmt_vec(np_matrix_to_quat(vec)), "diaginertia": fmt_vec(eig)}
+
+
+def _needs_asset(geom: dict) -> bool:
+    return any(key in geom for key in ("mesh", "hfield")) or geom.get("type") in _ASSET_GEOMS
 
 
 class _Writer:
@@ -134,9 +161,8 @@ class _Writer:
             return
         if frame.kind in _SITE_KINDS and not frame.joints:
             pos, quat = matrix_pos_quat(pose)
-            etree.SubElement(
-                parent_el, "site", name=frame.name, pos=fmt_vec(pos), quat=fmt_vec(quat)
-            )
+            name = frame.attrs.get(MJCF_NAME, frame.name)  # a site named like a body
+            etree.SubElement(parent_el, "site", name=name, pos=fmt_vec(pos), quat=fmt_vec(quat))
             for child in children:  # frames on a site hang off the body the site is on
                 self.place(parent_el, child, pose, top=top)
             return
@@ -147,17 +173,32 @@ class _Writer:
         for key, value in (frame.attrs.get(MJCF_BODY) or {}).items():
             if key not in body.attrib and key != "childclass":
                 body.set(key, str(value))
-        inertial = frame.attrs.get(MJCF_INERTIAL) or _urdf_inertial(frame) or _DEFAULT_INERTIAL
-        etree.SubElement(body, "inertial", {k: str(v) for k, v in inertial.items()})
+        inertial = frame.attrs.get(MJCF_INERTIAL) or _urdf_inertial(frame)
+        if inertial is None and frame.joints and not self.weld_has_mass(frame):
+            inertial = _DEFAULT_INERTIAL  # MuJoCo needs mass on what moves
+        if inertial is not None:
+            etree.SubElement(body, "inertial", {k: str(v) for k, v in inertial.items()})
         for joint in frame.joints:
             self.joint(body, frame, joint)
         for geom in frame.attrs.get(MJCF_GEOMS, []) or []:
-            if any(key in geom for key in ("mesh", "hfield")) or geom.get("type") in _ASSET_GEOMS:
+            if _needs_asset(geom):
                 continue
             kept = {k: str(v) for k, v in geom.items() if k not in _GEOM_SKIP}
             etree.SubElement(body, "geom", kept)
         for child in children:
             self.place(body, child, np.eye(4), top=False)
+
+    def weld_has_mass(self, frame: FrameSpec) -> bool:
+        """Whether ``frame`` or a joint-free body welded below it has an inertial or a geom."""
+        if frame.attrs.get(MJCF_INERTIAL) or _urdf_inertial(frame):
+            return True
+        if any(not _needs_asset(g) for g in frame.attrs.get(MJCF_GEOMS, []) or []):
+            return True
+        return any(
+            self.weld_has_mass(child)
+            for child in self.children.get(frame.name, [])
+            if not child.joints and child.kind not in _SITE_KINDS
+        )
 
     def joint(self, body, frame: FrameSpec, joint) -> None:
         module = self.model.joint(joint.name)
@@ -194,14 +235,37 @@ def mjcf_tree(model) -> etree._Element:
 
 
 def write_mjcf(model, path: str | Path) -> None:
-    """Write ``model``'s current geometry as an MJCF file that MuJoCo compiles.
+    """Write ``model``'s current geometry as an MJCF file that MuJoCo compiles, checked.
+
+    A model read from an MJCF file that MuJoCo compiles is written as that file with the
+    identified quantities changed (:mod:`kinid.model.formats.mjcf_patch`), so its physics
+    survive; any other model is written from scratch as described above. Before the file
+    replaces ``path``, MuJoCo compiles it and its FK is compared with the model's
+    (:func:`kinid.model.consumers.check_mjcf_export`); on failure nothing is written.
 
     Args:
         model: A :class:`kinid.KinematicModel`.
         path: Output ``.xml`` path.
 
     Raises:
-        ExportError: A joint cannot be expressed in MJCF.
+        ExportError: A joint cannot be expressed in MJCF, or MuJoCo refuses the export or
+            computes other poses (the message says which).
     """
-    root = mjcf_tree(model)
-    atomic_write_xml(root, path)
+    from kinid.model.consumers import check_mjcf_export
+    from kinid.model.formats.mjcf_patch import patched_mjcf
+
+    root = patched_mjcf(model, path)
+    if root is None:
+        root = mjcf_tree(model)
+
+    def write(tmp: Path) -> None:
+        etree.indent(root, space="  ")
+        tmp.write_bytes(
+            etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
+        )
+        try:
+            check_mjcf_export(tmp, model)
+        except ExportError as exc:
+            raise ExportError(f"{path}: export not written: {exc}") from None
+
+    atomic_write_path(path, write)

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinid.atomic import atomic_write_xml
+from kinid.atomic import atomic_write_path
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import pose_matrix
@@ -39,7 +39,10 @@ from kinid.model.formats.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.model.joint_type import UrdfStep
 from kinid.model.spec import FrameSpec, ModelSpec
 
-__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy"]
+__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy", "FLOATING_BASES"]
+
+FLOATING_BASES = ("joint", "root")
+"""How :func:`write_urdf` may write a floating body (see there)."""
 
 _DEFAULT_EFFORT = "0"
 _DEFAULT_VELOCITY = "0"
@@ -72,7 +75,12 @@ def _origin(parent, matrix: np.ndarray) -> None:
 
 
 class _Writer:
-    def __init__(self, model) -> None:
+    def __init__(self, model, floating_base: str = "joint") -> None:
+        if floating_base not in FLOATING_BASES:
+            raise ExportError(
+                f"floating_base={floating_base!r}; expected one of {', '.join(FLOATING_BASES)}"
+            )
+        self.floating_base = floating_base
         self.model = model
         self.spec: ModelSpec = model.to_spec()
         self.robot = etree.Element("robot", name=self.spec.name)
@@ -186,11 +194,45 @@ class _Writer:
             self.joint(name, link_above, child, step.origin, step, attrs, mimic)
             link_above = child
 
+    def floating_root(self) -> tuple[FrameSpec, set[str]]:
+        """The floating body written as the root link, and the frames of its subtree."""
+        floating = [
+            f for f in self.spec.frames if any(self.model.joint(j.name).floating for j in f.joints)
+        ]
+        if len(floating) != 1:
+            raise ExportError(
+                f"{self.spec.name}: floating_base='root' needs exactly one floating body; the "
+                f"model has {len(floating)}"
+                + (f" ({', '.join(f.name for f in floating)})" if floating else "")
+            )
+        base = floating[0]
+        subtree = {base.name}
+        for frame in self.spec.frames:
+            if frame.parent in subtree:
+                subtree.add(frame.name)
+        above, name = set(), base.parent
+        while name is not None:
+            above.add(name)
+            name = self.spec.frame(name).parent
+        stray = [f.name for f in self.spec.frames if f.name not in subtree | above]
+        if stray or any(self.spec.frame(n).joints for n in above):
+            raise ExportError(
+                f"{self.spec.name}: floating_base='root' writes the floating body "
+                f"{base.name!r} as the root link; frames outside it cannot be written: "
+                + ", ".join(stray or sorted(above))
+            )
+        return base, subtree
+
     def write(self) -> etree._Element:
-        root, root_frame = self.root_name()
+        if self.floating_base == "root":
+            root_frame, subtree = self.floating_root()
+            root = root_frame.name
+        else:
+            root, root_frame = self.root_name()
+            subtree = self.names
         self.link(root, root_frame)
         for frame in self.spec.frames:
-            if frame is root_frame:
+            if frame is root_frame or frame.name not in subtree:
                 continue
             if any(self.model.joint(j.name).floating for j in frame.joints):
                 # a floating joint hangs off the root link; its joint-free ancestors are composed
@@ -204,24 +246,46 @@ class _Writer:
         return self.robot
 
 
-def urdf_tree(model) -> etree._Element:
+def urdf_tree(model, floating_base: str = "joint") -> etree._Element:
     """The ``<robot>`` element :func:`write_urdf` writes.
 
     Raises:
         ExportError: A joint cannot be expressed in URDF (the message names it).
     """
-    return _Writer(model).write()
+    return _Writer(model, floating_base).write()
 
 
-def write_urdf(model, path: str | Path) -> None:
-    """Write ``model``'s current geometry as a URDF file (full float64 precision).
+def write_urdf(model, path: str | Path, floating_base: str = "joint") -> None:
+    """Write ``model``'s current geometry as a URDF file (full float64 precision), checked.
+
+    Before the file replaces ``path``, yourdfpy reads it and its link poses are compared with the
+    model's FK (:func:`kinid.model.consumers.check_urdf_export`); on failure nothing is written.
 
     Args:
         model: A :class:`kinid.KinematicModel`.
         path: Output ``.urdf`` path.
+        floating_base: How a floating (free-joint) body is written: ``joint``, a ``floating``
+            joint from a world link (ROS, yourdfpy); or ``root``, the body as the root link with
+            no joint (what pinocchio and pytorch-kinematics load, adding the floating base
+            themselves; poses in the file are then relative to that body).
 
     Raises:
-        ExportError: A joint cannot be expressed in URDF (e.g. a ball joint); names the joint.
+        ExportError: A joint cannot be expressed in URDF (e.g. a ball joint; names the joint), or
+            yourdfpy refuses the export or computes other poses.
     """
-    robot = urdf_tree(model)
-    atomic_write_xml(robot, path)
+    from kinid.model.consumers import check_urdf_export
+
+    robot = urdf_tree(model, floating_base)
+    base = robot.find("link").get("name") if floating_base == "root" else None
+
+    def write(tmp: Path) -> None:
+        etree.indent(robot, space="  ")
+        tmp.write_bytes(
+            etree.tostring(robot, xml_declaration=True, encoding="utf-8", pretty_print=True)
+        )
+        try:
+            check_urdf_export(tmp, model, base=base)
+        except ExportError as exc:
+            raise ExportError(f"{path}: export not written: {exc}") from None
+
+    atomic_write_path(path, write)
