@@ -34,6 +34,8 @@ from kinid.model.kinematic_model import KinematicModel as KinematicModel
 from kinid.model.load import load_robot as load_robot
 from kinid.model.load import read_spec as read_spec
 from kinid.model.load import write_model as write_model
+from kinid.model.pk_import import from_pk_chain as from_pk_chain
+from kinid.model.pk_interop import pk_joint_values as pk_joint_values
 from kinid.model.spec import FrameSpec as FrameSpec
 from kinid.model.spec import JointSpec as JointSpec
 from kinid.model.spec import MimicSpec as MimicSpec

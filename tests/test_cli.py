@@ -84,6 +84,28 @@ def test_convert_round_trips_and_refuses_to_overwrite(chain_xml, tmp_path):
     assert bad.exit_code != 0 and "unknown extension '.obj'" in bad.output
 
 
+def test_convert_floating_base_as_root_link(tmp_path):
+    from tests.test_pk_interop import FREE
+
+    source = tmp_path / "free.xml"
+    source.write_text(FREE)
+    runner = CliRunner()
+    out = tmp_path / "free.urdf"
+    result = runner.invoke(cli, ["convert", str(source), str(out), "--floating-base", "root"])
+    assert result.exit_code == 0, result.output
+    assert 'type="floating"' not in out.read_text() and '<link name="torso"' in out.read_text()
+    wrong = runner.invoke(
+        cli, ["convert", str(source), str(tmp_path / "x.xml"), "--floating-base", "root"]
+    )
+    assert wrong.exit_code != 0 and "only for a .urdf OUT" in wrong.output
+    fixed = runner.invoke(
+        cli,
+        ["convert", "models/arm_7dof.urdf", str(tmp_path / "y.urdf"), "--floating-base", "root"],
+    )
+    assert fixed.exit_code != 0 and "exactly one floating body" in fixed.output
+    assert "Traceback" not in fixed.output
+
+
 class _CommandPlugin:
     @kinid.hookimpl
     def register_commands(self, cli):

@@ -50,8 +50,20 @@ def show(model_path: Path) -> None:
 @click.argument("model_path", metavar="MODEL", type=click.Path(path_type=Path))
 @click.argument("out_path", metavar="OUT", type=click.Path(path_type=Path))
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
-def convert(model_path: Path, out_path: Path, force: bool) -> None:
-    """Convert MODEL to OUT (the format by OUT's extension: .urdf, .xml, .mjcf, a plugin's)."""
+@click.option(
+    "--floating-base",
+    type=click.Choice(["joint", "root"]),
+    default="joint",
+    show_default=True,
+    help="URDF only: a free body as a floating joint from a world link (ROS, yourdfpy), or as "
+    "the root link (pinocchio, pytorch-kinematics, which add the floating base themselves).",
+)
+def convert(model_path: Path, out_path: Path, force: bool, floating_base: str) -> None:
+    """Convert MODEL to OUT (the format by OUT's extension: .urdf, .xml, .mjcf, a plugin's).
+
+    The output is checked by its consumer before it is written: MuJoCo compiles an MJCF, yourdfpy
+    reads a URDF, and their poses must equal kinid's.
+    """
     from kinid.atomic import check_output_file
     from kinid.errors import ModelFileError
     from kinid.model.load import load_robot, model_format_for, model_suffixes, write_model
@@ -65,5 +77,11 @@ def convert(model_path: Path, out_path: Path, force: bool) -> None:
             param_hint="OUT",
         ) from None
     check_output_file(out_path, force)
-    write_model(load_robot(model_path), out_path, out_format.name)
+    model = load_robot(model_path)
+    if floating_base != "joint":
+        if out_format.name != "urdf":
+            raise click.BadParameter("only for a .urdf OUT", param_hint="--floating-base")
+        model.to_urdf(out_path, floating_base=floating_base)
+    else:
+        write_model(model, out_path, out_format.name)
     click.echo(f"wrote {out_path}")
