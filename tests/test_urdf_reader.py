@@ -285,3 +285,17 @@ def test_mimic_on_a_fixed_joint_is_kept_in_the_urdf_and_couples_nothing(tmp_path
     assert "<equality" not in (tmp_path / "out.xml").read_text()
     model.to_urdf(tmp_path / "out.urdf")
     assert '<mimic joint="j1"/>' in (tmp_path / "out.urdf").read_text()
+
+
+def test_every_non_kinematic_joint_child_is_written_back(tmp_path: Path) -> None:
+    extra = (
+        '<dynamics damping="0.1"/><safety_controller k_velocity="1"/>'
+        '<physics><ode><cfm>0.1</cfm></ode></physics><vendor:thing xmlns:vendor="urn:v" a="1"/>'
+    )
+    joints = _joint("j1", "a", "b", extra=extra) + _joint("j2", "b", "c")
+    path = _write(tmp_path, f'<robot name="r">{LINKS}{joints}</robot>')
+    model = kinid.load_robot(path)
+    model.to_urdf(tmp_path / "out.urdf")
+    text = (tmp_path / "out.urdf").read_text()
+    for fragment in ("<dynamics", "<safety_controller", "<cfm>0.1</cfm>", "vendor:thing"):
+        assert fragment in text, fragment

@@ -12,8 +12,9 @@ What kinematics does not use is kept for writing back: each link's child element
 ``<collision>``, ``<inertial>``...) as XML strings in ``FrameSpec.attrs["urdf_elements"]``, the
 robot's other top-level elements (materials, transmissions...) in
 ``ModelSpec.attrs["urdf_elements"]``, and per joint ``urdf:effort``/``urdf:velocity`` (from
-``<limit>``) and the XML of ``<dynamics>``, ``<calibration>``, ``<safety_controller>`` in
-``JointSpec.attrs["urdf:extra"]``. Each joint type then gets its whole ``<joint>`` element
+``<limit>``) and the XML of the joint's other children (``<dynamics>``, ``<calibration>``,
+``<safety_controller>``, extension elements) in ``JointSpec.attrs["urdf:extra"]``. Each joint
+type then gets its whole ``<joint>`` element
 (:class:`kinid.model.joint_element.JointElement`: attributes and children such as ``<limit>``) in
 :meth:`kinid.JointType.read_spec`.
 """
@@ -37,7 +38,8 @@ URDF_ELEMENTS = "urdf_elements"
 """Key of ``FrameSpec.attrs`` / ``ModelSpec.attrs`` holding kept XML element strings."""
 JOINT_EXTRA = "urdf:extra"
 """Key of ``JointSpec.attrs`` holding the joint's kept XML (dynamics, calibration...)."""
-_EXTRA_JOINT_TAGS = ("dynamics", "calibration", "safety_controller")
+_JOINT_OWN_TAGS = ("origin", "parent", "child", "axis", "limit", "mimic")
+"""A joint's children the reader interprets; every other child is kept as XML for writing back."""
 
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -284,7 +286,7 @@ def _frame(
     extra = [
         etree.tostring(e, encoding="unicode").strip()
         for e in joint
-        if isinstance(e.tag, str) and e.tag in _EXTRA_JOINT_TAGS
+        if isinstance(e.tag, str) and e.tag not in _JOINT_OWN_TAGS
     ]
     if extra:
         jattrs[JOINT_EXTRA] = "".join(extra)
