@@ -76,6 +76,33 @@ OPTIONS = {
 }
 
 
+MAX_PARAMETERS = 20_000_000
+"""Largest encoder (weights and biases, all networks) ``-E hidden=`` may ask for: refused above,
+before anything is allocated (20 M parameters are 160 MB in float64, more with Adam's state)."""
+
+
+def _check_size(hidden, networks: list[tuple[int, int, int]], itemsize: int) -> None:
+    """Refuse networks of more than :data:`MAX_PARAMETERS` parameters, naming the size.
+
+    Args:
+        hidden: The hidden widths.
+        networks: ``(groups, inputs, outputs)`` of each grouped network.
+        itemsize: Bytes per parameter.
+
+    Raises:
+        ConfigError: Too many parameters.
+    """
+    total = 0
+    for groups, n_in, n_out in networks:
+        widths = [n_in, *hidden, n_out]
+        total += groups * sum(a * b + b for a, b in zip(widths, widths[1:]))
+    if total > MAX_PARAMETERS:
+        raise ConfigError(
+            f"encoder 'mlp': hidden={','.join(map(str, hidden))} makes {total:,} parameters "
+            f"({total * itemsize / 1e9:.1f} GB); at most {MAX_PARAMETERS:,} are allowed"
+        )
+
+
 class GroupedMLP(torch.nn.Module):
     """``G`` independent MLPs of equal shape evaluated together with batched matmuls.
 
@@ -150,6 +177,14 @@ class MLPEncoder(Encoder):
         self.local_columns = [[d for d, b in enumerate(owners) if b == body] for body in bodies]
         self.global_columns = [d for d in range(n_dof) if d >= len(owners) or owners[d] < 0]
         init_logvar = -6.0  # σ ≈ 0.05 rad
+        n_features = features.shape[1]
+        local_out = max((len(c) for c in self.local_columns), default=0) * per_dof
+        _check_size(
+            hidden,
+            [(len(bodies), n_features, local_out)] * bool(bodies)
+            + [(1, n_features, len(self.global_columns) * per_dof)] * bool(self.global_columns),
+            torch.finfo(net_dtype).bits // 8,
+        )
         if bodies:
             n_bodies = context.n_bodies
             seen = self._visible(bodies, n_bodies, scope)  # (G, n_bodies) bool

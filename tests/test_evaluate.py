@@ -122,3 +122,17 @@ def test_every_line_of_a_two_axis_joint_counts_once_and_old_reports_still_read()
     old = {"joints": {"j": _entry([0, 1, 0], [0.01, 0.0, 0.0])}}  # without axes_in_* lists
     new = {"joints": {"j": {**_entry([0, 1, 0], [0.01, 0.0, 0.0]), "axes_in_parent": [[0, 1, 0]]}}}
     assert summary(compare_joints(old, new))["entries"] == 2
+
+
+def test_nothing_in_common_is_an_error(tmp_path):
+    from click.testing import CliRunner
+
+    from kinid.cli.main import cli
+
+    report, truth = tmp_path / "report.json", tmp_path / "truth.json"
+    report.write_text('{"joints": {}}')
+    truth.write_text('{"joints": {}}')
+    result = CliRunner().invoke(cli, ["evaluate", "--report", str(report), "--truth", str(truth)])
+    assert result.exit_code != 0
+    assert "nothing to compare" in result.output and "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1

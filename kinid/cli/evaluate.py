@@ -41,6 +41,16 @@ def evaluate(report_path: Path, truth_path: Path, as_json: bool) -> None:
             raise DataError(f"cannot read JSON: {exc}", path=path) from exc
     errors = compare_joints(*loaded)
     total = summary(errors)
+    if not errors or total["entries"] == 0:
+        report_joints, truth_joints = (
+            sorted((data.get("joints") or {}) if isinstance(data, dict) else []) for data in loaded
+        )
+        raise DataError(
+            "nothing to compare: no joint of the report is in the truth with a gauge-free entry "
+            f"(report joints: {', '.join(report_joints) or '(none)'}; truth joints: "
+            f"{', '.join(truth_joints) or '(none)'})",
+            path=truth_path,
+        )
     if as_json:
         click.echo(json.dumps({"joints": errors, "summary": total}, indent=2))
         return
@@ -50,9 +60,6 @@ def evaluate(report_path: Path, truth_path: Path, as_json: bool) -> None:
     for label, side, frame, axis_deg, line_mm in table:
         axis = "-" if axis_deg is None else f"{axis_deg:.4f}"
         click.echo(f"{label:<{width}}  {side:<6}  {frame:<15}  {axis:>10}  {line_mm:>9.4f}")
-    if total["entries"] == 0:
-        click.echo("no gauge-free entries in common (different frames or joint names?)")
-        return
     axis_text = (
         ""
         if total["max_axis_deg"] is None

@@ -47,6 +47,11 @@ class PrepareStage:
         torch.manual_seed(config.seed)
         run.generator = torch.Generator().manual_seed(config.seed)
         device = torch.device(config.device)
+        if run.model.n_dof == 0:
+            raise ConfigError(
+                f"model {run.model.source or run.model.name} has no joint coordinates (q columns) "
+                "to identify: every joint is fixed, floating or a mimic"
+            )
         run.recording = _frame_names(run.model, run.recording)
         run.chain = TrackedChain(run.model, run.recording.bodies)
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)

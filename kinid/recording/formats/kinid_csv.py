@@ -1,6 +1,8 @@
 """The ``csv`` recording format: the kinid wide CSV (one row per frame, seven columns per body).
 
-UTF-8 text, comma-separated, one row per frame::
+UTF-8 text, comma-separated (or, when the header has no comma, semicolon- or tab-separated, as
+spreadsheets export it; with semicolons a decimal comma is read as a point), one row per
+frame::
 
     # any comment
     # units: mm
@@ -70,6 +72,21 @@ def _csv_error(path: Path, line: int, reason: str, body: str | None = None) -> D
     return DataError(f"line {line}: {reason}", path=path, body=body)
 
 
+def _delimiter(header: str) -> str:
+    """``,``; or ``;`` / a tab when the header line has no comma but those (spreadsheets)."""
+    if "," in header:
+        return ","
+    for candidate in (";", "\t"):
+        if candidate in header:
+            return candidate
+    return ","
+
+
+def _short(name: str, limit: int = 60) -> str:
+    """A column or body name cut for a one-line message."""
+    return name if len(name) <= limit else name[: limit - 3] + "..."
+
+
 def _parse_header(
     cells: list[str], path: Path, line: int
 ) -> tuple[bool, dict[str, dict[str, int]]]:
@@ -90,8 +107,8 @@ def _parse_header(
             raise _csv_error(
                 path,
                 line,
-                f"unknown column {index + 1} {name!r}; expected {expected} (the kinid wide "
-                "CSV format)",
+                f"unknown column {index + 1} {_short(name)!r}; expected {expected} (the kinid "
+                "wide CSV format)",
             )
         if not body:
             raise _csv_error(path, line, f"column {index + 1} {name!r} has no body name")
@@ -100,14 +117,15 @@ def _parse_header(
         seen.add((body, component))
         bodies.setdefault(body, {})[component] = index
     for body, columns in bodies.items():
-        lacking = [f"{body}.{c}" for c in CSV_COMPONENTS if c not in columns]
+        lacking = [c for c in CSV_COMPONENTS if c not in columns]
         if lacking:
             raise _csv_error(
                 path,
                 line,
-                f"the body lacks column(s) {', '.join(lacking)}; each body needs "
-                + ", ".join(f"{body}.{c}" for c in CSV_COMPONENTS),
-                body=body,
+                f"the body lacks column(s) {', '.join('.' + c for c in lacking)}; each body needs "
+                f"the columns <body>.{'/'.join(CSV_COMPONENTS)} (separated by commas, or by "
+                "semicolons or tabs throughout)",
+                body=_short(body),
             )
     if not bodies:
         raise _csv_error(path, line, f"the header names no body columns; expected {expected}")
@@ -147,7 +165,9 @@ def read_kinid_csv(
                     + ", ".join(UNIT_SCALES),
                 )
         start += 1
-    rows = csv.reader(io.StringIO("".join(lines[start:]), newline=""))
+    delimiter = _delimiter(lines[start] if start < len(lines) else "")
+    decimal_comma = delimiter == ";"  # European spreadsheet exports: "1,5;2,25"
+    rows = csv.reader(io.StringIO("".join(lines[start:]), newline=""), delimiter=delimiter)
     header: list[str] | None = None
     has_time, bodies = False, {}
     stamps: list[float] = []
@@ -162,6 +182,8 @@ def read_kinid_csv(
                 header = cells
                 has_time, bodies = _parse_header(cells, path, line)
                 continue
+            if decimal_comma:
+                cells = [cell.replace(",", ".") for cell in cells]
             if len(cells) != len(header):
                 raise _csv_error(
                     path, line, f"the row has {len(cells)} cells; the header has {len(header)}"
