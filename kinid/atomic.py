@@ -10,6 +10,7 @@ on it; :func:`replace_dir_atomically` does the same for a whole directory.
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -27,6 +28,9 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_xml",
     "check_output_file",
+    "current_umask",
+    "fill_dir_in_place",
+    "must_fill_in_place",
     "fsync_dir",
     "fsync_file",
     "replace_dir_atomically",
@@ -87,6 +91,8 @@ def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
     tmp = Path(name)
     try:
         write(tmp)
+        if tmp.exists():
+            os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp made it 0600
         fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -127,17 +133,52 @@ def atomic_write_xml(root, path: str | Path) -> None:
     atomic_write_bytes(path, text)
 
 
+def current_umask() -> int:
+    """The process's umask (read by setting it and setting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_IN_PLACE_ERRORS = {errno.EBUSY, errno.EINVAL, errno.EXDEV, errno.EPERM, errno.EACCES}
+"""Why a directory cannot be renamed away: in use (the working directory), a mount point..."""
+
+
+def must_fill_in_place(directory: Path) -> bool:
+    """Whether an existing ``directory`` cannot be replaced by a rename.
+
+    A mount point (a Docker volume) cannot be renamed, nor can the working directory or one of
+    its ancestors sensibly be.
+    """
+    if not directory.is_dir():
+        return False
+    resolved = directory.resolve()
+    cwd = Path.cwd().resolve()
+    return os.path.ismount(resolved) or resolved == cwd or resolved in cwd.parents
+
+
 def replace_dir_atomically(out_dir: str | Path, fill: Callable[[Path], None]) -> None:
     """Fill a staging directory with ``fill(staging)``, then rename it to ``out_dir``.
 
     The staging directory is hidden next to ``out_dir``; its files are fsynced before the
     rename. An existing ``out_dir`` is replaced as a whole (the caller checked ``--force``); on
     any error, or Ctrl-C, the staging directory is removed and ``out_dir`` is left as it was.
+    The directory and files get the modes the umask gives (not ``mkdtemp``'s 0700).
+
+    A symlink to a directory stays a symlink: its target is what is filled. A directory that
+    cannot be renamed away (a mount point, the working directory, or a rename the system
+    refuses) is filled in place (:func:`fill_dir_in_place`).
     """
     out_dir = Path(out_dir)
+    if out_dir.is_symlink() and out_dir.is_dir():
+        out_dir = out_dir.resolve()
+    if must_fill_in_place(out_dir):
+        fill_dir_in_place(out_dir, fill, replace=True)
+        return
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
     try:
+        os.chmod(staging, 0o777 & ~current_umask())
         fill(staging)
         for path in staging.rglob("*"):
             if path.is_file():
@@ -145,7 +186,15 @@ def replace_dir_atomically(out_dir: str | Path, fill: Callable[[Path], None]) ->
         old = None
         if out_dir.exists():
             old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
-            os.replace(out_dir, old)
+            try:
+                os.replace(out_dir, old)
+            except OSError as exc:
+                if exc.errno not in _IN_PLACE_ERRORS:
+                    raise
+                _move_in(staging, out_dir, replace=True)
+                shutil.rmtree(staging, ignore_errors=True)
+                fsync_dir(out_dir)
+                return
         os.replace(staging, out_dir)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
@@ -153,3 +202,44 @@ def replace_dir_atomically(out_dir: str | Path, fill: Callable[[Path], None]) ->
         shutil.rmtree(staging, ignore_errors=True)
         raise
     fsync_dir(out_dir.parent)
+
+
+def fill_dir_in_place(
+    out_dir: str | Path, fill: Callable[[Path], None], replace: bool = False
+) -> None:
+    """Fill a staging directory inside ``out_dir``, then rename its files into ``out_dir``.
+
+    Each file is replaced atomically; ``report.json`` is renamed last, so a directory with a
+    ``report.json`` holds every output file. With ``replace``, the directory's other entries are
+    removed first (the caller checked ``--force``).
+    """
+    out_dir = Path(out_dir)
+    staging = Path(tempfile.mkdtemp(prefix=".final.", suffix=".tmp", dir=out_dir))
+    try:
+        fill(staging)
+        _move_in(staging, out_dir, replace=replace)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    fsync_dir(out_dir)
+
+
+def _move_in(staging: Path, out_dir: Path, replace: bool) -> None:
+    """Rename ``staging``'s entries into ``out_dir`` (``report.json`` last), fsynced first."""
+    names = sorted(p.name for p in staging.iterdir())
+    for name in names:
+        if (staging / name).is_file():
+            fsync_file(staging / name)
+    if replace:
+        for entry in out_dir.iterdir():
+            if entry.resolve() == staging.resolve() or entry.name in names:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
+    names.sort(key=lambda name: name == "report.json")
+    for name in names:
+        target = out_dir / name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        os.replace(staging / name, target)

@@ -510,7 +510,7 @@ HAND = [f"hand.{c}" for c in CSV_COMPONENTS]
     [
         (
             csv_text(["0,1,2,3,1,0,0"], _header("time", *HAND[:-1])),
-            r"body 'hand': line 1: the body lacks column\(s\) hand.qz;",
+            r"body 'hand': line 1: the body lacks column\(s\) \.qz;",
         ),
         (
             csv_text(["1,2,3,1,0,0,0,0"], _header(*HAND, "speed")),

@@ -132,3 +132,122 @@ def test_a_bad_csv_header_is_a_short_line(tmp_path: Path) -> None:
     path.write_text("time|" + names + "\n0|1\n")
     result = CliRunner().invoke(cli, ["data", str(path)])
     assert len(one_error_line(result)) < 400
+
+
+def test_include_bomb_is_refused_at_once(tmp_path: Path) -> None:
+    """21 levels, each file including the next twice: refused at the second include."""
+    levels = 21
+    for k in range(levels):
+        inner = f'<include file="l{k + 1}.xml"/>' * 2 if k < levels - 1 else '<geom size="0.1"/>'
+        (tmp_path / f"l{k}.xml").write_text(f"<mujoco>{inner}</mujoco>")
+    main = tmp_path / "bomb.xml"
+    main.write_text(
+        '<mujoco><worldbody><body name="b"><include file="l0.xml"/></body></worldbody></mujoco>'
+    )
+    with pytest.raises(kinid.ModelStructureError, match="included a second time"):
+        kinid.load_robot(main)
+
+
+# --- output directories ---------------------------------------------------------------------
+
+
+def simulate(out, *extra):
+    args = ["simulate", "--robot", str(REPO / "models" / "knee_1dof.urdf"), "--frames", "20"]
+    return CliRunner().invoke(cli, [*args, "--out", str(out), *extra])
+
+
+@pytest.mark.parametrize("command", ["simulate", "identify"])
+def test_out_below_a_file_is_one_line(tmp_path: Path, command: str) -> None:
+    (tmp_path / "afile").write_text("mine")
+    if command == "simulate":
+        result = simulate(tmp_path / "afile" / "sub")
+    else:
+        data = _static_recording(tmp_path)
+        result = CliRunner().invoke(
+            cli,
+            [
+                "identify",
+                "--robot",
+                str(REPO / "models" / "knee_1dof.urdf"),
+                "--data",
+                str(data),
+                "--out",
+                str(tmp_path / "afile" / "sub"),
+            ],
+        )
+    assert "afile is a file" in one_error_line(result)
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
+def test_a_symlinked_out_stays_a_symlink(tmp_path: Path) -> None:
+    target = tmp_path / "target"
+    target.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    assert simulate(link).exit_code == 0
+    assert link.is_symlink() and (target / "data.npz").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"]  # nothing left over
+    assert simulate(link, "--force").exit_code == 0
+    assert link.is_symlink() and sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"]
+
+
+def test_force_never_deletes_the_runs_own_inputs(tmp_path: Path) -> None:
+    robot = tmp_path / "robot.urdf"
+    robot.write_text((REPO / "models" / "knee_1dof.urdf").read_text())
+    result = CliRunner().invoke(
+        cli,
+        ["simulate", "--robot", str(robot), "--frames", "20", "--out", str(tmp_path), "--force"],
+    )
+    assert "would delete the run's own input(s)" in one_error_line(result)
+    assert robot.is_file()
+    data = _static_recording(tmp_path)
+    result = CliRunner().invoke(
+        cli,
+        ["identify", "--robot", str(robot), "--data", str(data), "--out", str(tmp_path), "--force"],
+    )
+    assert "robot.urdf" in one_error_line(result) and data.is_file() and robot.is_file()
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o002])
+def test_outputs_follow_the_umask(tmp_path: Path, umask: int) -> None:
+    old = os.umask(umask)
+    try:
+        assert simulate(tmp_path / "run").exit_code == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o777 & ~umask
+    for path in (tmp_path / "run").iterdir():
+        assert path.stat().st_mode & 0o777 == 0o666 & ~umask, path.name
+
+
+def test_out_dot_is_filled_in_place(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "old.txt").write_text("old")
+    assert simulate(".").exit_code != 0  # not empty, no --force
+    assert simulate(".", "--force").exit_code == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert "data.npz" in names and "old.txt" not in names
+    assert not [n for n in names if n.startswith(".")]
+
+
+def test_a_directory_that_cannot_be_renamed_is_filled_in_place(tmp_path: Path, monkeypatch) -> None:
+    """A mount point (a Docker volume) refuses the rename with EBUSY: filled file by file."""
+    import errno
+
+    import kinid.atomic as atomic
+
+    out = tmp_path / "volume"
+    out.mkdir()
+    (out / "stale.txt").write_text("stale")
+    real = os.replace
+
+    def busy(src, dst):
+        if Path(src) == out:
+            raise OSError(errno.EBUSY, "Device or resource busy", str(src))
+        return real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", busy)
+    assert simulate(out, "--force").exit_code == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert "truth.json" in names and "stale.txt" not in names
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["volume"]

@@ -51,7 +51,7 @@ def identify(**opts) -> None:
             if opts[name] is None:
                 raise click.UsageError(f"Missing option '--{name}' (or --resume DIR).")
         out = opts["out"] or next_run_dir(opts["data"])
-        check_output_dir(out, opts["force"])
+        check_output_dir(out, opts["force"], inputs=(opts["robot"], opts["data"]))
         config = identify_config(opts).resolved()
         config.validate()
         check_plugins(config)

@@ -97,7 +97,7 @@ def simulate(
     from kinid.tools.simulate import perturb
     from kinid.tools.simulate import simulate as run_simulate
 
-    check_output_dir(out, force)
+    check_output_dir(out, force, inputs=(robot,))
     model = load_robot(robot)
     bodies = None if track is None else [b.strip() for b in track.split(",") if b.strip()]
     recording, truth, _ = run_simulate(

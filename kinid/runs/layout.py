@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import shlex
+from collections.abc import Iterable
 from pathlib import Path
 
 import torch
@@ -64,16 +65,31 @@ def is_interrupted_run(directory: str | Path) -> bool:
     return (directory / CHECKPOINT_FILE).is_file() and not (directory / REPORT_FILE).exists()
 
 
-def check_output_dir(path: str | Path, force: bool) -> None:
+def check_output_dir(path: str | Path, force: bool, inputs: Iterable[str | Path] = ()) -> None:
     """Refuse an output path that is a file, or a non-empty directory unless ``force``.
+
+    Args:
+        path: The output directory.
+        force: Whether an existing non-empty directory may be replaced.
+        inputs: The run's input files: ``force`` never replaces a directory holding one.
 
     Raises:
         OutputExistsError: The path is unusable (an interrupted run in it: the message says how
-            to resume it).
+            to resume it; a file where a folder of it should be; the run's own inputs in it).
     """
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise OutputExistsError(f"--out {path}: exists and is not a directory")
+    for above in [path, *path.parents]:
+        if above.exists() and not above.is_dir():
+            where = "exists and is not a directory" if above == path else f"{above} is a file"
+            raise OutputExistsError(f"--out {path}: {where}")
+    if force and path.is_dir():
+        target = path.resolve()
+        inside = [str(p) for p in inputs if p and target in Path(p).resolve().parents]
+        if inside:
+            raise OutputExistsError(
+                f"--out {path} --force would delete the run's own input(s) "
+                f"{', '.join(inside)}; write the run elsewhere"
+            )
     if path.is_dir() and any(path.iterdir()) and not force:
         if is_interrupted_run(path):
             raise OutputExistsError(

@@ -16,9 +16,6 @@ import csv
 import io
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +23,7 @@ import numpy as np
 from kinid.atomic import (
     OutputExistsError,
     atomic_write_text,
-    fsync_dir,
-    fsync_file,
+    fill_dir_in_place,
     replace_dir_atomically,
 )
 from kinid.errors import ExportError
@@ -166,20 +162,5 @@ def write_run(
 
 
 def _finish_in_place(out_dir: Path, fill) -> None:
-    """Fill a staging directory inside ``out_dir``, then rename its files into ``out_dir``.
-
-    Every file is fsynced before the renames; ``report.json`` is renamed last, so a directory
-    with a ``report.json`` holds every output file.
-    """
-    staging = Path(tempfile.mkdtemp(prefix=".final.", suffix=".tmp", dir=out_dir))
-    try:
-        fill(staging)
-        names = sorted(p.name for p in staging.iterdir())
-        for name in names:
-            fsync_file(staging / name)
-        names.sort(key=lambda name: name == REPORT_FILE)
-        for name in names:
-            os.replace(staging / name, out_dir / name)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    fsync_dir(out_dir)
+    """Fill the run's checkpoint directory with its outputs, file by file, report.json last."""
+    fill_dir_in_place(out_dir, fill)

@@ -3,7 +3,9 @@
 :class:`MjcfSource` parses the main file and every included one with lxml, keeping line numbers.
 ``<include file="...">`` is replaced by the children of the included file's root element; as in
 MuJoCo, the file name is resolved against the directory of the *main* model file, also for
-includes nested in included files.
+includes nested in included files, and a file may be included only once (so an include bomb, a
+file including the next twice, 21 levels deep, is refused at its second include instead of being
+expanded 2^21 times).
 
 :class:`DefaultClasses` holds the ``<default>`` tree: the top-level ``<default>`` is class
 ``main`` (unless it names another class), a nested ``<default class="c">`` starts from a copy of
@@ -48,6 +50,7 @@ class MjcfSource:
         self.path = path
         self.base_dir = path.parent
         self.root = self._parse(path, None)
+        self._included: dict[Path, Where] = {}  # each file once, as MuJoCo requires
 
     def where(self, element: etree._Element, path: Path) -> Where:
         """Location of ``element`` of file ``path``."""
@@ -89,6 +92,14 @@ class MjcfSource:
             target = (self.base_dir / name).resolve()
             if target in _stack or target == self.path.resolve():
                 raise where.error(f"file {name!r} includes itself", ModelStructureError)
+            if target in self._included:
+                first = self._included[target].context()
+                raise where.error(
+                    f"file {name!r} is included a second time (first at {first}); MuJoCo "
+                    "refuses that too, and it is how an include bomb grows",
+                    ModelStructureError,
+                )
+            self._included[target] = where
             if not target.is_file():
                 raise where.error(
                     f"included file {name!r} not found (looked for {str(target)!r}, relative to "
