@@ -825,9 +825,12 @@ def test_unreadable_file(tmp_path: Path) -> None:
 def test_os_errors_while_reading_become_data_errors(tmp_path: Path, monkeypatch) -> None:
     path = write(tmp_path, "take.csv", csv_text(["0,1,2,3,1,0,0,0"]))
 
-    def refuse(self):
+    import kinid.recording.limits as limits
+
+    def refuse(path):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(Path, "read_bytes", refuse)
+    monkeypatch.setattr(limits, "read_bounded", refuse)
+    monkeypatch.setattr("kinid.recording.formats.table_csv.read_bounded", refuse)
     with pytest.raises(DataError, match=r"take.csv: cannot read the file: Permission denied"):
         read_recording(path)

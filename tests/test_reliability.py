@@ -251,3 +251,46 @@ def test_a_directory_that_cannot_be_renamed_is_filled_in_place(tmp_path: Path, m
     names = sorted(p.name for p in out.iterdir())
     assert "truth.json" in names and "stale.txt" not in names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
+
+
+# --- bounded reads ----------------------------------------------------------------------------
+
+
+def data_error(args) -> str:
+    return one_error_line(CliRunner().invoke(cli, ["data", *args]))
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".npy", ".c3d"])
+def test_a_huge_file_is_refused_by_its_size(tmp_path: Path, suffix: str) -> None:
+    path = tmp_path / f"huge{suffix}"
+    with path.open("wb") as handle:  # sparse: 2 GiB on paper, nothing on disk
+        handle.truncate(2 * 2**30)
+    line = data_error([str(path), "--allow-pickle"] if suffix == ".npy" else [str(path)])
+    assert "2,048 MiB, over the 512 MiB limit" in line
+
+
+def test_a_device_is_refused(tmp_path: Path) -> None:
+    assert "is a device" in data_error(["/dev/zero", "--format", "csv"])
+
+
+def test_an_npz_that_inflates_past_the_limit(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("KINID_MAX_INPUT_MB", "1")
+    path = tmp_path / "bomb.npz"
+    np.savez_compressed(path, hand=np.zeros((20_000, 4, 4)))  # 2.5 MB of zeros, 10 kB on disk
+    assert path.stat().st_size < 100_000
+    assert "the archive inflates to 2 MiB, over the 1 MiB limit" in data_error([str(path)])
+
+
+def test_an_npz_header_claiming_more_than_it_holds(tmp_path: Path) -> None:
+    import io
+    import zipfile
+
+    member = io.BytesIO()
+    header = {"descr": "<f8", "fortran_order": False, "shape": (4_000_000_000_000, 4, 4)}
+    np.lib.format.write_array_header_2_0(member, header)
+    member.write(b"\0" * 128)
+    path = tmp_path / "liar.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("hand.npy", member.getvalue())
+    line = data_error([str(path)])
+    assert "member 'hand.npy' declares an array of" in line and "limit" in line

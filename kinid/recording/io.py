@@ -33,6 +33,7 @@ from pathlib import Path
 from kinid.errors import DataError
 from kinid.plugins.manager import recording_formats
 from kinid.recording.format import RecordingFormat
+from kinid.recording.limits import check_input_file
 from kinid.recording.recording import Recording
 from kinid.recording.units import check_unit
 
@@ -141,6 +142,7 @@ def read_recording(
             raise DataError("no such file", path=path)
         if path.is_dir():
             raise DataError("is a directory, expected a recording file", path=path)
+        check_input_file(path)
         fmt = resolve_recording_format(path, format)
         recording = fmt().read(path, allow_pickle=allow_pickle, units=units)
     except OSError as exc:

@@ -17,6 +17,7 @@ from pathlib import Path
 from kinid.errors import DataError
 from kinid.recording.formats.npy_pickle import read_npy_dict
 from kinid.recording.formats.npz import ZIP_SIGNATURES, recording_from_arrays
+from kinid.recording.limits import read_bounded
 from kinid.recording.recording import Recording
 
 __all__ = ["read_npy"]
@@ -41,7 +42,7 @@ def read_npy(path: Path, *, allow_pickle: bool = False, units: str | None = None
             "trust the file pass --allow-pickle (allow_pickle=True), or convert it to .npz",
             path=path,
         )
-    data = path.read_bytes()
+    data = read_bounded(path)
     if data[:4] in ZIP_SIGNATURES:
         raise DataError("is an npz archive, not .npy; pass format='npz'", path=path)
     return recording_from_arrays(read_npy_dict(data, path), path, units, {})

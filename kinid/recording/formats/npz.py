@@ -25,6 +25,7 @@ import numpy as np
 
 from kinid.atomic import atomic_write
 from kinid.errors import DataError
+from kinid.recording.limits import check_npz
 from kinid.recording.recording import Recording
 
 __all__ = [
@@ -145,7 +146,7 @@ def read_npz(path: Path, *, allow_pickle: bool = False, units: str | None = None
     with path.open("rb") as handle:
         if handle.read(4) not in ZIP_SIGNATURES:
             raise DataError("is not an npz archive (no zip signature at its start)", path=path)
-        handle.seek(0)
+        check_npz(handle, path)
         try:
             with np.load(handle, allow_pickle=False) as data:
                 arrays = {key: data[key] for key in data.files}

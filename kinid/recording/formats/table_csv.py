@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
+from kinid.recording.limits import read_bounded
 
 __all__ = [
     "QUATERNION_NORM_TOLERANCE",
@@ -37,10 +38,11 @@ def read_utf8(path: Path) -> str:
     """The whole file as text (UTF-8, a byte-order mark removed).
 
     Raises:
-        DataError: The file is not UTF-8 (naming the first bad byte). ``OSError`` passes through.
+        DataError: The file is not UTF-8 (naming the first bad byte), or larger than the limit
+            on recordings (:mod:`kinid.recording.limits`). ``OSError`` passes through.
     """
     try:
-        return path.read_bytes().decode("utf-8-sig")
+        return read_bounded(path).decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DataError(f"is not UTF-8 text (byte {exc.start})", path=path) from None
 
