@@ -22,6 +22,7 @@ from kinid.errors import KinidError
 
 __all__ = [
     "OutputExistsError",
+    "WriteError",
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_path",
@@ -39,6 +40,46 @@ __all__ = [
 
 class OutputExistsError(KinidError):
     """The output path exists and overwriting was not requested."""
+
+
+class WriteError(KinidError):
+    """A file could not be written (a full disk, a read-only file system, no permission).
+
+    The message names the file, the system's reason and, for a full disk, the space left.
+    """
+
+    @classmethod
+    def of(cls, path: Path, exc: BaseException) -> WriteError:
+        """The error for a failed write of ``path``."""
+        if isinstance(exc, OSError):
+            reason = exc.strerror or str(exc)
+            full = exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC))
+        else:  # torch.save's "enforce fail at inline_container.cc ... file write failed"
+            reason, full = "the write failed", True
+        free = _free_space(path.parent)
+        space = f"; {free} free on its file system" if free is not None and full else ""
+        what = "the previous file, if any, is left as it was"
+        error = cls(f"{path}: cannot write it: {reason}{space} ({what})")
+        error.path, error.reason = path, reason + space
+        return error
+
+
+def _free_space(directory: Path) -> str | None:
+    for folder in (directory, *directory.parents):
+        try:
+            free = shutil.disk_usage(folder).free
+        except OSError:
+            continue
+        return f"{free / 2**20:,.1f} MiB" if free >= 2**20 else f"{free / 1024:,.0f} kB"
+    return None
+
+
+def _torch_write_failure(exc: BaseException) -> bool:
+    """Whether ``exc`` is torch.save's report of a failed write (it raises RuntimeError)."""
+    text = str(exc)
+    return isinstance(exc, RuntimeError) and (
+        "inline_container" in text or "PytorchStreamWriter" in text or "file write failed" in text
+    )
 
 
 def check_output_file(path: str | Path, force: bool) -> None:
@@ -83,10 +124,13 @@ def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
     is left as it was; a kill leaves at most the temporary file.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=f"{path.suffix}.tmp", dir=path.parent
-    )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=f"{path.suffix}.tmp", dir=path.parent
+        )
+    except OSError as exc:
+        raise WriteError.of(path, exc) from None
     os.close(fd)
     tmp = Path(name)
     try:
@@ -95,8 +139,10 @@ def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
             os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp made it 0600
         fsync_file(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) or _torch_write_failure(exc):
+            raise WriteError.of(path, exc) from None
         raise
     fsync_dir(path.parent)
 

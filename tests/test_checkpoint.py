@@ -20,7 +20,7 @@ import torch
 from click.testing import CliRunner
 
 import kinid
-from kinid.atomic import atomic_write
+from kinid.atomic import WriteError, atomic_write
 from kinid.cli.main import cli
 from kinid.identify.config import IdentifyConfig
 from kinid.identify.regularizer import Regularizer
@@ -142,7 +142,7 @@ def test_a_failed_save_before_the_rename_keeps_the_old_checkpoint(tmp_path, monk
         raise OSError("disk gone")
 
     monkeypatch.setattr(os, "replace", crash)
-    with pytest.raises(OSError, match="disk gone"):
+    with pytest.raises(WriteError, match=r"checkpoint.pt: cannot write it: disk gone"):
         atomic_write(path, lambda handle: torch.save({"epoch": 2, "x": torch.zeros(3)}, handle))
     monkeypatch.undo()
     state = torch.load(path, weights_only=True)

@@ -26,19 +26,22 @@ def one_error_line(result) -> str:
     return lines[-1]
 
 
+# Ctrl-C arrives while kinid's imports run (torch takes a second): a finder raises it there, so
+# the test does not depend on timing
+_INTERRUPT_DURING_IMPORT = (
+    "import sys\n"
+    "class Interrupt:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == 'kinid.version':\n"
+    "            raise KeyboardInterrupt\n"
+    "sys.meta_path.insert(0, Interrupt())\n"
+)
+
+
 def test_ctrl_c_while_importing_exits_quietly(tmp_path: Path) -> None:
     script = tmp_path / "interrupt.py"
-    script.write_text(
-        "import os, signal, sys, threading\n"
-        "sys.argv[0] = 'kinid'\n"
-        "threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
-        "import kinid\n"
-        "print('imported')\n"
-    )
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    done = subprocess.run(
-        [sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=REPO
-    )
+    script.write_text(_INTERRUPT_DURING_IMPORT + "sys.argv[0] = 'kinid'\nimport kinid\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "kinid: interrupted" in done.stderr
 
@@ -46,17 +49,11 @@ def test_ctrl_c_while_importing_exits_quietly(tmp_path: Path) -> None:
 def test_a_program_importing_kinid_keeps_its_keyboard_interrupt(tmp_path: Path) -> None:
     script = tmp_path / "interrupt.py"
     script.write_text(
-        "import os, signal, threading\n"
-        "threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
-        "try:\n"
-        "    import kinid\n"
-        "except KeyboardInterrupt:\n"
-        "    print('caught')\n"
+        _INTERRUPT_DURING_IMPORT
+        + "try:\n    import kinid\nexcept KeyboardInterrupt:\n    print('caught')\n"
     )
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=REPO)
-    # not turned into the command line's quiet exit (an interrupt inside an extension module's
-    # initialisation may surface as another error, so only that is asserted)
-    assert done.returncode != 130 and "kinid: interrupted" not in done.stderr, done.stderr
+    assert done.stdout.strip() == "caught", done.stderr
 
 
 def _static_recording(tmp_path: Path) -> Path:
@@ -152,7 +149,8 @@ def test_include_bomb_is_refused_at_once(tmp_path: Path) -> None:
 
 
 def simulate(out, *extra):
-    args = ["simulate", "--robot", str(REPO / "models" / "knee_1dof.urdf"), "--frames", "20"]
+    frames = [] if "--frames" in extra else ["--frames", "20"]
+    args = ["simulate", "--robot", str(REPO / "models" / "knee_1dof.urdf"), *frames]
     return CliRunner().invoke(cli, [*args, "--out", str(out), *extra])
 
 
@@ -294,3 +292,95 @@ def test_an_npz_header_claiming_more_than_it_holds(tmp_path: Path) -> None:
         archive.writestr("hand.npy", member.getvalue())
     line = data_error([str(path)])
     assert "member 'hand.npy' declares an array of" in line and "limit" in line
+
+
+# --- full and read-only disks (fault injection: a real full disk needs root) -----------------
+
+
+def _enospc_after(monkeypatch, module, name: str, calls: int, error: BaseException) -> None:
+    """Make ``module.name`` raise ``error`` from its ``calls``-th call on (writing part first)."""
+    real = getattr(module, name)
+    count = {"n": 0}
+
+    def failing(*args, **kwargs):
+        count["n"] += 1
+        if count["n"] >= calls:
+            handle = args[1] if len(args) > 1 else None
+            if hasattr(handle, "write"):
+                handle.write(b"partial")
+            raise error
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, failing)
+
+
+def test_full_disk_while_writing_outputs_is_one_line_and_leaves_nothing(
+    tmp_path: Path, monkeypatch
+) -> None:
+    import errno
+
+    import numpy
+
+    out = tmp_path / "sim"
+    _enospc_after(
+        monkeypatch,
+        numpy.lib.format,
+        "write_array",
+        1,
+        OSError(errno.ENOSPC, "No space left on device"),
+    )
+    line = one_error_line(simulate(out))
+    assert "data.npz: cannot write it: No space left on device;" in line and "free" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no run, no stray staging
+
+
+def test_full_disk_at_a_checkpoint_keeps_the_previous_one_resumable(
+    tmp_path: Path, monkeypatch
+) -> None:
+    import torch
+
+    assert simulate(tmp_path / "sim", "--frames", "300").exit_code == 0
+    run = tmp_path / "run"
+    args = [
+        "identify",
+        "--robot",
+        str(tmp_path / "sim" / "start.urdf"),
+        "--data",
+        str(tmp_path / "sim" / "data.npz"),
+        "--out",
+        str(run),
+        "--epochs",
+        "2",
+        "--no-explore",
+        "--quiet",
+    ]
+    failure = RuntimeError(
+        "[enforce fail at inline_container.cc:664] . PytorchStreamWriter failed writing file "
+        "data/0: file write failed"
+    )
+    with monkeypatch.context() as patch:
+        _enospc_after(patch, torch, "save", 2, failure)  # the first checkpoint is written
+        line = one_error_line(CliRunner().invoke(cli, args))
+    assert "checkpoint.pt: cannot write it: the write failed;" in line
+    assert not [p.name for p in run.iterdir() if p.name.endswith(".tmp")]
+    resumed = CliRunner().invoke(cli, ["identify", "--resume", str(run), "--quiet"])
+    assert resumed.exit_code == 0, resumed.output
+    assert (run / "report.json").is_file()
+
+
+def test_read_only_file_system_is_one_line(tmp_path: Path, monkeypatch) -> None:
+    import errno
+    import tempfile
+
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system", str(tmp_path))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    result = CliRunner().invoke(
+        cli, ["convert", str(REPO / "models" / "knee_1dof.urdf"), str(tmp_path / "k.xml")]
+    )
+    assert "Read-only file system" in one_error_line(result)
+    result = simulate(tmp_path / "sim")
+    assert "Read-only file system" in one_error_line(result)
+    assert not list(tmp_path.iterdir())

@@ -53,6 +53,9 @@ class _KinidGroup(click.Group):
             return super().invoke(ctx)
         except KinidError as exc:
             raise click.ClickException(str(exc)) from exc
+        except OSError as exc:  # a full disk, a read-only file system... outside kinid's writers
+            where = f"{exc.filename}: " if exc.filename else ""
+            raise click.ClickException(f"{where}{exc.strerror or exc}") from exc
         except click.UsageError as exc:
             exc.ctx = None  # one line: click prints the usage header only when ctx is set
             raise

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from kinid.atomic import WriteError
 from kinid.errors import KinidError
 from kinid.identify.chain import TrackedChain
 from kinid.identify.config import IdentifyConfig
@@ -249,8 +250,9 @@ def identify(
                 checkpoint.stage_done(run, stage.name)
         if not restored:
             checkpoint.restore(run)
-    except KinidError:
-        if checkpoint is not None:
+    except KinidError as exc:
+        # bad input: nothing worth resuming; a failed write (a full disk) keeps the checkpoint
+        if checkpoint is not None and not isinstance(exc, WriteError):
             checkpoint.discard()
         raise
     earlier = sum(v for k, v in run.timing.items() if k in done and k != "total")

@@ -30,6 +30,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from kinid.atomic import WriteError
 from kinid.errors import DataError
 from kinid.plugins.manager import recording_formats
 from kinid.recording.format import RecordingFormat
@@ -172,3 +173,5 @@ def write_recording(recording: Recording, path: str | Path, *, format: str | Non
         fmt().write(recording, path)
     except OSError as exc:
         raise DataError(f"cannot write the file: {exc.strerror or exc}", path=path) from exc
+    except WriteError as exc:  # from the atomic write: a full disk says how much space is left
+        raise DataError(f"cannot write the file: {exc.reason}", path=path) from exc
