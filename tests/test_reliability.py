@@ -384,3 +384,63 @@ def test_read_only_file_system_is_one_line(tmp_path: Path, monkeypatch) -> None:
     result = simulate(tmp_path / "sim")
     assert "Read-only file system" in one_error_line(result)
     assert not list(tmp_path.iterdir())
+
+
+# --- kinid plot -------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> Path:
+    """A small identify run started from a relative --robot in another working directory."""
+    base = tmp_path_factory.mktemp("plotrun")
+    sim = base / "sim"
+    args = ["simulate", "--robot", str(REPO / "models" / "knee_1dof.urdf"), "--frames", "300"]
+    assert CliRunner().invoke(cli, [*args, "--out", str(sim)]).exit_code == 0
+    old = Path.cwd()
+    os.chdir(base)
+    try:
+        result = CliRunner().invoke(
+            cli,
+            [
+                "identify",
+                "--robot",
+                "sim/start.urdf",
+                "--data",
+                "sim/data.npz",
+                "--out",
+                "run",
+                "--epochs",
+                "2",
+                "--no-refine",
+                "--no-explore",
+                "--quiet",
+            ],
+        )
+    finally:
+        os.chdir(old)
+    assert result.exit_code == 0, result.output
+    return base / "run"
+
+
+def test_plot_finds_the_inputs_from_any_directory(
+    finished_run: Path, tmp_path, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # not where the run was started
+    (finished_run / "axes.png").unlink()
+    result = CliRunner().invoke(cli, ["plot", str(finished_run)])
+    assert result.exit_code == 0, result.output
+    assert (finished_run / "axes.png").is_file()
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "no_model"])
+def test_plot_refuses_a_damaged_report_in_one_line(
+    finished_run: Path, tmp_path: Path, damage: str
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    text = (run / "report.json").read_text()
+    damaged = {"empty": "", "truncated": text[: len(text) // 2], "no_model": "{}"}[damage]
+    (run / "report.json").write_text(damaged)
+    assert "report.json: is damaged" in one_error_line(CliRunner().invoke(cli, ["plot", str(run)]))

@@ -20,7 +20,13 @@ def plot(directory: Path) -> None:
     from kinid.tools.plotting import plot_axes_3d
 
     if (directory / "grid.json").exists():
-        tasks = [GridTask(**t) for t in json.loads((directory / "grid.json").read_text())]
+        grid = _read_json(directory / "grid.json", list)
+        try:
+            tasks = [GridTask(**t) for t in grid]
+        except TypeError as exc:
+            raise DataError(
+                f"is damaged ({exc}); rerun kinid compare", path=directory / "grid.json"
+            ) from None
         write_grid_outputs(directory, tasks)
         click.echo(f"redrew the figures of {directory}")
         return
@@ -29,9 +35,51 @@ def plot(directory: Path) -> None:
         raise DataError(
             "not a kinid identify or compare output (no report.json or grid.json)", path=directory
         )
-    report = json.loads(report_path.read_text())
-    source = report["model"]["source"]
-    plot_axes_3d(
-        load_robot(source), load_robot(directory / "identified.urdf"), directory / "axes.png"
-    )
+    report = _read_json(report_path, dict)
+    model = report.get("model")
+    if not isinstance(model, dict) or not model.get("source"):
+        raise DataError("is damaged (no model source); rerun kinid identify", path=report_path)
+    source = _find_input(directory, model)
+    identified = directory / "identified.urdf"
+    if not identified.is_file():
+        raise DataError("no identified.urdf next to report.json", path=directory)
+    plot_axes_3d(load_robot(source), load_robot(identified), directory / "axes.png")
     click.echo(f"wrote {directory / 'axes.png'}")
+
+
+def _read_json(path: Path, kind: type):
+    """The JSON in ``path``, of type ``kind``; a damaged file is one line."""
+    from kinid.errors import DataError
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        reason = "it is empty" if path.exists() and path.stat().st_size == 0 else exc
+        raise DataError(
+            f"is damaged ({reason}); rerun the command that wrote it", path=path
+        ) from None
+    if not isinstance(data, kind):
+        raise DataError(f"is damaged (not a JSON {kind.__name__})", path=path)
+    return data
+
+
+def _find_input(directory: Path, entry: dict) -> Path:
+    """The run's start model, from any working directory.
+
+    Tried in order: the absolute path the run recorded, the path as given (from here), and that
+    path relative to the run directory and to its parent.
+    """
+    from kinid.errors import DataError
+
+    given = Path(entry["source"])
+    candidates = [Path(entry["source_abs"])] if entry.get("source_abs") else []
+    candidates += [given, directory / given, directory.parent / given]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise DataError(
+        f"cannot find the run's model {str(given)!r} (looked at "
+        + ", ".join(str(c) for c in dict.fromkeys(candidates))
+        + ")",
+        path=directory / "report.json",
+    )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -105,6 +106,7 @@ def _data(run: IdentifyRun) -> dict:
     rec, dataset = run.recording, run.dataset
     return {
         "source": rec.source,
+        "source_abs": str(Path(rec.source).resolve()) if rec.source else None,
         "frames": rec.n_frames,
         "bodies": rec.bodies,
         "rate_hz": rec.rate(),
@@ -121,6 +123,7 @@ def _model(model: KinematicModel) -> dict:
     return {
         "name": model.name,
         "source": model.source,
+        "source_abs": str(Path(model.source).resolve()) if model.source else None,
         "dof": model.n_dof,
         "joint_names": list(model.joint_names),
     }
