@@ -330,7 +330,7 @@ def test_full_disk_while_writing_outputs_is_one_line_and_leaves_nothing(
         OSError(errno.ENOSPC, "No space left on device"),
     )
     line = one_error_line(simulate(out))
-    assert "data.npz: cannot write it: No space left on device;" in line and "free" in line
+    assert "data.npz: cannot write the file: No space left on device;" in line and "free" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no run, no stray staging
 
 
@@ -444,3 +444,30 @@ def test_plot_refuses_a_damaged_report_in_one_line(
     damaged = {"empty": "", "truncated": text[: len(text) // 2], "no_model": "{}"}[damage]
     (run / "report.json").write_text(damaged)
     assert "report.json: is damaged" in one_error_line(CliRunner().invoke(cli, ["plot", str(run)]))
+
+
+# --- progress on long stages ------------------------------------------------------------------
+
+
+def test_a_silent_stage_names_itself_and_keeps_saying_it_works(capsys, monkeypatch) -> None:
+    import time
+
+    from kinid.cli.progress import Progress
+
+    monkeypatch.setattr(Progress, "FIRST_BEAT_S", 0.3)
+    monkeypatch.setattr(Progress, "HEARTBEAT_S", 1.0)
+    progress = Progress(total=3, quiet=False)
+    progress.started("initial guess")
+    time.sleep(3.5)
+    progress.refine(1, 10.0)  # a stage with its own line: no heartbeat over it
+    time.sleep(1.5)
+    progress.finish()
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    beats = [line for line in lines if line.startswith("initial guess")]
+    assert beats[0].startswith("initial guess ... ") and "still working" in beats[1]
+    assert len(beats) >= 2 and not any("still working" in line for line in lines[-1:])
+    quiet = Progress(total=3, quiet=True)
+    quiet.started("initial guess")
+    time.sleep(0.5)
+    quiet.finish()
+    assert capsys.readouterr().err == ""

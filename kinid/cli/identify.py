@@ -87,10 +87,12 @@ def identify(**opts) -> None:
                 progress=progress,
                 checkpoint=checkpoint,
                 refine_progress=progress.refine,
+                stage_progress=progress.started,
             )
+            progress.started("writing outputs")
+            warnings = write_run(run, out, figures=figures)
         finally:
-            progress.close()
-        warnings = write_run(run, out, figures=figures)
+            progress.finish()
     except KeyboardInterrupt:
         if checkpoint.saved is None:
             click.echo(

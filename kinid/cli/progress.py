@@ -14,19 +14,70 @@ class Progress:
     accepted refinement step; :meth:`close` at the end. ``quiet`` makes every call a no-op.
     """
 
+    FIRST_BEAT_S = 2.0
+    """A stage that has said nothing (no bar, no refinement line) for this long names itself..."""
+    HEARTBEAT_S = 5.0
+    """...and then says it is still working this often."""
+
     def __init__(self, total: int, quiet: bool) -> None:
         """A progress of ``total`` autoencoder epochs (silent when ``quiet``)."""
+        import threading
+
         self.quiet = quiet
         self.total = total
         self.bar = None
         self.done = 0
         self.stage = None
         self.refining = False
+        self.working: tuple[str, float] | None = None  # the stage started, when it started
+        self.last_output = 0.0
+        self.beats = 0
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.heart = None
+
+    def started(self, name: str) -> None:
+        """A stage begins: its name now, then ``still working`` lines while it says nothing."""
+        import threading
+        import time
+
+        if self.quiet:
+            return
+        with self.lock:
+            self.close()
+            self.stage = None
+            now = time.monotonic()
+            self.working, self.last_output, self.beats = (name, now), now, 0
+        if self.heart is None:
+            self.heart = threading.Thread(target=self._beat, daemon=True)
+            self.heart.start()
+
+    def _beat(self) -> None:
+        import time
+
+        while not self.stop.wait(1.0):
+            with self.lock:
+                if self.working is None or self.bar is not None or self.refining:
+                    continue
+                now = time.monotonic()
+                wait = self.HEARTBEAT_S if self.beats else self.FIRST_BEAT_S
+                if now - self.last_output >= wait:
+                    name, began = self.working
+                    more = " still working," if self.beats else ""
+                    click.echo(f"{name:<11} ...{more} {now - began:.0f} s", err=True)
+                    self.last_output, self.beats = now, self.beats + 1
 
     def __call__(self, stage: str, row) -> None:
         """One training history ``row`` of ``stage`` (a new stage starts a new bar)."""
         if self.quiet:
             return
+        with self.lock:
+            self._row(stage, row)
+
+    def _row(self, stage: str, row) -> None:
+        import time
+
+        self.last_output = time.monotonic()
         if stage != self.stage:
             self.close()
             self.stage = stage
@@ -51,15 +102,26 @@ class Progress:
 
     def refine(self, iteration: int, cost: float) -> None:
         """One accepted Levenberg-Marquardt step (a line rewritten in place on stderr)."""
+        import time
+
         if self.quiet:
             return
-        if self.stage != "refine":
+        with self.lock:
+            if self.stage != "refine":
+                self.close()
+                self.stage = "refine"
+            stream = click.get_text_stream("stderr")
+            stream.write(f"\rrefine       iteration {iteration:3d}  cost {cost:.8g}")
+            stream.flush()
+            self.refining = True
+            self.last_output = time.monotonic()
+
+    def finish(self) -> None:
+        """End the progress: the current bar or line, and the heartbeat."""
+        self.stop.set()
+        with self.lock:
+            self.working = None
             self.close()
-            self.stage = "refine"
-        stream = click.get_text_stream("stderr")
-        stream.write(f"\rrefine       iteration {iteration:3d}  cost {cost:.8g}")
-        stream.flush()
-        self.refining = True
 
     def close(self) -> None:
         """End the current bar or refinement line."""

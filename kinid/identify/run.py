@@ -187,6 +187,7 @@ def identify(
     progress: Callable[[str, HistoryRow], None] | None = None,
     checkpoint: Checkpointer | None = None,
     refine_progress: Callable[[int, float], None] | None = None,
+    stage_progress: Callable[[str], None] | None = None,
 ) -> IdentifyRun:
     """Identify ``model``'s geometry from ``recording``.
 
@@ -207,6 +208,7 @@ def identify(
         progress: Called with ``(stage label, history row)`` at each evaluation.
         checkpoint: Saves the run's state into its output directory, or resumes it.
         refine_progress: Called with ``(iteration, cost)`` after each refinement step.
+        stage_progress: Called with a stage's name when it starts.
 
     Returns:
         The finished run: learned model, angles, report.
@@ -243,6 +245,8 @@ def identify(
             if not restored:
                 checkpoint.restore(run)
                 restored = True
+            if stage_progress is not None:
+                stage_progress(stage.name)
             began = time.perf_counter()
             stage.run(run)
             run.timing[stage.name] = time.perf_counter() - began
