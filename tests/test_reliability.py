@@ -471,3 +471,28 @@ def test_a_silent_stage_names_itself_and_keeps_saying_it_works(capsys, monkeypat
     time.sleep(0.5)
     quiet.finish()
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("name", ["ae", "ica", "vae", "smooth"])
+def test_unknown_regularizer_options_are_refused(name: str) -> None:
+    from kinid.plugins.manager import regularizers
+
+    with pytest.raises(ConfigError, match=f"regularizer '{name}': unknown option 'bogus'"):
+        regularizers().get(name)(None, bogus="1")
+    result = CliRunner().invoke(
+        cli,
+        [
+            "identify",
+            "--robot",
+            str(REPO / "models" / "hand.urdf"),
+            "--data",
+            str(REPO / "models" / "hand_demo.npz"),
+            "--reg",
+            name,
+            "-R",
+            "bogus=1",
+            "--out",
+            "/nonexistent-kinid-test/run",
+        ],
+    )
+    assert "unknown option 'bogus'" in one_error_line(result)
