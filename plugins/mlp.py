@@ -30,6 +30,7 @@ either way).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import torch
@@ -95,7 +96,7 @@ def _check_size(hidden, networks: list[tuple[int, int, int]], itemsize: int) -> 
     total = 0
     for groups, n_in, n_out in networks:
         widths = [n_in, *hidden, n_out]
-        total += groups * sum(a * b + b for a, b in zip(widths, widths[1:]))
+        total += groups * sum(a * b + b for a, b in itertools.pairwise(widths))
     if total > MAX_PARAMETERS:
         raise ConfigError(
             f"encoder 'mlp': hidden={','.join(map(str, hidden))} makes {total:,} parameters "

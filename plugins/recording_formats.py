@@ -1,4 +1,4 @@
-"""The built-in recording formats: npz, npy, csv (kinid wide CSV), motive, testbench and c3d.
+"""The built-in recording formats: npz, npy, csv (kinid wide CSV), motive, testbench, c3d, rosbag.
 
 Each is a :class:`kinid.RecordingFormat` subclass registered through the
 ``register_recording_formats`` hook, exactly as a third-party plugin would; the readers and
@@ -18,6 +18,7 @@ from kinid.recording.formats.kinid_csv import read_kinid_csv, write_kinid_csv
 from kinid.recording.formats.motive import read_motive, sniff_motive
 from kinid.recording.formats.npy import read_npy
 from kinid.recording.formats.npz import read_npz, write_npz
+from kinid.recording.formats.rosbag import read_rosbag
 from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
 from kinid.recording.recording import Recording
 
@@ -28,6 +29,7 @@ __all__ = [
     "MotiveFormat",
     "TestbenchFormat",
     "C3dFormat",
+    "RosbagFormat",
 ]
 
 
@@ -134,8 +136,24 @@ class C3dFormat(RecordingFormat):
         return read_c3d(path, units=units)
 
 
+class RosbagFormat(RecordingFormat):
+    """ROS 1 ``.bag`` and ROS 2 bags (sqlite3, MCAP) via rosbags (:mod:`...formats.rosbag`)."""
+
+    name = "rosbag"
+    suffixes = (".bag", ".db3", ".mcap")
+    description = (
+        "ROS bag (ROS 1 .bag, ROS 2 directory / .db3 / .mcap): pose topics and tf frames, "
+        "aligned on one stream's stamps; needs rosbags (kinid[ros])"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.rosbag.read_rosbag`."""
+        return read_rosbag(path, units=units)
+
+
 @kinid.hookimpl
 def register_recording_formats(register):
-    """Register npz, npy, csv, motive, testbench and c3d (suffix ties go to the first)."""
-    for fmt in (NpzFormat, NpyFormat, KinidCsvFormat, MotiveFormat, TestbenchFormat, C3dFormat):
+    """Register npz, npy, csv, motive, testbench, c3d and rosbag (suffix ties go to the first)."""
+    formats = (NpzFormat, NpyFormat, KinidCsvFormat, MotiveFormat, TestbenchFormat, C3dFormat)
+    for fmt in (*formats, RosbagFormat):
         register(fmt)

@@ -17,7 +17,10 @@ __all__ = ["data_command"]
 @click.option("--allow-pickle", is_flag=True, help="Allow a pickled .npy (trusted files only).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_json: bool) -> None:
-    """Describe a recording: format, frames, bodies, rate, missing share per body."""
+    """Describe a recording: format, frames, bodies, rate, missing share per body.
+
+    For a ROS bag: its topics, types and message counts, and each body's alignment.
+    """
     from kinid.recording.io import read_recording
     from kinid.recording.statistics import recording_statistics
 
@@ -35,6 +38,24 @@ def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_jso
             f"  {name}: {100 * body['missing_fraction']:.1f} % missing, "
             f"moves over {1e3 * body['position_range_m']:.1f} mm"
         )
-    extra = {k: v for k, v in recording.meta.items() if k != "format"}
+    meta = dict(recording.meta)
+    topics, alignment = meta.pop("topics", None), meta.pop("alignment", None)
+    if topics:  # a ROS bag: every topic, and how each body was aligned on the reference
+        click.echo(f"  topics (poses in frame {meta.pop('frame', '?')!r}):")
+        for topic in topics:
+            used = "read" if topic.get("read") else "not read"
+            click.echo(
+                f"    {topic['topic']}  {topic['type']}  {topic['messages']} messages  {used}"
+            )
+    if alignment:
+        click.echo(f"  aligned on the stamps of {meta.pop('reference', '?')}:")
+        for body, stats in alignment.items():
+            rate = f"{stats['rate_hz']:g} Hz" if stats.get("rate_hz") else "static"
+            click.echo(
+                f"    {body}: {stats['messages']} messages, {rate}; {stats['aligned_frames']} "
+                f"frames aligned, {stats['gap_frames']} in gaps, {stats['outside_frames']} "
+                "outside its time span"
+            )
+    extra = {k: v for k, v in meta.items() if k not in ("format", "start_stamp_ns", "gap_periods")}
     if extra:
         click.echo("  " + ", ".join(f"{k}: {v}" for k, v in extra.items()))

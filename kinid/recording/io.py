@@ -141,9 +141,12 @@ def read_recording(
     try:
         if not path.exists():
             raise DataError("no such file", path=path)
-        if path.is_dir():
+        if path.is_dir() and (path / "metadata.yaml").is_file():
+            format = format or "rosbag"  # a ROS 2 bag is a directory
+        elif path.is_dir():
             raise DataError("is a directory, expected a recording file", path=path)
-        check_input_file(path)
+        else:
+            check_input_file(path)
         fmt = resolve_recording_format(path, format)
         recording = fmt().read(path, allow_pickle=allow_pickle, units=units)
     except OSError as exc:

@@ -115,6 +115,7 @@ def _data(run: IdentifyRun) -> dict:
         "train_frames": int(len(dataset.train_frames)),
         "val_frames": int(len(dataset.val_frames)),
         "unusable_frames": int((~dataset.usable).sum()),
+        **({"alignment": rec.meta["alignment"]} if "alignment" in rec.meta else {}),
     }
 
 

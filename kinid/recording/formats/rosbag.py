@@ -1,0 +1,285 @@
+"""The ``rosbag`` recording format: ROS 1 ``.bag`` files and ROS 2 bags (sqlite3 and MCAP).
+
+Read through `rosbags <https://pypi.org/project/rosbags/>`_ (pure Python, no ROS install; the
+``ros`` extra: ``pip install 'kinid[ros]'``). A ROS 2 bag is its directory (with
+``metadata.yaml``), or the ``.db3`` / ``.mcap`` file in it.
+
+Bodies:
+
+- every topic of ``geometry_msgs/PoseStamped``, ``PoseWithCovarianceStamped`` or
+  ``TransformStamped`` is a body named like the topic (``/flange_pose``);
+- every child frame of ``tf2_msgs/TFMessage`` topics (``/tf``, ``/tf_static``) is a body named
+  like the frame (``flange``), posed relative to its parent frame.
+
+Rename them with ``--map TOPIC=BODY`` / ``--map FRAME=BODY``. Every body must be posed in one
+frame (the ``frame_id`` of the pose topics and the parent of the tf frames); several are an
+error naming them. Stamps are the messages' ``header.stamp``. Other topics
+(``sensor_msgs/JointState``, ``geometry_msgs/PointStamped``...) are listed in
+``meta["topics"]`` and not read.
+
+Alignment: the body with the most messages is the reference; its stamps are the recording's
+frames. Every other body is interpolated there (positions linearly, rotations by slerp), never
+across a gap longer than :data:`GAP_PERIODS` of its own median message period, nor outside its
+first and last message (those frames are missing); a ``/tf_static`` frame holds at every frame.
+``meta["alignment"]`` gives, per body, its messages, rate, and the frames it was aligned to, left
+missing in a gap, and left missing outside its time span. A body whose messages do not overlap the
+reference's in time is an error naming its topic, as are a bag without any pose topic (listing
+the topics it has) and a bag rosbags cannot read (a truncated file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from kinid.errors import DataError
+from kinid.recording.recording import Recording
+
+__all__ = ["read_rosbag", "bag_location", "GAP_PERIODS", "POSE_TYPES"]
+
+GAP_PERIODS = 3.0
+"""A body is not interpolated across a gap longer than this many of its median periods."""
+POSE_TYPES = (
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "geometry_msgs/msg/TransformStamped",
+)
+"""Message types read as one body per topic."""
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+
+
+@dataclass
+class _Stream:
+    """The poses of one body: stamps (ns), positions, quaternions (w, x, y, z)."""
+
+    topic: str
+    frame: str
+    static: bool = False
+    stamps: list[int] = field(default_factory=list)
+    poses: list[tuple] = field(default_factory=list)
+
+
+def bag_location(path: Path) -> Path | None:
+    """The bag to open for ``path`` (a ``.bag`` file, a ROS 2 bag directory or a file in one)."""
+    if path.is_dir():
+        return path if (path / "metadata.yaml").is_file() else None
+    if path.suffix.lower() == ".bag":
+        return path
+    if path.suffix.lower() in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
+        return path.parent
+    return None
+
+
+def _stamp(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _pose(position, rotation) -> tuple:
+    return (
+        float(position.x),
+        float(position.y),
+        float(position.z),
+        float(rotation.w),
+        float(rotation.x),
+        float(rotation.y),
+        float(rotation.z),
+    )
+
+
+def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
+    """Read the pose topics and tf frames of a ROS bag (see the module docstring).
+
+    Raises:
+        DataError: rosbags is not installed, the bag cannot be read, it has no pose topic, its
+            bodies are posed in several frames, or a body does not overlap the reference in time.
+    """
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise DataError(
+            "reading ROS bags needs the rosbags package: pip install 'kinid[ros]'", path=path
+        ) from None
+    if units is not None and units != "m":
+        raise DataError(f"ROS bags are in metres; --units {units} does not apply", path=path)
+    bag = bag_location(path)
+    if bag is None:
+        raise DataError("is not a ROS bag (.bag, or a ROS 2 bag directory)", path=path)
+    streams: dict[str, _Stream] = {}
+    topics: list[dict] = []
+    try:
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            for connection in reader.connections:
+                topics.append(
+                    {
+                        "topic": connection.topic,
+                        "type": connection.msgtype,
+                        "messages": int(connection.msgcount),
+                    }
+                )
+            wanted = [c for c in reader.connections if c.msgtype in (*POSE_TYPES, TF_TYPE)]
+            messages = reader.messages(connections=wanted) if wanted else ()  # [] means all
+            for connection, _time, raw in messages:
+                message = reader.deserialize(raw, connection.msgtype)
+                _add(streams, connection.topic, connection.msgtype, message)
+    except DataError:
+        raise
+    except Exception as exc:  # rosbags' ReaderError, a truncated file's struct/EOF errors...
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise DataError(f"cannot read the ROS bag: {text}", path=path) from None
+    if not streams:
+        listed = ", ".join(f"{t['topic']} ({t['type']})" for t in topics) or "(none)"
+        raise DataError(
+            "no pose topic (PoseStamped, PoseWithCovarianceStamped, TransformStamped, "
+            f"tf2_msgs/TFMessage) in the bag; its topics: {listed}",
+            path=path,
+        )
+    frames = sorted({s.frame for s in streams.values()})
+    if len(frames) > 1:
+        where = ", ".join(f"{name} in {s.frame!r}" for name, s in sorted(streams.items()))
+        raise DataError(
+            f"the bodies are posed in {len(frames)} frames ({where}); kinid needs one world "
+            "frame: record them in one frame",
+            path=path,
+        )
+    recording = _aligned(streams, path)
+    used = {s.topic for s in streams.values()}
+    for entry in topics:
+        entry["read"] = entry["topic"] in used
+    recording.meta.update({"topics": topics, "frame": frames[0]})
+    return recording
+
+
+def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message) -> None:
+    if msgtype == TF_TYPE:
+        for transform in message.transforms:
+            child = transform.child_frame_id.lstrip("/")
+            stream = streams.setdefault(
+                child, _Stream(topic, transform.header.frame_id.lstrip("/"), topic == "/tf_static")
+            )
+            parent = transform.header.frame_id.lstrip("/")
+            if parent != stream.frame:
+                raise DataError(
+                    f"topic {topic}: tf frame {child!r} has two parents ({stream.frame!r} and "
+                    f"{parent!r})"
+                )
+            stream.stamps.append(_stamp(transform.header))
+            stream.poses.append(
+                _pose(transform.transform.translation, transform.transform.rotation)
+            )
+        return
+    if msgtype.endswith("TransformStamped"):
+        pose = _pose(message.transform.translation, message.transform.rotation)
+    elif msgtype.endswith("PoseWithCovarianceStamped"):
+        pose = _pose(message.pose.pose.position, message.pose.pose.orientation)
+    else:
+        pose = _pose(message.pose.position, message.pose.orientation)
+    stream = streams.setdefault(topic, _Stream(topic, message.header.frame_id.lstrip("/")))
+    stream.stamps.append(_stamp(message.header))
+    stream.poses.append(pose)
+
+
+def _sorted(stream: _Stream) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (ns, unique, increasing) and their (n, 7) poses, unit quaternions, w ≥ 0 chain."""
+    stamps = np.asarray(stream.stamps, dtype=np.int64)
+    poses = np.asarray(stream.poses, dtype=np.float64).reshape(-1, 7)
+    order = np.argsort(stamps, kind="stable")
+    stamps, poses = stamps[order], poses[order]
+    keep = np.concatenate([[True], np.diff(stamps) > 0])
+    stamps, poses = stamps[keep], poses[keep]
+    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    poses[:, 3:] /= np.where(norms > 0, norms, 1.0)
+    return stamps, poses
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Row-wise slerp of unit quaternions ``a`` → ``b`` by ``t`` in [0, 1]."""
+    dot = np.sum(a * b, axis=1)
+    b = np.where(dot[:, None] < 0, -b, b)
+    dot = np.abs(dot).clip(-1.0, 1.0)
+    angle = np.arccos(dot)
+    small = angle < 1e-9
+    sin = np.where(small, 1.0, np.sin(angle))
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * angle) / sin)
+    wb = np.where(small, t, np.sin(t * angle) / sin)
+    out = wa[:, None] * a + wb[:, None] * b
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
+    data = {name: _sorted(s) for name, s in streams.items()}
+    moving = [n for n, s in streams.items() if not s.static] or list(streams)
+    reference = max(moving, key=lambda n: (len(data[n][0]), -sorted(moving).index(n)))
+    grid = data[reference][0]
+    poses: dict[str, np.ndarray] = {}
+    alignment: dict[str, dict] = {}
+    for name, (stamps, values) in data.items():
+        stream = streams[name]
+        rows = np.full((grid.size, 7), np.nan)
+        periods = np.diff(stamps)
+        median = float(np.median(periods)) if periods.size else 0.0
+        stats = {
+            "topic": stream.topic,
+            "messages": int(stamps.size),
+            "rate_hz": round(1e9 / median, 3) if median > 0 else None,
+        }
+        if stream.static or name == reference:
+            rows[:] = values[-1] if stream.static else values
+            stats.update(aligned_frames=int(grid.size), gap_frames=0, outside_frames=0)
+        else:
+            if stamps[-1] < grid[0] or stamps[0] > grid[-1]:
+                raise DataError(
+                    f"topic {stream.topic}: body {name!r} has no message while the reference "
+                    f"{streams[reference].topic} records (their times do not overlap)",
+                    path=path,
+                )
+            inside = (grid >= stamps[0]) & (grid <= stamps[-1])
+            after = np.searchsorted(stamps, grid[inside], side="left").clip(1, stamps.size - 1)
+            exact = stamps[after] == grid[inside]
+            before = np.where(exact, after, after - 1)
+            span = (stamps[after] - stamps[before]).astype(np.float64)
+            gap = span > GAP_PERIODS * median if median > 0 else np.zeros_like(exact)
+            t = np.where(span > 0, (grid[inside] - stamps[before]) / np.where(span > 0, span, 1), 0)
+            blend = np.empty((int(inside.sum()), 7))
+            blend[:, :3] = values[before, :3] + t[:, None] * (
+                values[after, :3] - values[before, :3]
+            )
+            blend[:, 3:] = _slerp(values[before, 3:], values[after, 3:], t)
+            blend[gap] = np.nan
+            rows[inside] = blend
+            stats.update(
+                aligned_frames=int((~gap).sum()),
+                gap_frames=int(gap.sum()),
+                outside_frames=int((~inside).sum()),
+            )
+        poses[name] = _matrices(rows)
+        alignment[name] = stats
+    time = (grid - grid[0]) / 1e9
+    meta = {
+        "reference": streams[reference].topic,
+        "start_stamp_ns": int(grid[0]),
+        "gap_periods": GAP_PERIODS,
+        "alignment": alignment,
+    }
+    return Recording.from_arrays(poses, time, source=path, units="m", meta=meta)
+
+
+def _matrices(rows: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) poses of (n, 7) rows ``x y z qw qx qy qz`` (NaN rows stay NaN)."""
+    w, x, y, z = rows[:, 3], rows[:, 4], rows[:, 5], rows[:, 6]
+    out = np.zeros((rows.shape[0], 4, 4))
+    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    out[:, 0, 1] = 2 * (x * y - z * w)
+    out[:, 0, 2] = 2 * (x * z + y * w)
+    out[:, 1, 0] = 2 * (x * y + z * w)
+    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    out[:, 1, 2] = 2 * (y * z - x * w)
+    out[:, 2, 0] = 2 * (x * z - y * w)
+    out[:, 2, 1] = 2 * (y * z + x * w)
+    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    out[:, :3, 3] = rows[:, :3]
+    out[:, 3, 3] = 1.0
+    out[np.isnan(rows).any(axis=1)] = np.nan
+    return out
