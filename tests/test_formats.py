@@ -59,7 +59,7 @@ def fresh_plugins(monkeypatch):
 
 def test_builtin_formats_come_from_their_plugins():
     formats = recording_formats()
-    assert set(formats.names()) == {"npz", "npy", "csv", "motive", "testbench", "c3d"}
+    assert set(formats.names()) == {"npz", "npy", "csv", "motive", "testbench", "c3d", "rosbag"}
     assert {formats.origin(name) for name in formats.names()} == {"kinid_plugins.recording_formats"}
     assert {n for n in formats.names() if formats.get(n).can_write()} == {"npz", "csv"}
     models = model_formats()
