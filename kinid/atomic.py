@@ -49,8 +49,8 @@ class WriteError(KinidError):
     """
 
     @classmethod
-    def of(cls, path: Path, exc: BaseException) -> WriteError:
-        """The error for a failed write of ``path``."""
+    def of(cls, path: Path, exc: BaseException, written: int | None = None) -> WriteError:
+        """The error for a failed write of ``path`` (``written``: bytes it had when it failed)."""
         if isinstance(exc, OSError):
             reason = exc.strerror or str(exc)
             full = exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC))
@@ -58,19 +58,24 @@ class WriteError(KinidError):
             reason, full = "the write failed", True
         free = _free_space(path.parent)
         space = f"; {free} free on its file system" if free is not None and full else ""
+        if full and written:  # it needs at least that much, and more
+            space += f", and the file needed more than the {_amount(written)} written of it"
         what = "the previous file, if any, is left as it was"
         error = cls(f"{path}: cannot write it: {reason}{space} ({what})")
         error.path, error.reason = path, reason + space
         return error
 
 
+def _amount(nbytes: int) -> str:
+    return f"{nbytes / 2**20:,.1f} MiB" if nbytes >= 2**20 else f"{nbytes / 1024:,.0f} kB"
+
+
 def _free_space(directory: Path) -> str | None:
     for folder in (directory, *directory.parents):
         try:
-            free = shutil.disk_usage(folder).free
+            return _amount(shutil.disk_usage(folder).free)
         except OSError:
             continue
-        return f"{free / 2**20:,.1f} MiB" if free >= 2**20 else f"{free / 1024:,.0f} kB"
     return None
 
 
@@ -140,9 +145,13 @@ def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
         fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException as exc:
+        try:
+            written = tmp.stat().st_size
+        except OSError:
+            written = None
         tmp.unlink(missing_ok=True)
         if isinstance(exc, OSError) or _torch_write_failure(exc):
-            raise WriteError.of(path, exc) from None
+            raise WriteError.of(path, exc, written) from None
         raise
     fsync_dir(path.parent)
 

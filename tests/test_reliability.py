@@ -362,6 +362,7 @@ def test_full_disk_at_a_checkpoint_keeps_the_previous_one_resumable(
         _enospc_after(patch, torch, "save", 2, failure)  # the first checkpoint is written
         line = one_error_line(CliRunner().invoke(cli, args))
     assert "checkpoint.pt: cannot write it: the write failed;" in line
+    assert "the file needed more than the" in line
     assert not [p.name for p in run.iterdir() if p.name.endswith(".tmp")]
     resumed = CliRunner().invoke(cli, ["identify", "--resume", str(run), "--quiet"])
     assert resumed.exit_code == 0, resumed.output
