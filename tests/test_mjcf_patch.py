@@ -141,7 +141,7 @@ def test_identified_export_keeps_the_physics(rich: Path, tmp_path: Path) -> None
     assert again.frame_kind("chest_marker") == "site"
     text = out.read_text()
     assert "<include" not in text and 'name="site_' in text  # unnamed sites keep their names
-    assert 'meshdir="../../src/assets"' in text
+    assert f'meshdir="{rich.parent.resolve() / "assets"}"' in text
 
 
 def test_unchanged_geometry_leaves_the_elements_as_written(rich: Path, tmp_path: Path) -> None:
@@ -252,3 +252,40 @@ def test_recordings_may_name_frames_by_kind(rich: Path) -> None:
     assert renamed.bodies == ["torso", "site:torso", "upper"]
     unknown = kinid.Recording({"body:nowhere": poses})
     assert _frame_names(model, unknown).bodies == ["body:nowhere"]  # the chain names it
+
+
+def test_an_identify_run_exports_a_meshed_mjcf_that_loads_where_it_ends(
+    rich: Path, tmp_path
+) -> None:
+    """The run's outputs are staged in a folder inside the run directory, then moved up."""
+    import mujoco as mj
+
+    model = kinid.load_robot(rich)
+    recording, _truth, _ = kinid.simulate(model, 300, seed=1, track=["torso", "upper", "arm"])
+    data = tmp_path / "take.npz"
+    kinid.write_recording(recording, data)
+    from click.testing import CliRunner
+
+    from kinid.cli.main import cli
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(
+        cli,
+        [
+            "identify",
+            "--robot",
+            str(rich),
+            "--data",
+            str(data),
+            "--out",
+            str(out),
+            "--epochs",
+            "1",
+            "--no-refine",
+            "--no-explore",
+            "--quiet",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    compiled = mj.MjModel.from_xml_path(str(out / "identified.xml"))  # the mesh is found
+    assert compiled.nmesh == 1

@@ -6,9 +6,10 @@ file back with the identified geometry put into it, so that everything kinid doe
 contact pairs, keyframes, options, default classes) survives and the export simulates like the
 original apart from the identified kinematics. The edits:
 
-- ``<include>`` elements are replaced by the files they include (the export is one file), and the
-  asset directories (``<compiler meshdir texturedir assetdir>``) are rewritten relative to the
-  export's directory, so meshes and textures are found from there.
+- ``<include>`` elements are replaced by the files they include (the export is one file). Written
+  into another folder than the source's, the asset directories (``<compiler meshdir texturedir
+  assetdir>``) become absolute paths, so meshes and textures are found wherever the export is
+  (also once a run's staging folder is renamed into place); next to its source they are kept.
 - A body or site whose pose changed gets ``pos`` and ``quat`` (its other rotation attributes are
   removed), expressed in its enclosing ``<frame>`` elements; a site placed by its own ``fromto``
   loses it and keeps the length it gave in ``size`` (a ``fromto`` cannot express a twist).
@@ -65,7 +66,8 @@ def patched_mjcf(model, out: str | Path) -> etree._Element | None:
 
     Args:
         model: A :class:`kinid.KinematicModel` read from an MJCF file.
-        out: The file the export goes to (asset directories are made relative to its folder).
+        out: The file the export goes to (asset directories become absolute paths unless it is in
+            the source's folder).
     """
     source = Path(model.source) if model.source else None
     if source is None or source.suffix.lower() not in (".xml", ".mjcf") or not source.is_file():
@@ -306,10 +308,11 @@ class _Patch:
             compilers = [etree.Element("compiler")]
             root.insert(0, compilers[0])
         here, there = self.source.parent.resolve(), self.out.parent.resolve()
+        if here == there:
+            return  # resolved from the same folder: left as written
         for key in ("meshdir", "texturedir"):
             given = merged.get(key, merged.get("assetdir", ""))
-            target = Path(given) if os.path.isabs(given) else here / given
-            value = str(target) if os.path.isabs(given) else os.path.relpath(target, there)
+            value = str(Path(given) if os.path.isabs(given) else (here / given).resolve())
             for element in compilers:
                 element.attrib.pop(key, None)
             compilers[0].set(key, value)
