@@ -42,10 +42,11 @@ class OutputExistsError(KinidError):
     """The output path exists and overwriting was not requested."""
 
 
-class WriteError(KinidError):
+class WriteError(KinidError, OSError):
     """A file could not be written (a full disk, a read-only file system, no permission).
 
-    The message names the file, the system's reason and, for a full disk, the space left.
+    The message names the file, the system's reason and, for a full disk, the space left. It is
+    an ``OSError`` too, so handlers written for the system's error still catch it.
     """
 
     @classmethod
@@ -67,6 +68,8 @@ class WriteError(KinidError):
 
 
 def _amount(nbytes: int) -> str:
+    if nbytes < 1024:
+        return f"{nbytes} bytes"
     return f"{nbytes / 2**20:,.1f} MiB" if nbytes >= 2**20 else f"{nbytes / 1024:,.0f} kB"
 
 
@@ -140,8 +143,9 @@ def atomic_write_path(path: str | Path, write: Callable[[Path], None]) -> None:
     tmp = Path(name)
     try:
         write(tmp)
-        if tmp.exists():
-            os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp made it 0600
+        if tmp.exists():  # mkstemp made it 0600: the umask's mode, or the replaced file's
+            mode = path.stat().st_mode & 0o777 if path.exists() else 0o666 & ~current_umask()
+            os.chmod(tmp, mode)
         fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException as exc:
@@ -189,7 +193,18 @@ def atomic_write_xml(root, path: str | Path) -> None:
 
 
 def current_umask() -> int:
-    """The process's umask (read by setting it and setting it back)."""
+    """The process's umask.
+
+    Read from ``/proc/self/status`` where there is one: reading it with ``os.umask`` means
+    setting it for a moment, a race with the new files of other threads.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -240,10 +255,12 @@ def replace_dir_atomically(out_dir: str | Path, fill: Callable[[Path], None]) ->
                 fsync_file(path)
         old = None
         if out_dir.exists():
-            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
+            # a fresh name: a leftover of a killed run (same PID in a container) cannot block it
+            old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
             try:
                 os.replace(out_dir, old)
             except OSError as exc:
+                old.rmdir()
                 if exc.errno not in _IN_PLACE_ERRORS:
                     raise
                 _move_in(staging, out_dir, replace=True)
@@ -279,22 +296,34 @@ def fill_dir_in_place(
 
 
 def _move_in(staging: Path, out_dir: Path, replace: bool) -> None:
-    """Rename ``staging``'s entries into ``out_dir`` (``report.json`` last), fsynced first."""
+    """Move ``staging``'s entries into ``out_dir``, ``report.json`` last, fsynced first.
+
+    With ``replace``, the directory's old ``report.json`` goes first (it no longer looks
+    finished) and its other old entries last, once every new file is in. A move across file
+    systems (a bind mount) copies.
+    """
     names = sorted(p.name for p in staging.iterdir())
     for name in names:
         if (staging / name).is_file():
             fsync_file(staging / name)
     if replace:
-        for entry in out_dir.iterdir():
-            if entry.resolve() == staging.resolve() or entry.name in names:
-                continue
-            if entry.is_dir() and not entry.is_symlink():
-                shutil.rmtree(entry, ignore_errors=True)
-            else:
-                entry.unlink(missing_ok=True)
+        (out_dir / "report.json").unlink(missing_ok=True)
     names.sort(key=lambda name: name == "report.json")
     for name in names:
         target = out_dir / name
         if target.is_dir() and not target.is_symlink():
             shutil.rmtree(target)
-        os.replace(staging / name, target)
+        try:
+            os.replace(staging / name, target)
+        except OSError as exc:
+            if exc.errno != errno.EXDEV:
+                raise
+            shutil.move(str(staging / name), str(target))
+    if replace:
+        for entry in out_dir.iterdir():
+            if entry.name in names or entry.resolve() == staging.resolve():
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)

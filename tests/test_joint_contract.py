@@ -422,3 +422,12 @@ def test_every_line_of_a_universal_joint_gets_its_standard_error(arm):
     assert run.report["joints"]["elbow"]["std"]["axes_in_parent_deg"] == [
         run.report["joints"]["elbow"]["std"]["axis_in_parent_deg"]
     ]
+
+
+def test_a_multi_step_plugin_joint_is_refused_by_to_pk_chain(universal, tmp_path):
+    """pytorch-kinematics drives one joint per coordinate: a universal joint is an ExportError."""
+    path = tmp_path / "arm.urdf"
+    path.write_text(ARM_URDF)
+    model = kinid.load_robot(path)
+    with pytest.raises(kinid.ExportError, match=r"joint 'wrist' \(universal\) needs several"):
+        model.to_pk_chain()

@@ -289,3 +289,30 @@ def test_an_identify_run_exports_a_meshed_mjcf_that_loads_where_it_ends(
     assert result.exit_code == 0, result.output
     compiled = mj.MjModel.from_xml_path(str(out / "identified.xml"))  # the mesh is found
     assert compiled.nmesh == 1
+
+
+def test_review_cases(tmp_path: Path) -> None:
+    """A tracker on a world site, a ball range in a degree file, a float32 model, site names."""
+    path = tmp_path / "cases.xml"
+    path.write_text(
+        '<mujoco><compiler angle="degree"/><worldbody><site name="ws" pos="0 0 1"/>'
+        '<body name="b"><joint name="ball" type="ball" range="0 30"/><geom size="0.1"/>'
+        "</body></worldbody></mujoco>"
+    )
+    model = kinid.load_robot(path)
+    model.add_tracker("ws", name="marker", pos=(0.1, 0, 0))
+    model.joint("ball").range = (0.0, 0.5)  # radians, as kinid holds it
+    out = tmp_path / "out.xml"
+    model.to_mjcf(out)
+    compiled = mujoco.MjModel.from_xml_path(str(out))
+    np.testing.assert_allclose(compiled.jnt_range[0], [0.0, 0.5], atol=1e-12)  # not 0.5°
+    assert mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_SITE, "marker") >= 0
+    single = kinid.load_robot(path).to(torch.float32)
+    single.to_mjcf(tmp_path / "single.xml")  # checked in float64: float32's rounding is the file's
+    clash = tmp_path / "clash.xml"
+    clash.write_text(
+        '<mujoco><worldbody><body name="foo"><geom size="0.1"/><site name="foo"/>'
+        '<site name="site:foo"/></body></worldbody></mujoco>'
+    )
+    with pytest.raises(kinid.ModelStructureError, match="which another site is named"):
+        kinid.load_robot(clash)

@@ -497,3 +497,50 @@ def test_unknown_regularizer_options_are_refused(name: str) -> None:
         ],
     )
     assert "unknown option 'bogus'" in one_error_line(result)
+
+
+# --- found in review --------------------------------------------------------------------------
+
+
+def test_a_write_error_is_an_os_error_for_handlers_written_for_one(tmp_path: Path, monkeypatch):
+    """grid_state.write_failure ("best effort") catches OSError: a full disk must not end a grid."""
+    import errno
+    import tempfile
+
+    from kinid.atomic import WriteError
+    from kinid.tools.grid_state import write_failure
+    from kinid.tools.grid_tasks import GridTask
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    assert issubclass(WriteError, OSError)
+    monkeypatch.setattr(tempfile, "mkstemp", full)
+    task = GridTask("m.urdf", "d.npz", "ae", 0, str(tmp_path / "t"), "m")
+    assert write_failure(task, "boom", "RuntimeError") is False
+
+
+def test_a_leftover_old_directory_does_not_block_the_next_run(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    assert simulate(out).exit_code == 0
+    (tmp_path / f".sim.old-{os.getpid()}").mkdir()  # what a kill between two renames leaves
+    (tmp_path / f".sim.old-{os.getpid()}" / "x").write_text("x")
+    assert simulate(out, "--force").exit_code == 0
+
+
+def test_replacing_a_file_keeps_its_mode(tmp_path: Path) -> None:
+    from kinid.atomic import atomic_write_text
+
+    path = tmp_path / "private.txt"
+    path.write_text("old")
+    path.chmod(0o600)
+    atomic_write_text(path, "new")
+    assert path.read_text() == "new" and path.stat().st_mode & 0o777 == 0o600
+
+
+def test_no_limit_with_an_infinite_setting(tmp_path: Path, monkeypatch) -> None:
+    from kinid.recording.limits import max_input_bytes
+
+    monkeypatch.setenv("KINID_MAX_INPUT_MB", "inf")
+    assert max_input_bytes() == sys.maxsize
+    assert kinid.read_recording(REPO / "models" / "hand_demo.npz").n_frames == 1500

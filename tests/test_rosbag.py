@@ -237,3 +237,31 @@ def test_map_renames_bag_topics_to_model_bodies(tmp_path: Path) -> None:
         np.testing.assert_allclose(
             read.poses[body][:, :3, 3], recording.poses[body][:, :3, 3], atol=1e-9
         )
+
+
+def test_unset_stamps_and_quaternions(tmp_path: Path) -> None:
+    """header.stamp left zero: the bag's time is used; a zero quaternion is a missing frame."""
+    bag = Bag()
+    for k in range(10):
+        bag.pose("/flange", POSE, k / 10, (k / 10, 0, 0))
+    path = bag.write(tmp_path / "stamps.bag", "ros1")
+    store = get_typestore(Stores.ROS1_NOETIC)
+    unset = tmp_path / "unset.bag"
+    with Writer1(unset) as writer:
+        connection = writer.add_connection("/flange", POSE, typestore=store)
+        for k in range(10):
+            message = _message(
+                store,
+                POSE,
+                0.0,
+                {"xyz": (k / 10, 0, 0), "angle": 0.0, "frame": "world", "child": None},
+            )
+            if k == 4:
+                message.pose.orientation.w = 0.0
+            writer.write(connection, int(1e9 + k * 1e8), store.serialize_ros1(message, POSE))
+    recording = kinid.read_recording(unset)
+    assert recording.n_frames == 10  # stamps from the bag, not one frame at t = 0
+    np.testing.assert_allclose(recording.time, np.arange(10) / 10, atol=1e-9)
+    missing = np.isnan(recording.poses["/flange"][:, 0, 0])
+    assert missing.tolist() == [k == 4 for k in range(10)]
+    assert kinid.read_recording(path).n_frames == 10

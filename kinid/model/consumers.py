@@ -13,6 +13,7 @@ FK without root poses); joints of plugin types stay at their ``qpos0`` on both s
 
 from __future__ import annotations
 
+import copy
 import logging
 from pathlib import Path
 
@@ -226,6 +227,8 @@ def _configurations(model) -> torch.Tensor:
 
 
 def _check(kind: str, path: Path, model, error) -> None:
+    if model.dtype != torch.float64:  # the file holds its numbers in full: compare in float64
+        model = copy.deepcopy(model).to(torch.float64)
     try:
         worst = error(path, model, _configurations(model))
     except ExportError:

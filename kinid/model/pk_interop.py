@@ -109,6 +109,13 @@ def _steps(model, frame: FrameSpec) -> list[tuple]:
             joint_steps, tail = model.joint(joint.name).to_urdf()
         except ExportError as exc:
             raise ExportError(f"{model.name}: body {frame.name!r}: {exc}") from exc
+        moving = [step for step in joint_steps if step.type != "fixed"]
+        if len(moving) > 1 or any(step.mimic is not None for step in joint_steps):
+            raise ExportError(
+                f"{model.name}: body {frame.name!r}: joint {joint.name!r} "
+                f"({model.joint(joint.name).type_name}) needs several coupled joints, which "
+                "pytorch-kinematics cannot drive from one coordinate each"
+            )
         for k, step in enumerate(joint_steps):
             name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
             kind = {"continuous": "revolute"}.get(step.type, step.type)

@@ -145,9 +145,11 @@ def read_recording(
             format = format or "rosbag"  # a ROS 2 bag is a directory
         elif path.is_dir():
             raise DataError("is a directory, expected a recording file", path=path)
-        else:
-            check_input_file(path)
         fmt = resolve_recording_format(path, format)
+        if (
+            fmt.name != "rosbag" and not path.is_dir()
+        ):  # a bag is streamed: its size does not matter
+            check_input_file(path)
         recording = fmt().read(path, allow_pickle=allow_pickle, units=units)
     except OSError as exc:
         raise DataError(f"cannot read the file: {exc.strerror or exc}", path=path) from exc
@@ -174,7 +176,7 @@ def write_recording(recording: Recording, path: str | Path, *, format: str | Non
     fmt = resolve_recording_format(path, format, writable=True)
     try:
         fmt().write(recording, path)
-    except OSError as exc:
-        raise DataError(f"cannot write the file: {exc.strerror or exc}", path=path) from exc
     except WriteError as exc:  # from the atomic write: a full disk says how much space is left
         raise DataError(f"cannot write the file: {exc.reason}", path=path) from exc
+    except OSError as exc:
+        raise DataError(f"cannot write the file: {exc.strerror or exc}", path=path) from exc

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import stat
+import sys
 import zipfile
 from pathlib import Path
 from typing import BinaryIO
@@ -29,6 +30,8 @@ def max_input_bytes() -> int:
     text = os.environ.get("KINID_MAX_INPUT_MB", "").strip()
     try:
         return int(float(text) * 2**20) if text else MAX_INPUT_BYTES
+    except OverflowError:  # "inf": no limit
+        return sys.maxsize
     except ValueError:
         return MAX_INPUT_BYTES
 
@@ -93,11 +96,12 @@ def check_npz(handle: BinaryIO, path: Path) -> None:
         total = sum(m.file_size for m in members)
         if total > max_input_bytes():
             raise _too_big(path, "the archive inflates to", total)
-        for member in members:
-            if not member.filename.endswith(".npy"):
-                continue
+        for member in members:  # np.load reads any member that starts with the npy magic
             try:
                 with archive.open(member) as npy:
+                    if npy.read(6) != b"\x93NUMPY":
+                        continue
+                    npy.seek(0)
                     version = np.lib.format.read_magic(npy)
                     header = (
                         np.lib.format.read_array_header_1_0

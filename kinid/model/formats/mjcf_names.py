@@ -44,6 +44,12 @@ def name_all(bodies: list) -> None:
     for site in sites:
         site.xml_name = site.attrs.get("name") or None
         site.name = qualified_site_name(site.xml_name, body_names) if site.xml_name else ""
+        if site.name != site.xml_name and site.name in site_names:
+            raise site.where.error(
+                f"site {site.xml_name!r} shares its name with a body, so kinid calls it "
+                f"{site.name!r}, which another site is named; rename one of them",
+                ModelStructureError,
+            )
         taken.add(site.name)
     taken.update(site_names)
     joint_names = _explicit(joints, lambda j: j.attrs.get("name") or None, "joint")

@@ -74,8 +74,8 @@ def patched_mjcf(model, out: str | Path) -> etree._Element | None:
         return None
     try:
         return _Patch(model, source, Path(out)).run()
-    except (_Unpatchable, KinidError, OSError):
-        return None
+    except (_Unpatchable, KinidError, OSError, KeyError, IndexError, ValueError):
+        return None  # written from scratch instead (physics of the source not kept)
 
 
 def _same(a, b) -> bool:
@@ -239,7 +239,7 @@ class _Patch:
             element.set("pos", fmt_vec(inverse[:3, :3] @ joint.pos + inverse[:3, 3]))
         if changed["axis"] and joint.type in ("revolute", "prismatic"):
             element.set("axis", fmt_vec(inverse[:3, :3] @ joint.axis))
-        angular = joint.type == "revolute"
+        angular = joint.type in ("revolute", "ball")  # as the reader converts them
         if changed["ref"] and joint.type in ("revolute", "prismatic"):
             element.set("ref", fmt_float(self._angle(joint.ref, angular)))
         if changed["range"]:
@@ -281,23 +281,24 @@ class _Patch:
                 element.set("name", frame.name)
         taken = {f.attrs.get(MJCF_NAME, f.name) for f in original.frames if f.kind == "site"}
         for tracker in trackers:
-            pose, parent = pose_matrix(tracker.pos, tracker.quat), frames[tracker.parent]
-            while parent.kind in _SITE_KINDS:
+            pose, parent = pose_matrix(tracker.pos, tracker.quat), frames.get(tracker.parent)
+            while parent is not None and parent.kind in _SITE_KINDS:
                 pose = pose_matrix(parent.pos, parent.quat) @ pose
-                parent = frames[parent.parent]
-            if parent.kind != "body" or tracker.name in taken:
+                parent = frames.get(parent.parent)
+            if (parent is not None and parent.kind != "body") or tracker.name in taken:
                 raise _Unpatchable(f"tracker {tracker.name!r} cannot be a site")
+            holder = body_elements[parent.name] if parent is not None else _worldbody(root)
             pos, quat = matrix_pos_quat(pose)
-            site = etree.SubElement(
-                body_elements[parent.name], "site", name=tracker.name, pos=fmt_vec(pos)
-            )
+            site = etree.SubElement(holder, "site", name=tracker.name, pos=fmt_vec(pos))
             site.set("quat", fmt_vec(quat))
             taken.add(tracker.name)
 
     def _asset_dirs(self, root, compilers: list) -> None:
         """Make asset paths resolve from the export's folder as they did from the source's."""
-        uses = {
-            _ASSET_DIRS[el.tag] for el in root.iter() if el.tag in _ASSET_DIRS and el.get("file")
+        uses = {  # textures may give only fileright, fileleft... (a cube)
+            _ASSET_DIRS[el.tag]
+            for el in root.iter()
+            if el.tag in _ASSET_DIRS and any(key.startswith("file") for key in el.attrib)
         }
         if not uses:
             return
@@ -318,6 +319,11 @@ class _Patch:
             compilers[0].set(key, value)
         for element in compilers:
             element.attrib.pop("assetdir", None)
+
+
+def _worldbody(root) -> etree._Element:
+    worlds = [el for el in root if el.tag == "worldbody"]
+    return worlds[0] if worlds else etree.SubElement(root, "worldbody")
 
 
 def _compiles(path: Path) -> None:

@@ -13,7 +13,8 @@ Bodies:
 
 Rename them with ``--map TOPIC=BODY`` / ``--map FRAME=BODY``. Every body must be posed in one
 frame (the ``frame_id`` of the pose topics and the parent of the tf frames); several are an
-error naming them. Stamps are the messages' ``header.stamp``. Other topics
+error naming them. Stamps are the messages' ``header.stamp`` (the bag's receive time where a
+publisher left it zero); an all-zero quaternion (an unset pose) is a missing frame. Other topics
 (``sensor_msgs/JointState``, ``geometry_msgs/PointStamped``...) are listed in
 ``meta["topics"]`` and not read.
 
@@ -121,9 +122,9 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
                 )
             wanted = [c for c in reader.connections if c.msgtype in (*POSE_TYPES, TF_TYPE)]
             messages = reader.messages(connections=wanted) if wanted else ()  # [] means all
-            for connection, _time, raw in messages:
+            for connection, received, raw in messages:
                 message = reader.deserialize(raw, connection.msgtype)
-                _add(streams, connection.topic, connection.msgtype, message)
+                _add(streams, connection.topic, connection.msgtype, message, received)
     except DataError:
         raise
     except Exception as exc:  # rosbags' ReaderError, a truncated file's struct/EOF errors...
@@ -152,12 +153,13 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
     return recording
 
 
-def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message) -> None:
+def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, received: int) -> None:
     if msgtype == TF_TYPE:
         for transform in message.transforms:
             child = transform.child_frame_id.lstrip("/")
+            static = topic.rsplit("/", 1)[-1] == "tf_static"  # /tf_static, /robot/tf_static
             stream = streams.setdefault(
-                child, _Stream(topic, transform.header.frame_id.lstrip("/"), topic == "/tf_static")
+                child, _Stream(topic, transform.header.frame_id.lstrip("/"), static)
             )
             parent = transform.header.frame_id.lstrip("/")
             if parent != stream.frame:
@@ -165,7 +167,7 @@ def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message) -> None
                     f"topic {topic}: tf frame {child!r} has two parents ({stream.frame!r} and "
                     f"{parent!r})"
                 )
-            stream.stamps.append(_stamp(transform.header))
+            stream.stamps.append(_stamp(transform.header) or received)
             stream.poses.append(
                 _pose(transform.transform.translation, transform.transform.rotation)
             )
@@ -177,7 +179,7 @@ def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message) -> None
     else:
         pose = _pose(message.pose.position, message.pose.orientation)
     stream = streams.setdefault(topic, _Stream(topic, message.header.frame_id.lstrip("/")))
-    stream.stamps.append(_stamp(message.header))
+    stream.stamps.append(_stamp(message.header) or received)
     stream.poses.append(pose)
 
 
@@ -191,6 +193,7 @@ def _sorted(stream: _Stream) -> tuple[np.ndarray, np.ndarray]:
     stamps, poses = stamps[keep], poses[keep]
     norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
     poses[:, 3:] /= np.where(norms > 0, norms, 1.0)
+    poses[norms[:, 0] == 0] = np.nan  # an unset (all-zero) quaternion: no pose there
     return stamps, poses
 
 
