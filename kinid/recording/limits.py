@@ -88,7 +88,7 @@ def check_npz(handle: BinaryIO, path: Path) -> None:
     handle.seek(0)
     try:
         archive = zipfile.ZipFile(handle)
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+    except Exception:  # noqa: BLE001 - a damaged archive (NotImplementedError for a bad version...)
         handle.seek(0)
         return  # np.load says what is wrong with it
     with archive:
