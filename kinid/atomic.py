@@ -183,13 +183,23 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_xml(root, path: str | Path) -> None:
-    """Write an lxml element tree, indented, with an XML declaration, atomically."""
+def atomic_write_xml(root, path: str | Path, check: Callable[[Path], None] | None = None) -> None:
+    """Write an lxml element tree, indented, with an XML declaration, atomically.
+
+    ``check(temporary file)``, when given, runs before the rename: what it raises leaves
+    ``path`` as it was.
+    """
     from lxml import etree
 
     etree.indent(root, space="  ")
     text = etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
-    atomic_write_bytes(path, text)
+
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(text)
+        if check is not None:
+            check(tmp)
+
+    atomic_write_path(path, write)
 
 
 def current_umask() -> int:

@@ -122,15 +122,18 @@ def rodrigues(axis: Tensor, angle: Tensor) -> Tensor:
 
 
 def np_quat_to_matrix(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a (w, x, y, z) quaternion, float64; normalised first."""
-    w, x, y, z = np.asarray(quat, dtype=np.float64) / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """Rotation matrices ``(..., 3, 3)`` of ``(..., 4)`` (w, x, y, z) quaternions, float64.
+
+    Each quaternion is normalised first; a NaN quaternion gives a NaN matrix.
+    """
+    quat = np.asarray(quat, dtype=np.float64)
+    w, x, y, z = np.moveaxis(quat / np.linalg.norm(quat, axis=-1, keepdims=True), -1, 0)
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
 def np_matrix_to_quat(rot: np.ndarray) -> np.ndarray:

@@ -145,6 +145,7 @@ class RosbagFormat(RecordingFormat):
         "ROS bag (ROS 1 .bag, ROS 2 directory / .db3 / .mcap): pose topics and tf frames, "
         "aligned on one stream's stamps; needs rosbags (kinid[ros])"
     )
+    size_limited = False  # read message by message: only the pose topics are kept
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.rosbag.read_rosbag`."""

@@ -15,7 +15,6 @@ on random configurations, export to the same format, and the export's own checks
 from __future__ import annotations
 
 import importlib.metadata
-import logging
 import math
 import time
 import traceback
@@ -90,17 +89,12 @@ def _mujoco_reference(path: Path) -> mujoco.MjModel | str:
 
 
 def _yourdfpy_reference(path: Path) -> yourdfpy.URDF | str:
-    logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
+    from kinid.model.consumers import load_urdf
+
     try:
-        return yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=True,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:  # noqa: BLE001
-        return f"{type(exc).__name__}: {exc}"
+        return load_urdf(path)
+    except KinidError as exc:
+        return str(exc)
 
 
 def random_q(model: kinid.KinematicModel, n: int, seed: int = 0) -> torch.Tensor:

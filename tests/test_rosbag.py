@@ -265,3 +265,18 @@ def test_unset_stamps_and_quaternions(tmp_path: Path) -> None:
     missing = np.isnan(recording.poses["/flange"][:, 0, 0])
     assert missing.tolist() == [k == 4 for k in range(10)]
     assert kinid.read_recording(path).n_frames == 10
+
+
+def test_a_bag_is_not_refused_by_its_size(tmp_path: Path, monkeypatch) -> None:
+    """Bags are read message by message: the limit on recordings does not apply to them."""
+    bag = Bag()
+    for k in range(10):
+        bag.pose("/flange", POSE, k / 10, (k / 10, 0, 0))
+    path = bag.write(tmp_path / "take.bag", "ros1")
+    monkeypatch.setenv("KINID_MAX_INPUT_MB", str(path.stat().st_size / 2**21))  # half its size
+    assert kinid.read_recording(path).n_frames == 10
+    npz = tmp_path / "take.npz"
+    kinid.write_recording(kinid.read_recording(path), npz)
+    monkeypatch.setenv("KINID_MAX_INPUT_MB", str(npz.stat().st_size / 2**21))
+    with pytest.raises(DataError, match="over the"):
+        kinid.read_recording(npz)

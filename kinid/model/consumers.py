@@ -28,6 +28,7 @@ __all__ = [
     "check_mjcf_export",
     "check_urdf_export",
     "compile_quietly",
+    "load_urdf",
     "CHECK_TOL",
 ]
 
@@ -163,7 +164,12 @@ def _qpos(mj, model, joints: list, q: np.ndarray) -> np.ndarray:
     return qpos
 
 
-def _load_urdf(path: Path):
+def load_urdf(path: str | Path):
+    """Yourdfpy's reading of a URDF (scene graph, no meshes), its log kept quiet.
+
+    Raises:
+        ExportError: yourdfpy does not read it (its message).
+    """
     import yourdfpy
 
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
@@ -190,7 +196,7 @@ def urdf_fk_error(path: str | Path, model, q: torch.Tensor, base: str | None = N
         ExportError: yourdfpy does not read the file, or a frame of ``model`` is not a link.
     """
     path = Path(path)
-    urdf = _load_urdf(path)
+    urdf = load_urdf(path)
     q = _with_fixed_plugin_joints(model, _rows(q, model))
     ours = _poses(model, q)
     if base is not None:

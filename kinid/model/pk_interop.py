@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from kinid.errors import ExportError
-from kinid.geometry import pose_matrix
+from kinid.model.formats.urdf_writer import frame_steps, root_link
 from kinid.model.spec import FrameSpec
 
 __all__ = ["to_pk_chain", "pk_joint_values"]
@@ -55,14 +55,7 @@ def to_pk_chain(model, dtype: torch.dtype | None = None, device: str | torch.dev
     import pytorch_kinematics as pk
 
     spec = model.to_spec()
-    roots = [f for f in spec.frames if f.parent is None]
-    names = {f.name for f in spec.frames}
-    if len(roots) == 1 and not roots[0].joints and np.array_equal(_pose(roots[0]), np.eye(4)):
-        root_name, root_frame = roots[0].name, roots[0]
-    else:
-        root_name, root_frame = model.world_name or "world", None
-        while root_name in names:
-            root_name += "_"
+    root_name, root_frame = root_link(spec)
     root = pk.Frame(root_name, link=pk.Link(root_name), joint=pk.Joint(dtype=torch.float64))
     built = {root_name: root}
     poses = model.forward(model.qpos0())  # a floating body is fixed where the model has it
@@ -96,19 +89,10 @@ def to_pk_chain(model, dtype: torch.dtype | None = None, device: str | torch.dev
     return chain.to(dtype=dtype or model.dtype, device=device or model.device)
 
 
-def _pose(frame: FrameSpec) -> np.ndarray:
-    return pose_matrix(frame.pos, frame.quat)
-
-
 def _steps(model, frame: FrameSpec) -> list[tuple]:
     """``(joint name, origin, pk type, axis, limits)`` of each pk joint of a kinid frame."""
-    pending = _pose(frame)
-    steps: list[tuple] = []
-    for joint in frame.joints:
-        try:
-            joint_steps, tail = model.joint(joint.name).to_urdf()
-        except ExportError as exc:
-            raise ExportError(f"{model.name}: body {frame.name!r}: {exc}") from exc
+    for joint in frame.joints:  # pk drives each of its joints from one coordinate
+        joint_steps, _tail = model.joint(joint.name).to_urdf()
         moving = [step for step in joint_steps if step.type != "fixed"]
         if len(moving) > 1 or any(step.mimic is not None for step in joint_steps):
             raise ExportError(
@@ -116,22 +100,17 @@ def _steps(model, frame: FrameSpec) -> list[tuple]:
                 f"({model.joint(joint.name).type_name}) needs several coupled joints, which "
                 "pytorch-kinematics cannot drive from one coordinate each"
             )
-        for k, step in enumerate(joint_steps):
-            name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
-            kind = {"continuous": "revolute"}.get(step.type, step.type)
-            if kind not in ("revolute", "prismatic", "fixed"):
-                raise ExportError(
-                    f"{model.name}: body {frame.name!r}: joint {joint.name!r} needs a {step.type} "
-                    "joint, which pytorch-kinematics does not have"
-                )
-            axis = None if kind == "fixed" else np.asarray(step.axis, dtype=np.float64)
-            steps.append((name, pending @ step.origin, kind, axis, step.limits))
-            pending = np.eye(4)
-        pending = pending @ tail
-    if not steps or not np.array_equal(pending, np.eye(4)):
-        name = f"{frame.name}__fixed" if not steps else f"{frame.name}__tail"
-        steps.append((name, pending, "fixed", None, None))
-    return steps
+    out = []
+    for name, step, _attrs, _mimic in frame_steps(model, model.name, frame, np.eye(4)):
+        kind = {"continuous": "revolute"}.get(step.type, step.type)
+        if kind not in ("revolute", "prismatic", "fixed"):
+            raise ExportError(
+                f"{model.name}: body {frame.name!r}: joint {name!r} needs a {step.type} joint, "
+                "which pytorch-kinematics does not have"
+            )
+        axis = None if kind == "fixed" else np.asarray(step.axis, dtype=np.float64)
+        out.append((name, step.origin, kind, axis, step.limits))
+    return out
 
 
 def pk_joint_values(model, chain, q: torch.Tensor) -> torch.Tensor:

@@ -32,6 +32,9 @@ class RecordingFormat(abc.ABC):
     """File-name endings that select this format, lower case with the dot (``(".csv",)``)."""
     description: ClassVar[str] = ""
     """One line shown by ``kinid plugins`` and in error messages."""
+    size_limited: ClassVar[bool] = True
+    """Whether a file larger than the limit on recordings (:mod:`kinid.recording.limits`) is
+    refused before reading; False for a format read piece by piece (ROS bags)."""
 
     @abc.abstractmethod
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinid.atomic import atomic_write_path
+from kinid.atomic import atomic_write_xml
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import matrix_pos_quat, np_matrix_to_quat, pose_matrix
@@ -258,14 +258,7 @@ def write_mjcf(model, path: str | Path) -> None:
     if root is None:
         root = mjcf_tree(model)
 
-    def write(tmp: Path) -> None:
-        etree.indent(root, space="  ")
-        tmp.write_bytes(
-            etree.tostring(root, xml_declaration=True, encoding="utf-8", pretty_print=True)
-        )
-        try:
-            check_mjcf_export(tmp, model)
-        except ExportError as exc:
-            raise ExportError(f"{path}: export not written: {exc}") from None
-
-    atomic_write_path(path, write)
+    try:
+        atomic_write_xml(root, path, check=lambda tmp: check_mjcf_export(tmp, model))
+    except ExportError as exc:  # the check's: the file was not written
+        raise ExportError(f"{path}: export not written: {exc}") from None

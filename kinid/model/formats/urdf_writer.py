@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinid.atomic import atomic_write_path
+from kinid.atomic import atomic_write_xml
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import pose_matrix
@@ -39,7 +39,7 @@ from kinid.model.formats.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.model.joint_type import UrdfStep
 from kinid.model.spec import FrameSpec, ModelSpec
 
-__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy", "FLOATING_BASES"]
+__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy", "FLOATING_BASES", "frame_steps", "root_link"]
 
 FLOATING_BASES = ("joint", "root")
 """How :func:`write_urdf` may write a floating body (see there)."""
@@ -134,17 +134,7 @@ class _Writer:
         self.joints.append(element)
 
     def root_name(self) -> tuple[str, FrameSpec | None]:
-        roots = [f for f in self.spec.frames if f.parent is None]
-        if (
-            len(roots) == 1
-            and not roots[0].joints
-            and np.allclose(_pose(roots[0]), np.eye(4), rtol=0, atol=0)
-        ):
-            return roots[0].name, roots[0]
-        name = self.spec.world_name if self.spec.world_name not in (None, *self.names) else "world"
-        while name in self.names:
-            name += "_"
-        return name, None
+        return root_link(self.spec)
 
     def fixed_world_pose(self, name: str | None) -> np.ndarray:
         """World pose of a frame whose ancestors are all joint-free."""
@@ -156,33 +146,7 @@ class _Writer:
         return pose
 
     def frame(self, frame: FrameSpec, parent: str, above: np.ndarray) -> None:
-        pending = above @ _pose(frame)
-        steps: list[tuple[str, UrdfStep, dict, object]] = []
-        for joint in frame.joints:
-            module = self.model.joint(joint.name)
-            try:
-                joint_steps, tail = module.to_urdf()
-            except ExportError as exc:
-                raise ExportError(f"{self.spec.name}: body {frame.name!r}: {exc}") from exc
-            for k, step in enumerate(joint_steps):
-                name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
-                mimic = step.mimic
-                if mimic is None and joint.mimic is not None and step.type != "fixed":
-                    mimic = (joint.mimic.leader, joint.mimic.multiplier, joint.mimic.offset)
-                steps.append(
-                    (
-                        name,
-                        UrdfStep(pending @ step.origin, step.type, step.axis, step.limits, None),
-                        joint.attrs,
-                        mimic,
-                    )
-                )
-                pending = np.eye(4)
-            pending = pending @ tail
-        closing = not steps or not np.array_equal(pending, np.eye(4))
-        if closing:
-            name = f"{frame.name}__fixed" if not steps else f"{frame.name}__tail"
-            steps.append((name, UrdfStep(pending, "fixed"), {}, None))
+        steps = frame_steps(self.model, self.spec.name, frame, above)
         link_above = parent
         for k, (name, step, attrs, mimic) in enumerate(steps):
             last = k == len(steps) - 1
@@ -246,6 +210,59 @@ class _Writer:
         return self.robot
 
 
+def root_link(spec: ModelSpec) -> tuple[str, FrameSpec | None]:
+    """The root link's name, and the frame that is it (None when a new world link is made).
+
+    The model's only parentless frame when it is joint-free at the identity; otherwise a new
+    link named ``spec.world_name`` (or ``"world"`` when unset or taken; ``_`` appended while
+    taken) that carries every parentless frame.
+    """
+    names = {f.name for f in spec.frames}
+    roots = [f for f in spec.frames if f.parent is None]
+    if len(roots) == 1 and not roots[0].joints and np.array_equal(_pose(roots[0]), np.eye(4)):
+        return roots[0].name, roots[0]
+    name = spec.world_name if spec.world_name not in (None, *names) else "world"
+    while name in names:
+        name += "_"
+    return name, None
+
+
+def frame_steps(model, model_name: str, frame: FrameSpec, above: np.ndarray) -> list[tuple]:
+    """The chain of URDF joints that places ``frame``: ``(name, UrdfStep, attrs, mimic)`` each.
+
+    The fixed transform (after ``above``) and each joint plugin's
+    :meth:`~kinid.model.joint_type.JointType.to_urdf` steps, the first URDF joint of kinid joint
+    ``J`` named ``J``, further ones ``J__2``...; a closing fixed step ``F__tail`` (``F__fixed``
+    for a joint-free frame) when a transform is left over. ``mimic`` is the step's own coupling
+    or, for a mimic joint, its leader's.
+
+    Raises:
+        ExportError: A joint without a URDF form (names the body).
+    """
+    pending = above @ _pose(frame)
+    steps: list[tuple[str, UrdfStep, dict, object]] = []
+    for joint in frame.joints:
+        try:
+            joint_steps, tail = model.joint(joint.name).to_urdf()
+        except ExportError as exc:
+            raise ExportError(f"{model_name}: body {frame.name!r}: {exc}") from exc
+        for k, step in enumerate(joint_steps):
+            name = joint.name if k == 0 else f"{joint.name}__{k + 1}"
+            mimic = step.mimic
+            if mimic is None and joint.mimic is not None and step.type != "fixed":
+                mimic = (joint.mimic.leader, joint.mimic.multiplier, joint.mimic.offset)
+            origin = pending @ step.origin
+            steps.append(
+                (name, UrdfStep(origin, step.type, step.axis, step.limits), joint.attrs, mimic)
+            )
+            pending = np.eye(4)
+        pending = pending @ tail
+    if not steps or not np.array_equal(pending, np.eye(4)):
+        name = f"{frame.name}__fixed" if not steps else f"{frame.name}__tail"
+        steps.append((name, UrdfStep(pending, "fixed"), {}, None))
+    return steps
+
+
 def urdf_tree(model, floating_base: str = "joint") -> etree._Element:
     """The ``<robot>`` element :func:`write_urdf` writes.
 
@@ -278,14 +295,7 @@ def write_urdf(model, path: str | Path, floating_base: str = "joint") -> None:
     robot = urdf_tree(model, floating_base)
     base = robot.find("link").get("name") if floating_base == "root" else None
 
-    def write(tmp: Path) -> None:
-        etree.indent(robot, space="  ")
-        tmp.write_bytes(
-            etree.tostring(robot, xml_declaration=True, encoding="utf-8", pretty_print=True)
-        )
-        try:
-            check_urdf_export(tmp, model, base=base)
-        except ExportError as exc:
-            raise ExportError(f"{path}: export not written: {exc}") from None
-
-    atomic_write_path(path, write)
+    try:
+        atomic_write_xml(robot, path, check=lambda tmp: check_urdf_export(tmp, model, base=base))
+    except ExportError as exc:  # the check's: the file was not written
+        raise ExportError(f"{path}: export not written: {exc}") from None

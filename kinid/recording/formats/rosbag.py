@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
+from kinid.geometry import np_quat_to_matrix
 from kinid.recording.recording import Recording
 
 __all__ = ["read_rosbag", "bag_location", "GAP_PERIODS", "POSE_TYPES"]
@@ -271,17 +272,8 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
 
 def _matrices(rows: np.ndarray) -> np.ndarray:
     """(n, 4, 4) poses of (n, 7) rows ``x y z qw qx qy qz`` (NaN rows stay NaN)."""
-    w, x, y, z = rows[:, 3], rows[:, 4], rows[:, 5], rows[:, 6]
     out = np.zeros((rows.shape[0], 4, 4))
-    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    out[:, 0, 1] = 2 * (x * y - z * w)
-    out[:, 0, 2] = 2 * (x * z + y * w)
-    out[:, 1, 0] = 2 * (x * y + z * w)
-    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    out[:, 1, 2] = 2 * (y * z - x * w)
-    out[:, 2, 0] = 2 * (x * z - y * w)
-    out[:, 2, 1] = 2 * (y * z + x * w)
-    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    out[:, :3, :3] = np_quat_to_matrix(rows[:, 3:])
     out[:, :3, 3] = rows[:, :3]
     out[:, 3, 3] = 1.0
     out[np.isnan(rows).any(axis=1)] = np.nan
