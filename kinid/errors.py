@@ -180,16 +180,26 @@ class DataError(KinidError):
     Attributes:
         path: The data file at fault, if any.
         body: The body (array, column group) at fault, if any.
+        joint: The joint reading at fault, if any.
         reason: What is wrong, without the location prefix.
     """
 
     def __init__(
-        self, reason: str, *, path: str | Path | None = None, body: str | None = None
+        self,
+        reason: str,
+        *,
+        path: str | Path | None = None,
+        body: str | None = None,
+        joint: str | None = None,
     ) -> None:
         self.path = None if path is None else Path(path)
         self.body = body
+        self.joint = joint
         self.reason = reason
-        where = _where(path, None if body is None else f"body {body!r}", None)
+        element = None if body is None else f"body {body!r}"
+        if joint is not None:
+            element = f"joint reading {joint!r}"
+        where = _where(path, element, None)
         super().__init__(f"{where}: {reason}" if where else reason)
 
 

@@ -100,10 +100,11 @@ def test_recording_statistics_and_kinid_data_json_agree(tmp_path):
     assert stats["rate_hz"] == pytest.approx(50.0)
     assert stats["missing_fraction"] == pytest.approx(0.2)
     assert stats["bodies"] == {
-        "a": {"missing_fraction": 0.0, "position_range_m": pytest.approx(0.2)},
+        "a": {"missing_fraction": 0.0, "position_range_m": pytest.approx(0.2), "measured": "pose"},
         "b": {
             "missing_fraction": pytest.approx(0.4),
             "position_range_m": pytest.approx(0.05 * 5 / 9),
+            "measured": "pose",
         },
     }
     path = tmp_path / "rec.npz"

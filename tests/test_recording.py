@@ -514,7 +514,7 @@ HAND = [f"hand.{c}" for c in CSV_COMPONENTS]
         ),
         (
             csv_text(["1,2,3,1,0,0,0,0"], _header(*HAND, "speed")),
-            r"line 1: unknown column 8 'speed'; expected 'time' \(first\) or '<body>.<x\|y",
+            r"line 1: unknown column 8 'speed'; expected 'time' \(first\), '<body>.<x\|y",
         ),
         (
             csv_text(["1,2,3,1,0,0,0,0"], _header(*HAND, "hand.w")),

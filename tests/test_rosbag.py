@@ -25,6 +25,7 @@ COVARIANCE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 TRANSFORM = "geometry_msgs/msg/TransformStamped"
 TF = "tf2_msgs/msg/TFMessage"
 JOINTS = "sensor_msgs/msg/JointState"
+POINT = "geometry_msgs/msg/PointStamped"
 
 
 class Bag:
@@ -62,21 +63,27 @@ class Bag:
 
 def _message(store, msgtype: str, t: float, fields: dict):
     types = store.types
+    if msgtype == "std_msgs/msg/String":
+        return types[msgtype](data="not a pose")
     stamp = types["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t % 1) * 1e9)))
     header_fields = types["std_msgs/msg/Header"].__dataclass_fields__
     extra = {"seq": 0} if "seq" in header_fields else {}
     header = types["std_msgs/msg/Header"](stamp=stamp, frame_id=fields["frame"], **extra)
-    x, y, z = (float(v) for v in fields["xyz"])
-    half = fields["angle"] / 2
-    quat = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
-    if msgtype == JOINTS:
+    if msgtype == JOINTS:  # xyz: the positions (as many as names, unless testing a bad one)
+        names = fields.get("child") or ["j1"]
+        positions = [float(v) for v in fields["xyz"]]
         return types[JOINTS](
             header=header,
-            name=["j1"],
-            position=np.array([x]),
+            name=list(names),
+            position=np.array(positions if len(positions) > 3 else positions[: len(names)]),
             velocity=np.array([]),
             effort=np.array([]),
         )
+    x, y, z = (float(v) for v in fields["xyz"])
+    half = fields["angle"] / 2
+    quat = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+    if msgtype == POINT:
+        return types[POINT](header=header, point=types["geometry_msgs/msg/Point"](x=x, y=y, z=z))
     if msgtype in (TRANSFORM, TF):
         transform = types["geometry_msgs/msg/Transform"](
             translation=types["geometry_msgs/msg/Vector3"](x=x, y=y, z=z), rotation=quat
@@ -125,7 +132,8 @@ def test_each_pose_type_in_each_storage(tmp_path: Path, storage: str, msgtype: s
         atol=1e-12,
     )
     read = {t["topic"]: t["read"] for t in recording.meta["topics"]}
-    assert read == {"/flange": True, "/joint_states": False}
+    assert read == {"/flange": True, "/joint_states": True}
+    assert recording.joints["j1"][0] == 0.3 and np.isnan(recording.joints["j1"][1:]).all()
     if storage != "ros1":  # the .db3 / .mcap file inside the bag directory works too
         inner = next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
         assert kinid.read_recording(inner).n_frames == 20
@@ -179,10 +187,59 @@ def test_kinid_data_lists_the_topics(tmp_path: Path) -> None:
     for k in range(10):
         bag.pose("/flange", POSE, k / 10, (k / 10, 0, 0))
     bag.pose("/joint_states", JOINTS, 0.0, (0.3, 0, 0))
+    bag.pose("/odom", "geometry_msgs/msg/PointStamped", 0.0, (0.3, 0, 0))
+    bag.messages.append(("/odd", "std_msgs/msg/String", 0.0, {}))
     result = CliRunner().invoke(cli, ["data", str(bag.write(tmp_path / "take.bag", "ros1"))])
     assert result.exit_code == 0, result.output
-    assert "/joint_states  sensor_msgs/msg/JointState  1 messages  not read" in result.output
+    assert "/joint_states  sensor_msgs/msg/JointState  1 messages  read" in result.output
+    assert "/odd  std_msgs/msg/String  1 messages  not read" in result.output
     assert "/flange: 10 messages, 10 Hz; 10 frames aligned" in result.output
+
+
+@pytest.mark.parametrize("storage", ["ros1", "mcap"])
+def test_joint_states_and_points_are_aligned_on_the_pose_stream(tmp_path: Path, storage) -> None:
+    """JointState at 30 Hz and a laser tracker's PointStamped at 20 Hz on a 100 Hz pose stream:
+    linear in time, so the interpolated readings and points are exact; a long gap stays
+    missing."""
+    bag = Bag()
+    for k in range(101):
+        bag.pose("/base", POSE, k / 100, (0.0, 0.0, 0.0))
+    for k in range(31):
+        t = 0.002 + k / 30
+        if 0.4 < t < 0.6:
+            continue  # a dropout of the encoders
+        bag.pose("/joint_states", JOINTS, t, (0.5 * t, -t, 0.0), child=["shoulder", "elbow"])
+    for k in range(21):
+        t = 0.001 + k / 20
+        bag.pose("/tracker/point", POINT, t, (t, 2 * t, 0.3), frame="world")
+    recording = kinid.read_recording(
+        bag.write(tmp_path / ("take.bag" if storage == "ros1" else "take"), storage),
+        mapping={"/tracker/point": "flange", "elbow": "joint3"},
+    )
+    assert recording.bodies == ["/base", "flange"] and list(recording.points) == ["flange"]
+    assert sorted(recording.joints) == ["joint3", "shoulder"]
+    times = np.arange(101) / 100
+    shoulder, elbow = recording.joints["shoulder"], recording.joints["joint3"]
+    read = ~np.isnan(shoulder)
+    np.testing.assert_allclose(shoulder[read], 0.5 * times[read], atol=1e-9)
+    np.testing.assert_allclose(elbow[read], -times[read], atol=1e-9)
+    assert np.isnan(shoulder[(times > 0.44) & (times < 0.56)]).all()  # never across the gap
+    assert np.isnan(shoulder[0])  # before the first reading
+    points = recording.points["flange"]
+    there = ~np.isnan(points[:, 0])
+    np.testing.assert_allclose(points[there], np.c_[times, 2 * times, np.full(101, 0.3)][there])
+    stats = recording.meta["alignment"]
+    assert stats["joint:shoulder"]["gap_frames"] > 5 and stats["/tracker/point"]["messages"] == 21
+
+
+def test_a_bag_of_points_alone_is_aligned_on_the_points(tmp_path: Path) -> None:
+    bag = Bag()
+    for k in range(10):
+        bag.pose("/point", POINT, k / 10, (k / 10, 0.0, 0.0))
+        bag.pose("/joint_states", JOINTS, k / 10 + 0.01, (k / 10, 0.0, 0.0))
+    recording = kinid.read_recording(bag.write(tmp_path / "points.bag", "ros1"))
+    assert recording.bodies == ["/point"] and recording.n_frames == 10
+    np.testing.assert_allclose(recording.joints["j1"][1:], np.arange(1, 10) / 10 - 0.01)
 
 
 def _error(path: Path, **kwargs) -> str:
@@ -196,6 +253,18 @@ def test_bad_bags_fail_in_one_line_naming_the_topic(tmp_path: Path) -> None:
     joints.pose("/joint_states", JOINTS, 0.0, (0.3, 0, 0))
     message = _error(joints.write(tmp_path / "joints.bag", "ros1"))
     assert "no pose topic" in message and "/joint_states (sensor_msgs/msg/JointState)" in message
+    uneven = Bag()
+    uneven.pose("/a", POSE, 0.0, (0, 0, 0))
+    uneven.pose("/joint_states", JOINTS, 0.0, (1, 2, 3, 4), child=["j1", "j2", "j3"])
+    message = _error(uneven.write(tmp_path / "uneven.bag", "ros1"))
+    assert "topic /joint_states: a JointState message has 3 names and 4 positions" in message
+    late = Bag()
+    for k in range(5):
+        late.pose("/a", POSE, k / 10, (0, 0, 0))
+        late.pose("/joint_states", JOINTS, 10 + k / 10, (0.1, 0, 0))
+    assert "topic /joint_states: joint j1 has no message" in _error(
+        late.write(tmp_path / "late.bag", "ros1")
+    )
     apart = Bag()
     for k in range(5):
         apart.pose("/a", POSE, k / 10, (0, 0, 0))

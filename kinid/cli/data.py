@@ -34,9 +34,15 @@ def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_jso
     click.echo(f"{data_path}: {info['format']}, {recording.summary()}")
     click.echo(f"  units in the file: {recording.units} (poses are read in metres)")
     for name, body in info["bodies"].items():
+        point = " (position only)" if body["measured"] == "point" else ""
         click.echo(
-            f"  {name}: {100 * body['missing_fraction']:.1f} % missing, "
+            f"  {name}{point}: {100 * body['missing_fraction']:.1f} % missing, "
             f"moves over {1e3 * body['position_range_m']:.1f} mm"
+        )
+    for name, joint in info["joints"].items():
+        click.echo(
+            f"  joint reading {name}: {100 * joint['missing_fraction']:.1f} % missing, "
+            f"from {joint['min']:.4g} to {joint['max']:.4g}"
         )
     meta = dict(recording.meta)
     topics, alignment = meta.pop("topics", None), meta.pop("alignment", None)

@@ -184,6 +184,13 @@ _OPTIONS = (
         "several hinges (which hinge gets the data's axis, and its sense); keep the lowest cost.",
     ),
     click.option(
+        "--reading-scale/--no-reading-scale",
+        default=False,
+        show_default=True,
+        help="With joint readings, learn a scale of each reading besides its offset "
+        "(q = scale * reading + offset); the scale cannot be folded into a URDF/MJCF.",
+    ),
+    click.option(
         "--learn",
         default=None,
         metavar="GROUPS",
@@ -194,7 +201,8 @@ _OPTIONS = (
         "mapping",
         multiple=True,
         metavar="DATA=MODEL",
-        help='Rename data bodies to model bodies, e.g. --map "ZF DP=ZF_DIP" (repeatable).',
+        help='Rename data bodies (and joint readings) to model names, e.g. --map "ZF DP=ZF_DIP" '
+        "(repeatable).",
     ),
     click.option(
         "--units",

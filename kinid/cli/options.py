@@ -43,6 +43,7 @@ _CONFIG_OPTIONS = (
     "warmup_epochs",
     "refit_epochs",
     "refine_frames",
+    "reading_scale",
     "epochs",
     "plateau_patience",
     "time_budget",

@@ -23,6 +23,8 @@ class Batch:
         frames: ``(b,)`` frame numbers in the recording.
         time: ``(b,)`` float64 time stamps in seconds (the recording's), or None when the
             recording has none.
+        readings: ``(b, n_dof)`` raw joint readings, NaN where a coordinate is not measured, or
+            None when the recording has none.
     """
 
     world: Tensor
@@ -32,6 +34,7 @@ class Batch:
     index: Tensor
     frames: Tensor
     time: Tensor | None = None
+    readings: Tensor | None = None
 
     def __len__(self) -> int:
         return self.world.shape[0]
@@ -46,4 +49,5 @@ class Batch:
             index=self.index[rows],
             frames=self.frames[rows],
             time=None if self.time is None else self.time[rows],
+            readings=None if self.readings is None else self.readings[rows],
         )

@@ -11,6 +11,16 @@ data's world in one of two ways:
   identity (it is a gauge of the whole chain), and its own pose is reproduced exactly.
 - **registered**: when no such body is tracked, the model's world is the data's world up to a
   learnable rigid registration.
+
+Two kinds of measurement besides full poses (robot calibration):
+
+- a **point-tracked** body (a laser tracker's reflector) is measured by position only. Its
+  tracker's offset is the reflector's unknown, learnable position on the body; its rotation is
+  fixed (the data cannot see it), and the chain predicts the identity rotation for it, which the
+  dataset also puts in its measured pose, so the rotation part of its residual is zero. It
+  cannot anchor the chain.
+- **joint readings** (:mod:`kinid.identify.readings`): measured coordinates are the reading
+  plus a learnable offset, not the encoder's output.
 """
 
 from __future__ import annotations
@@ -21,15 +31,41 @@ import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError, UnknownNameError
+from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES, JointReadings
 from kinid.model import kernel
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.model.rigid import RigidTransform
 from kinid.model.tree import tracked_below
 
-__all__ = ["TrackedChain", "REGISTRATION"]
+__all__ = ["TrackedChain", "REGISTRATION", "find_anchor"]
 
 REGISTRATION = "registration"
 """Parameter group of the world registration of a chain without an anchor."""
+
+
+def find_anchor(
+    model: KinematicModel, bodies: Sequence[str], points: Sequence[str] = ()
+) -> int | None:
+    """The index of the tracked body closest to the world with no moving joint above it.
+
+    Point-tracked bodies do not count (a position cannot place a chain); None when there is no
+    such body.
+    """
+    best, best_depth = None, None
+    for index, name in enumerate(bodies):
+        if name in points:
+            continue
+        depth, moving, frame = 0, False, name
+        while frame is not None:
+            for joint in model.frame_joint_names(frame):
+                module = model.joint(joint)
+                own_free = frame == name and module.floating
+                moving |= bool(module.ndof or module.floating) and not own_free
+            frame = model.parent(frame)
+            depth += 1
+        if not moving and (best_depth is None or depth < best_depth):
+            best, best_depth = index, depth
+    return best
 
 
 class TrackedChain(torch.nn.Module):
@@ -38,13 +74,31 @@ class TrackedChain(torch.nn.Module):
     Args:
         model: The model to identify; trackers are added to it.
         bodies: Names of the tracked bodies (model body/link names), in the data's order.
+        points: The bodies of ``bodies`` measured by position only.
+        readings: Names of the coordinates (:attr:`kinid.KinematicModel.joint_names`) the data
+            give readings of.
+        learn_scale: Learn a scale of each reading, not only its offset.
+        static_root: The tracked root segment does not move (a robot's base): instead of
+            anchoring the chain, whose predictions would then carry the root's measurement
+            noise to every body, it is one more measured body of a registered chain (with the
+            readings, the registration and the root's tracker offset are both determined).
 
     Raises:
-        UnknownNameError: A body the model does not have (lists the model's bodies).
+        UnknownNameError: A body the model does not have (lists the model's bodies), or a
+            reading of a coordinate it does not have (lists its coordinates).
         ConfigError: A floating (free-joint) body that is not the anchor, or no body given.
     """
 
-    def __init__(self, model: KinematicModel, bodies: Sequence[str]) -> None:
+    def __init__(
+        self,
+        model: KinematicModel,
+        bodies: Sequence[str],
+        *,
+        points: Sequence[str] = (),
+        readings: Sequence[str] = (),
+        learn_scale: bool = False,
+        static_root: bool = False,
+    ) -> None:
         super().__init__()
         if not bodies:
             raise ConfigError("no tracked bodies to identify the model from")
@@ -59,8 +113,14 @@ class TrackedChain(torch.nn.Module):
                 )
         self.model = model
         self.bodies = list(bodies)
-        self.anchor = self._find_anchor()
+        self.points = [name for name in self.bodies if name in set(points)]
+        """The bodies measured by position only."""
+        self.anchor = find_anchor(model, self.bodies, self.points)
         """Index into :attr:`bodies` of the anchoring body, or None (registered)."""
+        self.static_root: str | None = None
+        """The tracked root segment measured as a body of a registered chain, or None."""
+        if static_root and self.anchor is not None:
+            self.static_root, self.anchor = self.bodies[self.anchor], None
         for body in model.floating_bodies():
             if self.anchor is None or body != self.bodies[self.anchor]:
                 raise ConfigError(
@@ -73,28 +133,36 @@ class TrackedChain(torch.nn.Module):
         ]
         if self.anchor is not None:
             anchor = model.frame_transforms[model.frame_names.index(self.trackers[self.anchor])]
-            for param in anchor.parameters():
-                param.requires_grad_(False)
+            for param in anchor.parameters():  # a gauge, unless the joints are read
+                param.requires_grad_(bool(readings))
             self.registration = None
         else:
             dtype = model.dtype
             self.registration = RigidTransform([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]).to(dtype)
-
-    def _find_anchor(self) -> int | None:
-        """The tracked body closest to the world with no moving joint above it (or None)."""
-        best, best_depth = None, None
-        for index, name in enumerate(self.bodies):
-            depth, moving, frame = 0, False, name
-            while frame is not None:
-                for joint in self.model.frame_joint_names(frame):
-                    module = self.model.joint(joint)
-                    own_free = frame == name and module.floating
-                    moving |= bool(module.ndof or module.floating) and not own_free
-                frame = self.model.parent(frame)
-                depth += 1
-            if not moving and (best_depth is None or depth < best_depth):
-                best, best_depth = index, depth
-        return best
+        keep = torch.ones(len(self.bodies), 3, 4, dtype=model.dtype)
+        for name in self.points:
+            index = self.bodies.index(name)
+            keep[index, :, :3] = 0.0
+            tracker = model.frame_names.index(self.trackers[index])
+            model.frame_transforms[tracker].quat_raw.requires_grad_(False)
+        self.register_buffer("_keep", keep, persistent=False)
+        self.register_buffer("_point_rotation", (1.0 - keep) * torch.eye(3, 4, dtype=keep.dtype))
+        self.readings: JointReadings | None = None
+        """The measured coordinates' offsets (and scales), or None without readings."""
+        if readings:
+            names = list(model.joint_names)
+            for name in readings:
+                if name not in names:
+                    raise UnknownNameError(
+                        "joint coordinate",
+                        name,
+                        names,
+                        context=f"joint reading not in model {model.source or model.name}",
+                    )
+            columns = sorted(names.index(name) for name in readings)
+            self.readings = JointReadings(
+                columns, [names[c] for c in columns], model.n_dof, learn_scale, model.dtype
+            )
 
     def tracked_parents(self) -> list[int]:
         """For each tracked body, the index of the nearest tracked body above it (or -1)."""
@@ -134,30 +202,51 @@ class TrackedChain(torch.nn.Module):
             UnknownNameError: An unknown group (lists the groups).
         """
         available = self.model.parameter_groups()
+        own = {REGISTRATION: [] if self.registration is None else [*self.registration.parameters()]}
+        own[JOINT_OFFSETS] = [] if self.readings is None else [self.readings.offset]
+        own[JOINT_SCALES] = [] if self.readings is None else [self.readings.scale]
         params: list[torch.nn.Parameter] = []
         for group in groups:
-            if group == REGISTRATION:
-                if self.registration is not None:
-                    params.extend(self.registration.parameters())
+            if group in own:
+                params.extend(p for p in own[group] if p.requires_grad)
                 continue
             if group not in available:
                 raise UnknownNameError(
-                    "parameter group", group, [*available, REGISTRATION], context="--learn"
+                    "parameter group", group, [*available, *own], context="--learn"
                 )
             params.extend(p for p in available[group] if p.requires_grad)
         seen: set[int] = set()
         return [p for p in params if not (id(p) in seen or seen.add(id(p)))]
 
-    def forward(self, q: Tensor, anchor_pose: Tensor | None = None) -> Tensor:
+    def joint_values(self, q: Tensor, readings: Tensor | None) -> Tensor:
+        """The model's coordinates: ``q`` with the joint readings (and their offsets) applied.
+
+        Raises:
+            ValueError: The chain has readings and ``readings`` is None.
+        """
+        if self.readings is None:
+            return q
+        if readings is None:
+            raise ValueError("a chain with joint readings needs the batch's readings")
+        return self.readings(q, readings.to(q.dtype))
+
+    def forward(
+        self, q: Tensor, anchor_pose: Tensor | None = None, readings: Tensor | None = None
+    ) -> Tensor:
         """Predicted measured poses of every tracked body.
 
         Args:
-            q: ``(b, n_dof)`` joint coordinates.
+            q: ``(b, n_dof)`` joint coordinates (the measured columns are replaced by their
+                readings where there are readings).
             anchor_pose: ``(b, 3, 4)`` measured pose of the anchor (anchored chains only).
+            readings: ``(b, n_dof)`` raw joint readings, NaN where not measured (chains with
+                readings only).
 
         Returns:
-            ``(b, n_bodies, 3, 4)`` affine poses ``[R | t]`` in the data's world frame.
+            ``(b, n_bodies, 3, 4)`` affine poses ``[R | t]`` in the data's world frame (the
+            identity rotation for point-tracked bodies).
         """
+        q = self.joint_values(q, readings)
         # a floating anchor stays at its file pose: the relative prediction cancels it
         world = self.model.forward_affine(q, frames=self.trackers)
         poses = torch.stack([world[name] for name in self.trackers], dim=1)  # (b, n, 3, 4)
@@ -166,9 +255,13 @@ class TrackedChain(torch.nn.Module):
                 raise ValueError("an anchored chain needs the anchor's measured pose")
             relative = kernel.invert(poses[:, self.anchor])  # (b, 3, 4)
             base = kernel.compose(anchor_pose, relative)  # data world ← model world
-            return kernel.compose(base.unsqueeze(1), poses)
-        rot, trans = self.registration()
-        return kernel.compose(kernel.affine(rot, trans), poses)
+            out = kernel.compose(base.unsqueeze(1), poses)
+        else:
+            rot, trans = self.registration()
+            out = kernel.compose(kernel.affine(rot, trans), poses)
+        if self.points:
+            out = out * self._keep + self._point_rotation
+        return out
 
     def world_from_model(self) -> Tensor | None:
         """The registration ``(3, 4)`` (data world ← model world), or None when anchored."""

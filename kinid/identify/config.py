@@ -98,6 +98,9 @@ class IdentifyConfig:
     """Epochs fitting only the encoder to the refined frames' coordinates after the refinement
     (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`); 0 keeps the encoder as the
     autoencoder left it."""
+    reading_scale: bool = False
+    """With joint readings, learn a scale of each reading besides its offset
+    (``q = s · reading + o``, :mod:`kinid.identify.readings`); False keeps ``s = 1``."""
     train: TrainSettings = field(default_factory=TrainSettings)
     """Settings of the autoencoder stage."""
 

@@ -28,6 +28,18 @@ MIN_TRAIN_FRAMES = 20
 """Fewest usable training frames an identification accepts."""
 
 
+def _measured(recording: Recording, name: str) -> np.ndarray:
+    """``(m, 3, 4)`` measured poses of a body; a point-tracked one with the identity rotation."""
+    if name in recording.poses:
+        return recording.poses[name][:, :3, :]
+    points = recording.points[name]
+    out = np.zeros((points.shape[0], 3, 4))
+    out[:, :, :3] = np.eye(3)
+    out[:, :, 3] = points
+    out[np.isnan(points).any(axis=1)] = np.nan
+    return out
+
+
 def evenly_spaced(frames: np.ndarray, most: int) -> np.ndarray:
     """At most ``most`` of ``frames``, evenly spaced in the array (all when there are no more)."""
     if len(frames) <= most:
@@ -66,7 +78,7 @@ class PoseDataset:
     ) -> None:
         self.recording = recording
         self.bodies = chain.bodies
-        poses = np.stack([recording.poses[name][:, :3, :] for name in self.bodies], axis=1)
+        poses = np.stack([_measured(recording, name) for name in self.bodies], axis=1)
         measured = ~np.isnan(poses[..., 0, 0])  # (m, n)
         poses = np.where(measured[..., None, None], poses, 0.0)
         self.anchor = chain.anchor
@@ -106,6 +118,13 @@ class PoseDataset:
             self.time = torch.tensor(np.asarray(recording.time, dtype=np.float64))
         self.world = torch.tensor(poses, dtype=dtype)
         self.mask = torch.tensor(measured)
+        self.readings: Tensor | None = None
+        """``(m, n_dof)`` raw joint readings, NaN where not measured (None without readings)."""
+        if chain.readings is not None:
+            readings = np.full((recording.n_frames, chain.model.n_dof), np.nan)
+            for column, name in zip(chain.readings.columns, chain.readings.names, strict=True):
+                readings[:, column] = recording.joints[name]
+            self.readings = torch.tensor(readings, dtype=dtype)
         if self.anchor is not None:
             inverse = kernel.invert(self.world[:, self.anchor]).unsqueeze(1)  # (m, 1, 3, 4)
             self.relative = kernel.compose(inverse, self.world) * self.mask[..., None, None]
@@ -131,6 +150,7 @@ class PoseDataset:
             index=torch.as_tensor(self._train_index[frames.numpy()]).to(device),
             frames=frames.to(device),
             time=None if self.time is None else self.time[frames].to(device),
+            readings=None if self.readings is None else self.readings[frames].to(device),
         )
 
     def train_batches(self, batch_size: int, generator: torch.Generator) -> list[np.ndarray]:

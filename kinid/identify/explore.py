@@ -107,7 +107,7 @@ def _squared_norms(run: IdentifyRun, angles, batch) -> torch.Tensor:
     """``(m, n)`` squared scaled residual norm of each (frame, body) pair at ``angles``."""
     train = run.config.train
     with torch.no_grad():
-        pred = run.chain(angles.to(batch.world), batch.anchor)
+        pred = run.chain(angles.to(batch.world), batch.anchor, batch.readings)
         r = pose_residual(pred, batch.world, batch.mask, train.pos_scale, train.rot_scale)
     return r.square().sum(-1)
 

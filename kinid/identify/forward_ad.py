@@ -16,11 +16,21 @@ from torch import Tensor
 from kinid.identify.batch import Batch
 from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 
-__all__ = ["forward_jacobian", "autodiff_jacobians", "FORWARD_AD"]
+__all__ = ["forward_jacobian", "autodiff_jacobians", "chain_arguments", "FORWARD_AD"]
 
 FORWARD_AD = threading.Lock()
 """Forward-mode AD keeps process-wide state: runs in threads (``kinid compare`` with a thread
 pool) take turns."""
+
+
+def chain_arguments(q: Tensor, batch: Batch) -> tuple:
+    """The chain's arguments for ``batch``: ``(q, anchor)``, and the readings when it has them.
+
+    A third-party chain that takes no readings is still called as before.
+    """
+    if batch.readings is None:
+        return (q, batch.anchor)
+    return (q, batch.anchor, batch.readings)
 
 
 def forward_jacobian(fn, x: Tensor, chunk: int | None = None) -> Tensor:
@@ -78,7 +88,7 @@ def autodiff_jacobians(
     def weighted(tt: Tensor, qq: Tensor) -> Tensor:
         values = [v.reshape(s) for v, s in zip(tt.split(sizes), shapes, strict=True)]
         state = dict(zip(names, values, strict=True))
-        pred = torch.func.functional_call(chain, state, (qq, batch.anchor))
+        pred = torch.func.functional_call(chain, state, chain_arguments(qq, batch))
         out = pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale)
         if sqrt_weights is not None:
             out = out * sqrt_weights
@@ -87,5 +97,8 @@ def autodiff_jacobians(
     with torch.no_grad():
         residual = weighted(theta, q)
         jq = forward_jacobian(lambda qq: weighted(theta, qq), q)
-        jt = forward_jacobian(lambda tt: weighted(tt, q), theta)
+        if theta.numel():
+            jt = forward_jacobian(lambda tt: weighted(tt, q), theta)
+        else:  # no geometry (a per-frame solve): forward_jacobian needs a column
+            jt = residual.new_zeros(*residual.shape, 0)
     return residual, jt, jq

@@ -26,6 +26,9 @@ Angle offsets of joints further up a multi-joint path (e.g. a 6-DOF arm tracked 
 flange), and of multi-DOF joints, trade with the geometry of the joints below them, which the
 report does not give as gauge-free; they are left where the run put them. The sense of a mimic
 joint's axis is left as it is (its coordinate is its leader's).
+
+A coordinate with joint readings has neither gauge: its sense and zero are the reading's. Its
+offset is folded into the joint's origin instead (:mod:`kinid.identify.calibration_gauge`).
 """
 
 from __future__ import annotations
@@ -55,6 +58,8 @@ class GaugeFix:
         flipped: Lines whose axis sense was restored (named the same way).
         angle_offset_deg: Per hinge directly above a tracked body, the offset taken out of its
             angle (deg).
+        readings: Per read coordinate, what :func:`kinid.identify.calibration_gauge.
+            fold_readings` did with its offset.
     """
 
     scale: np.ndarray
@@ -62,6 +67,7 @@ class GaugeFix:
     slid_mm: dict[str, float] = field(default_factory=dict)
     flipped: list[str] = field(default_factory=list)
     angle_offset_deg: dict[str, float] = field(default_factory=dict)
+    readings: dict[str, dict] = field(default_factory=dict)
 
     @property
     def changes_angles(self) -> bool:
@@ -80,6 +86,7 @@ class GaugeFix:
             "point_slid_mm": {k: round(v, 6) for k, v in self.slid_mm.items()},
             "axis_flipped": list(self.flipped),
             "angle_offset_deg": {k: round(v, 6) for k, v in self.angle_offset_deg.items()},
+            **({"readings_folded": self.readings} if self.readings else {}),
         }
 
 
@@ -126,15 +133,18 @@ def canonicalize(model, start, chain) -> GaugeFix:
     n_dof = model.n_dof
     fix = GaugeFix(scale=np.ones(n_dof), offset=np.zeros(n_dof))
     start_joints = start.joints()
+    readings = getattr(chain, "readings", None)
+    read = set() if readings is None else set(readings.columns)
     with torch.no_grad():
         for name, module in model.joints().items():
             reference = start_joints.get(name)
-            _restore_senses(model, name, module, reference, fix)
+            if not read & set(model.joint_columns(name)):
+                _restore_senses(model, name, module, reference, fix)
             _slide_points(name, module, fix)
         for body, tracker in zip(chain.bodies, chain.trackers, strict=True):
             if chain.anchor is not None and body == chain.bodies[chain.anchor]:
                 continue
-            _fix_angle_offset(model, start, body, tracker, fix)
+            _fix_angle_offset(model, start, body, tracker, fix, read)
     return fix
 
 
@@ -191,13 +201,15 @@ def _last_hinge_above(model, body: str) -> tuple[str, str, list[str], JointLine]
     return None
 
 
-def _fix_angle_offset(model, start, body: str, tracker: str, fix: GaugeFix) -> None:
+def _fix_angle_offset(
+    model, start, body: str, tracker: str, fix: GaugeFix, read: set[int] = frozenset()
+) -> None:
     found = _last_hinge_above(model, body)
     if found is None:
         return
     joint, owner, path, line = found
-    if model.mimic_of(joint) is not None:
-        return
+    if model.mimic_of(joint) is not None or read & set(model.joint_columns(joint)):
+        return  # a mimic's coordinate is its leader's; a read one's zero is the reading's
     index = {n: i for i, n in enumerate(model.frame_names)}
     tracker_transform = model.frame_transforms[index[tracker]]
     if not tracker_transform.quat_raw.requires_grad:

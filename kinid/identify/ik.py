@@ -61,7 +61,7 @@ def solve_ik(
         n_dof = q.shape[1]
 
         def residual(qq: Tensor) -> Tensor:
-            pred = chain(qq, batch.anchor)
+            pred = chain(qq, batch.anchor, batch.readings)
             return pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale).flatten(1)
 
         no_theta = q.new_zeros(0)

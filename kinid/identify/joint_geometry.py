@@ -4,7 +4,8 @@ For each joint, its lines (:meth:`kinid.JointType.lines`: an axis and a point pe
 centre without axis for a ball) are expressed in the measured frame of the nearest tracked body
 above it (``parent_frame``) and in that of the tracked body below it (``child_frame``: the only
 tracked body the subtree under the joint reaches first; None when there are several or none),
-with every joint at ``q = 0``. The reported point of a line whose point may slide (a hinge's) or
+with every joint at ``q = 0`` (or the coordinates given: a calibration's raw zero). The
+reported point of a line whose point may slide (a hinge's) or
 that only gives a direction (a slide's) is the point of the line closest to the child frame's
 origin (the parent frame's when there is no child), so it does not depend on where along the
 axis the parametrisation keeps its point; a point the motion fixes (the centre of intersecting
@@ -83,6 +84,7 @@ def joint_geometry(
     model: KinematicModel,
     tracked: dict[str, str],
     world_from_model: np.ndarray | None = None,
+    q: torch.Tensor | None = None,
 ) -> dict[str, dict]:
     """Every moving joint's axis and point in the measured frames around it.
 
@@ -92,6 +94,9 @@ def joint_geometry(
             or the body itself when its frame is the measured one).
         world_from_model: ``(4, 4)`` data world ← model world, used for joints whose parent frame
             is the world; identity when None.
+        q: ``(n_dof,)`` coordinates to express the lines at; zeros when None. With joint
+            readings, the calibrated zero (every read coordinate at its reading 0,
+            :meth:`kinid.identify.readings.JointReadings.raw_zero`).
 
     Returns:
         Joint name → ``{"type", "joints_to_parent", "joints_to_child", "parent_frame",
@@ -100,7 +105,8 @@ def joint_geometry(
         without an axis, the child entries None without a child frame).
     """
     with torch.no_grad():
-        q = torch.zeros(model.n_dof, dtype=torch.float64)
+        if q is None:
+            q = torch.zeros(model.n_dof, dtype=torch.float64)
         joint_frames = {n: p.cpu().double().numpy() for n, p in model.joint_frame_poses(q).items()}
         wanted = sorted(set(tracked.values()))
         world = {n: p.cpu().double().numpy() for n, p in model(q, frames=wanted).items()}

@@ -153,7 +153,8 @@ def chain_factors(chain, params: Sequence[torch.nn.Parameter]) -> ChainFactors:
 
     Raises:
         UnsupportedChain: ``chain`` is not a plain :class:`~kinid.identify.chain.TrackedChain`
-            over a plain :class:`kinid.KinematicModel`, a frame transform is not a
+            over a plain :class:`kinid.KinematicModel` (one with joint readings or point-tracked
+            bodies is not: forward-mode AD handles those), a frame transform is not a
             :class:`~kinid.model.rigid.RigidTransform`, or a parameter of ``params`` belongs to
             none of the chain's transforms and joints.
     """
@@ -164,6 +165,8 @@ def chain_factors(chain, params: Sequence[torch.nn.Parameter]) -> ChainFactors:
         raise UnsupportedChain("not a KinematicModel")
     if type(model).forward_affine is not KinematicModel.forward_affine:
         raise UnsupportedChain("the model's kinematics are overridden")
+    if chain.readings is not None or chain.points:
+        raise UnsupportedChain("joint readings or point-tracked bodies")
     columns: dict[int, int] = {}
     offset = 0
     for param in params:

@@ -23,7 +23,7 @@ from torch import Tensor
 from kinid.identify.anderson import Anderson
 from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import FORWARD_AD
+from kinid.identify.forward_ad import FORWARD_AD, chain_arguments
 from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
 
@@ -151,6 +151,23 @@ def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) 
     return weights * mask.to(residual.dtype)
 
 
+def _dof(chain, batch: Batch, residual: Tensor, n_theta: int) -> float:
+    """Residual degrees of freedom: measured numbers less the free coordinates and parameters.
+
+    6 per informative pose pair, 3 per point pair; a coordinate whose reading is in the batch is
+    not free.
+    """
+    informative = batch.mask & (residual.norm(dim=-1) > 1e-6)
+    per_pair = torch.full((informative.shape[1],), 6.0, dtype=torch.float64)
+    for name in getattr(chain, "points", ()):
+        per_pair[chain.bodies.index(name)] = 3.0
+    measured = informative.to(torch.float64).cpu() @ per_pair
+    free = float(batch.world.shape[0] * getattr(chain.model, "n_dof", 0))
+    if batch.readings is not None and getattr(chain, "readings", None) is not None:
+        free -= float((~torch.isnan(batch.readings)).sum())
+    return max(float(measured.sum()) - free - n_theta, 1.0)
+
+
 def refine(
     chain,
     params: list[torch.nn.Parameter],
@@ -191,7 +208,7 @@ def refine(
 
     def residual(theta_vec: Tensor, q_mat: Tensor, part: Batch) -> Tensor:
         state = dict(zip(names, unpack(theta_vec), strict=True))
-        pred = torch.func.functional_call(chain, state, (q_mat, part.anchor))
+        pred = torch.func.functional_call(chain, state, chain_arguments(q_mat, part))
         return pose_residual(pred, part.world, part.mask, settings.pos_scale, settings.rot_scale)
 
     def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
@@ -279,8 +296,7 @@ def refine(
         weights = _weights(r, batch.mask, settings.huber, settings.reject)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
-        informative = batch.mask & (r.norm(dim=-1) > 1e-6)
-        dof = max(6.0 * float(informative.sum()) - n_dof * m - n_theta, 1.0)
+        dof = _dof(chain, batch, r, n_theta)
         damping = 1e-3
         settled_steps = 0
         current = None  # the normal equations at the current point, when computed
@@ -377,7 +393,7 @@ def refine(
             param.copy_(value)
         outcome.cost_end = cost
         informative = batch.mask & (r.norm(dim=-1) > 1e-6)
-        outcome.dof = max(6.0 * float(informative.sum()) - n_dof * m - n_theta, 1.0)
+        outcome.dof = _dof(chain, batch, r, n_theta)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
         outcome.weights = weights

@@ -68,6 +68,6 @@ def ik_metrics(run: IdentifyRun) -> dict:
     batch = dataset.batch(frames, start.device)
     q = solve_ik(chain, batch, start, pos_scale=train.pos_scale, rot_scale=train.rot_scale)
     with torch.no_grad():
-        pred = chain(q, batch.anchor)
+        pred = chain(q, batch.anchor, batch.readings)
     errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor)
     return {f"val_ik_{key}": errors[key] for key in _KEYS}

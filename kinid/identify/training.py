@@ -72,9 +72,9 @@ def encode_frames(
     with torch.no_grad():
         for start in range(0, len(frames), chunk):
             batch = dataset.batch(frames[start : start + chunk], device)
-            q = encoder.infer(batch, chain).mean.detach()
+            q = chain.joint_values(encoder.infer(batch, chain).mean.detach(), batch.readings)
             qs.append(q)
-            preds.append(chain(q, batch.anchor))
+            preds.append(chain(q, batch.anchor, batch.readings))
     return torch.cat(qs), torch.cat(preds)
 
 
@@ -317,7 +317,7 @@ class Trainer:
         context = RegularizerContext.of_batch(batch, windows, self._q_scale)
         latent = self.encoder(batch)
         q = self.regularizer.sample(latent)
-        residual = self._scaled(self.chain(q, batch.anchor), batch)
+        residual = self._scaled(self.chain(q, batch.anchor, batch.readings), batch)
         loss, _ = self.regularizer.loss(residual, latent, context)
         self.optimizer.zero_grad(set_to_none=True)
         finite = bool(torch.isfinite(loss))

@@ -10,6 +10,7 @@ axis (mm).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -61,6 +62,7 @@ def joint_std(
     world_from_model: np.ndarray | None = None,
     step: float = 1e-7,
     null_space: torch.Tensor | None = None,
+    reference: Callable[[], torch.Tensor] | None = None,
 ) -> dict[str, dict]:
     """Standard errors of every joint's reported axis and point.
 
@@ -78,10 +80,19 @@ def joint_std(
         null_space: ``(p, k)`` directions the data leave free. A reported quantity that moves
             along one of them is not determined by the data: its std is ``inf`` (the
             covariance's pseudo-inverse would give it zero). Gauge directions move none.
+        reference: Gives the coordinates the lines are expressed at
+            (:func:`kinid.identify.joint_geometry.joint_geometry`'s ``q``) from the current
+            parameters: with joint readings the raw zero moves with the offsets.
     """
+
+    def geometry() -> dict:
+        return joint_geometry(
+            model, tracked, world_from_model, None if reference is None else reference()
+        )
+
     flat = torch.cat([p.detach().reshape(-1) for p in params])
     sizes = [p.numel() for p in params]
-    base, keys = _flatten(joint_geometry(model, tracked, world_from_model))
+    base, keys = _flatten(geometry())
     jacobian = np.zeros((base.size, flat.numel()))
 
     def assign(vector: torch.Tensor) -> None:
@@ -94,7 +105,7 @@ def joint_std(
             moved = flat.clone()
             moved[i] += step
             assign(moved)
-            ahead = _flatten(joint_geometry(model, tracked, world_from_model))[0]
+            ahead = _flatten(geometry())[0]
             jacobian[:, i] = (ahead - base) / step
     finally:
         assign(flat)

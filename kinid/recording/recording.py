@@ -12,18 +12,35 @@ poses, as some exporters write when a frame is sent twice) is dropped and counte
 stamp earlier than the one before it, is an error. Sampling need not be uniform (jitter, gaps):
 :meth:`Recording.rate` is the median step's rate and :meth:`Recording.sampling` describes how
 irregular the steps are.
+
+Two more kinds of measurement may come with the poses (robot calibration):
+
+- **points**: a body measured by position only (a laser tracker's reflector, one marker), an
+  ``(m, 3)`` array in the same world and length unit as the poses, NaN where missing. The point
+  sits at an unknown place on the body, which the run identifies.
+- **joint readings**: the robot's own reading of a joint coordinate (an encoder), an ``(m,)``
+  array per q column (named as the model's coordinates, :attr:`kinid.KinematicModel.dof_names`),
+  in the model's units (radians for angles, metres for slides; ``units`` does not scale them),
+  NaN where missing. The run treats a reading as the coordinate up to a learnable offset.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from kinid.errors import DataError
 from kinid.recording.units import UNIT_SCALES, check_unit
+from kinid.recording.validation import (
+    ORTHONORMAL_TOLERANCE,
+    check_poses,
+    joint_readings,
+    measured_points,
+    repeated_frames,
+)
 
 __all__ = [
     "Recording",
@@ -31,9 +48,6 @@ __all__ = [
     "ORTHONORMAL_TOLERANCE",
     "SAMPLING_TOLERANCE",
 ]
-
-ORTHONORMAL_TOLERANCE = 1e-3
-"""Largest ``|RᵀR - I|`` entry accepted for a measured rotation (float32 exports reach ~1e-6)."""
 
 SAMPLING_TOLERANCE = 0.1
 """A time step off the median step by more than this share of it counts as irregular."""
@@ -85,6 +99,10 @@ class Recording:
     source: str | None = None
     units: str = "m"
     meta: dict = field(default_factory=dict)
+    points: dict[str, np.ndarray] = field(default_factory=dict)
+    """Body name → ``(m, 3)`` float64 measured position in metres (position-only bodies)."""
+    joints: dict[str, np.ndarray] = field(default_factory=dict)
+    """Coordinate name → ``(m,)`` float64 joint reading (radians or metres), NaN where missing."""
 
     @classmethod
     def from_arrays(
@@ -95,6 +113,8 @@ class Recording:
         source: str | Path | None = None,
         units: str = "m",
         meta: dict | None = None,
+        points: Mapping[str, np.ndarray] | None = None,
+        joints: Mapping[str, np.ndarray] | None = None,
     ) -> Recording:
         """Validate raw pose arrays and build a recording in metres.
 
@@ -107,6 +127,10 @@ class Recording:
             source: File name used in error messages.
             units: ``m``, ``cm`` or ``mm``; positions are converted to metres.
             meta: Reader-specific facts to keep.
+            points: Body name → ``(m, 3)`` positions in ``units`` of position-only bodies (NaN
+                rows where missing); a body is either here or in ``poses``.
+            joints: Coordinate name → ``(m,)`` joint readings (radians or metres, not scaled
+                by ``units``), NaN where missing.
 
         Raises:
             DataError: No bodies, an unknown unit, a wrong shape, frame counts that differ,
@@ -117,11 +141,16 @@ class Recording:
         """
         where = {"path": source}
         check_unit(units, source)
-        if not poses:
+        if not poses and not points:
             raise DataError("no tracked bodies in the recording", **where)
         scale = UNIT_SCALES[units]
         out: dict[str, np.ndarray] = {}
         frames = None
+        extra_points = measured_points(points or {}, poses, scale, where)
+        extra_joints = joint_readings(joints or {}, where)
+        for array in [*extra_points.values(), *extra_joints.values()]:
+            if frames is None:
+                frames = array.shape[0]
         for name, raw in poses.items():
             try:
                 array = np.array(raw, dtype=np.float64)
@@ -139,9 +168,19 @@ class Recording:
                     body=name,
                     **where,
                 )
-            _check_poses(array, name, where)
+            check_poses(array, name, where)
             array[:, :3, 3] *= scale
             out[str(name)] = array
+        for label, array in [
+            *(("body", (n, a)) for n, a in extra_points.items()),
+            *(("joint", (n, a)) for n, a in extra_joints.items()),
+        ]:
+            if array[1].shape[0] != frames:
+                raise DataError(
+                    f"has {array[1].shape[0]} frames but other measurements have {frames}",
+                    **{label: array[0]},
+                    **where,
+                )
         stamps = None
         kept = dict(meta or {})
         if time is not None:
@@ -157,12 +196,15 @@ class Recording:
                 )
             if not np.isfinite(stamps).all():
                 raise DataError("time contains NaN or infinite values", **where)
-            repeats = _repeated_frames(stamps, out, where)
+            every = {**out, **extra_points, **{f"joint {k}": v for k, v in extra_joints.items()}}
+            repeats = repeated_frames(stamps, every, where)
             if repeats.size:
                 keep = np.ones(stamps.shape[0], dtype=bool)
                 keep[repeats] = False
                 stamps = stamps[keep]
                 out = {name: pose[keep] for name, pose in out.items()}
+                extra_points = {name: p[keep] for name, p in extra_points.items()}
+                extra_joints = {name: r[keep] for name, r in extra_joints.items()}
                 kept["dropped_duplicate_frames"] = int(repeats.size)
         return cls(
             poses=out,
@@ -170,21 +212,34 @@ class Recording:
             source=None if source is None else str(source),
             units=units,
             meta=kept,
+            points=extra_points,
+            joints=extra_joints,
         )
 
     @property
     def bodies(self) -> list[str]:
-        """Tracked body names, in the order of the file."""
-        return list(self.poses)
+        """Tracked body names: pose-tracked ones in the order of the file, then point ones."""
+        return [*self.poses, *self.points]
 
     @property
     def n_frames(self) -> int:
         """Number of frames."""
-        return next(iter(self.poses.values())).shape[0]
+        for arrays in (self.poses, self.points, self.joints):
+            if arrays:
+                return next(iter(arrays.values())).shape[0]
+        return 0
 
     def tracked(self) -> dict[str, np.ndarray]:
         """Body name → ``(m,)`` bool, True where the body was tracked."""
-        return {name: ~np.isnan(pose[:, 0, 0]) for name, pose in self.poses.items()}
+        out = {name: ~np.isnan(pose[:, 0, 0]) for name, pose in self.poses.items()}
+        out.update({name: ~np.isnan(p[:, 0]) for name, p in self.points.items()})
+        return out
+
+    def positions(self, name: str) -> np.ndarray:
+        """``(m, 3)`` measured positions of a body (pose- or point-tracked), NaN where missing."""
+        if name in self.points:
+            return self.points[name]
+        return self.poses[name][:, :3, 3]
 
     def missing_fraction(self) -> float:
         """Share of (frame, body) entries that are missing."""
@@ -212,28 +267,44 @@ class Recording:
         return None if sampling is None else 1.0 / sampling.median_step
 
     def rename(self, mapping: Mapping[str, str]) -> Recording:
-        """A copy with bodies renamed by ``mapping`` (data name → model name).
+        """A copy with bodies (and joint readings) renamed by ``mapping`` (data → model name).
 
         Raises:
-            DataError: A mapped name that is not in the recording (lists its bodies), or two
-                bodies mapped onto one name.
+            DataError: A mapped name that is neither a body nor a joint reading of the
+                recording (lists both), or two bodies (two readings) mapped onto one name.
         """
         for name in mapping:
-            if name not in self.poses:
+            if name not in self.poses and name not in self.points and name not in self.joints:
+                readings = f"; joint readings: {', '.join(self.joints)}" if self.joints else ""
                 raise DataError(
                     f"--map names body {name!r}, which is not in the data; data bodies: "
-                    + ", ".join(self.poses),
+                    + ", ".join(self.bodies)
+                    + readings,
                     path=self.source,
                 )
         renamed: dict[str, np.ndarray] = {}
-        for name, pose in self.poses.items():
+        renamed_points: dict[str, np.ndarray] = {}
+        for name in self.bodies:
             target = mapping.get(name, name)
-            if target in renamed:
+            if target in renamed or target in renamed_points:
                 raise DataError(
                     f"two data bodies are mapped onto {target!r}", path=self.source, body=name
                 )
-            renamed[target] = pose
-        return Recording(renamed, self.time, self.source, self.units, dict(self.meta))
+            if name in self.poses:
+                renamed[target] = self.poses[name]
+            else:
+                renamed_points[target] = self.points[name]
+        joints: dict[str, np.ndarray] = {}
+        for name, values in self.joints.items():
+            target = mapping.get(name, name)
+            if target in joints:
+                raise DataError(
+                    f"two joint readings are mapped onto {target!r}", path=self.source, joint=name
+                )
+            joints[target] = values
+        return replace(
+            self, poses=renamed, points=renamed_points, joints=joints, meta=dict(self.meta)
+        )
 
     def select(self, frames: np.ndarray) -> Recording:
         """A copy holding only the given frames (an index array or a boolean mask)."""
@@ -243,6 +314,8 @@ class Recording:
             self.source,
             self.units,
             dict(self.meta),
+            {name: p[frames] for name, p in self.points.items()},
+            {name: r[frames] for name, r in self.joints.items()},
         )
 
     def summary(self) -> str:
@@ -262,91 +335,11 @@ class Recording:
             )
         dropped = int(self.meta.get("dropped_duplicate_frames", 0))
         dropped_text = f"{dropped} duplicate frames dropped, " if dropped else ""
+        names = [*self.poses, *(f"{name} (point)" for name in self.points)]
+        readings = ""
+        if self.joints:
+            readings = f", {len(self.joints)} joint readings ({', '.join(self.joints)})"
         return (
-            f"{self.n_frames} frames, {len(self.poses)} bodies ({', '.join(self.poses)}), "
+            f"{self.n_frames} frames, {len(names)} bodies ({', '.join(names)}){readings}, "
             f"{rate_text}, {dropped_text}{100 * self.missing_fraction():.1f} % missing"
         )
-
-
-def _check_poses(array: np.ndarray, name: str, where: dict) -> None:
-    """Refuse infinite values, bad bottom rows and non-rigid rotations; NaN out missing frames.
-
-    ``array`` is modified: a frame with any NaN becomes all NaN, and the bottom row of the
-    others exactly ``0 0 0 1``.
-    """
-    if np.isinf(array).any():
-        frame = int(np.flatnonzero(np.isinf(array).any(axis=(1, 2)))[0])
-        raise DataError(f"frame {frame}: the pose contains infinite values", body=name, **where)
-    missing = np.isnan(array).any(axis=(1, 2))
-    array[missing] = np.nan
-    if missing.all():
-        raise DataError("the body is never tracked (every frame is NaN)", body=name, **where)
-    good = array[~missing]
-    bottom = np.abs(good[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
-    if (bottom > 1e-6).any():
-        frame = int(np.flatnonzero(~missing)[np.argmax(bottom)])
-        raise DataError(
-            f"frame {frame}: the bottom row of a pose must be 0 0 0 1; got "
-            f"{good[np.argmax(bottom), 3].tolist()}",
-            body=name,
-            **where,
-        )
-    array[~missing, 3] = (0.0, 0.0, 0.0, 1.0)  # exact, rounding (up to 1e-6) dropped
-    rotations = good[:, :3, :3]
-    with np.errstate(all="ignore"):  # huge entries overflow to inf, which fails the test
-        gram = np.einsum("mji,mjk->mik", rotations, rotations) - np.eye(3)
-        error = np.abs(gram).max(axis=(1, 2))
-        det = np.linalg.det(rotations)
-    bad = ~(error <= ORTHONORMAL_TOLERANCE) | ~(det > 0)
-    if bad.any():
-        index = int(np.argmax(bad))
-        frame = int(np.flatnonzero(~missing)[index])
-        raise DataError(
-            f"frame {frame}: the rotation is not orthonormal with determinant +1 "
-            f"(|RᵀR - I| = {error[index]:.3g}, det = {det[index]:.4g}); poses must be "
-            "rigid transforms",
-            body=name,
-            **where,
-        )
-
-
-def _repeated_frames(
-    stamps: np.ndarray, poses: Mapping[str, np.ndarray], where: dict
-) -> np.ndarray:
-    """Indices of the frames that repeat the previous frame exactly (time stamp and poses).
-
-    Raises:
-        DataError: At the first frame whose time stamp is earlier than the previous one, or
-            equal to it with a different pose of some body.
-    """
-    steps = np.diff(stamps)
-    backwards = np.flatnonzero(steps < 0) + 1
-    same = np.flatnonzero(steps == 0) + 1
-    differs = np.zeros(same.shape, dtype=bool)
-    culprit = np.full(same.shape, "", dtype=object)
-    for name, pose in poses.items():
-        a, b = pose[same], pose[same - 1]
-        unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))).all(axis=(1, 2))
-        culprit[unequal & ~differs] = name
-        differs |= unequal
-    clashes = same[differs]
-    first_back = int(backwards[0]) if backwards.size else None
-    first_clash = int(clashes[0]) if clashes.size else None
-    if first_back is not None and (first_clash is None or first_back < first_clash):
-        k = first_back
-        now, before = float(stamps[k]), float(stamps[k - 1])
-        raise DataError(
-            f"frame {k}: time {now!r} s is earlier than {before!r} s at frame {k - 1}; time "
-            "stamps must increase (frames out of order?)",
-            **where,
-        )
-    if first_clash is not None:
-        k = first_clash
-        raise DataError(
-            f"frame {k}: time {float(stamps[k])!r} s repeats frame {k - 1}'s time stamp with a "
-            "different pose; time stamps must increase (only exact duplicate frames are "
-            "dropped)",
-            body=str(culprit[np.flatnonzero(differs)[0]]),
-            **where,
-        )
-    return same

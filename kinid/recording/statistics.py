@@ -19,8 +19,17 @@ def recording_statistics(recording: Recording) -> dict:
         ``format`` (the reader's, from ``meta``), ``frames``, ``rate_hz``, ``units_in_file``,
         ``missing_fraction`` (over all bodies), ``bodies`` (per tracked body its
         ``missing_fraction`` and ``position_range_m``, the largest extent of its positions along
-        a world axis) and ``meta``.
+        a world axis, and ``measured``: ``pose`` or ``point``), ``joints`` (per joint reading
+        its ``missing_fraction``, ``min`` and ``max``) and ``meta``.
     """
+    joints = {}
+    for name, values in recording.joints.items():
+        read = values[~np.isnan(values)]
+        joints[name] = {
+            "missing_fraction": float(np.isnan(values).mean()),
+            "min": float(read.min()),
+            "max": float(read.max()),
+        }
     return {
         "format": recording.meta.get("format"),
         "frames": recording.n_frames,
@@ -31,10 +40,12 @@ def recording_statistics(recording: Recording) -> dict:
             name: {
                 "missing_fraction": float(1.0 - flags.mean()),
                 "position_range_m": float(
-                    np.nanmax(np.ptp(recording.poses[name][flags][:, :3, 3], axis=0))
+                    np.nanmax(np.ptp(recording.positions(name)[flags], axis=0))
                 ),
+                "measured": "point" if name in recording.points else "pose",
             }
             for name, flags in recording.tracked().items()
         },
+        "joints": joints,
         "meta": recording.meta,
     }

@@ -5,12 +5,21 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from kinid.identify.stages.base import forward_progress
-from kinid.identify.training import Trainer
+from kinid.identify.training import Trainer, TrainOutcome
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
-__all__ = ["AutoencoderStage"]
+__all__ = ["AutoencoderStage", "every_coordinate_read"]
+
+
+def every_coordinate_read(run: IdentifyRun) -> bool:
+    """Whether the joint readings give every coordinate of every training frame."""
+    readings = run.dataset.readings
+    if readings is None:
+        return False
+    frames = run.dataset.train_frames
+    return bool((~readings[frames].isnan()).all())
 
 
 class AutoencoderStage:
@@ -24,7 +33,15 @@ class AutoencoderStage:
     rerun_on_resume = False
 
     def run(self, run: IdentifyRun) -> None:
-        """Set the run's ``outcome`` (the encoder and the geometry are trained in place)."""
+        """Set the run's ``outcome`` (the encoder and the geometry are trained in place).
+
+        Skipped when the refinement follows and every coordinate of every training frame is
+        measured (joint readings): the encoder has nothing to predict, and the refinement
+        solves the geometry directly from the calibration start.
+        """
+        if run.config.refine and every_coordinate_read(run):
+            run.outcome = TrainOutcome(stop_reason="every coordinate measured")
+            return
         trainer = Trainer(
             run.chain,
             run.encoder,

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import torch
 
+from kinid.identify.calibration_gauge import fold_readings
 from kinid.identify.encoder_fit import REFIT_STEPS, fit_encoder_to_angles
 from kinid.identify.gauge import canonicalize
 from kinid.identify.stages.base import fit_encoder
@@ -34,6 +36,12 @@ class GaugeStage:
     def run(self, run: IdentifyRun) -> None:
         """Set the run's ``gauge`` and ``refit`` (the model and the encoder change in place)."""
         fix = canonicalize(run.model, run.initial, run.chain)
+        fix.readings = fold_readings(run.model, run.initial, run.chain)
+        for column, entry in zip(
+            getattr(run.chain.readings, "columns", []), fix.readings.values(), strict=True
+        ):
+            if entry["folded"]:  # the model's coordinate is now the reading itself
+                fix.offset[column] -= math.radians(entry["offset_deg"])
         run.gauge = fix
         exact = True
         device = run.model.device

@@ -7,8 +7,10 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from kinid.identify.calibration_start import calibration_start
 from kinid.identify.functional_start import functional_start
 from kinid.identify.run_metrics import run_metrics
+from kinid.identify.stages.autoencoder import every_coordinate_read
 from kinid.identify.stages.base import fit_encoder
 
 if TYPE_CHECKING:
@@ -21,8 +23,10 @@ class InitialGuessStage:
     """The starting geometry, the encoder fitted to it, and the starting errors.
 
     The geometry is the model file's or the functional start
-    (:func:`kinid.identify.functional_start.functional_start`); the encoder is fitted to it while
-    the geometry is frozen.
+    (:func:`kinid.identify.functional_start.functional_start`), or, when joint readings give
+    every coordinate, the calibration start
+    (:func:`kinid.identify.calibration_start.calibration_start`); the encoder is fitted to it
+    while the geometry is frozen (not when every coordinate is read).
     """
 
     name = "initial guess"
@@ -32,7 +36,7 @@ class InitialGuessStage:
         """Set the run's ``initial_guess``, ``warmup`` and ``start_metrics``."""
         config = run.config
         run.start_state = {k: v.detach().clone() for k, v in run.chain.state_dict().items()}
-        run.initial_guess = functional_start(run)
+        run.initial_guess = calibration_start(run) or functional_start(run)
         device = run.model.device
         # the encoder starts at the angles the functional start gave its reference frames
         offset = torch.zeros(run.model.n_dof, dtype=torch.float64)
@@ -48,6 +52,8 @@ class InitialGuessStage:
                 torch.ones_like(offset).to(device, dtype), offset.to(device, dtype)
             )
         train = run.dataset.batch(run.dataset.train_frames, device)
-        if not run.encoder.warm_start(run.chain, train) and config.warmup_epochs:
+        if every_coordinate_read(run) and config.refine:
+            pass  # nothing for the encoder to predict (the autoencoder stage is skipped too)
+        elif not run.encoder.warm_start(run.chain, train) and config.warmup_epochs:
             run.warmup = fit_encoder(run, "warm-up", final_lr_fraction=1.0)
         run.start_metrics = run_metrics(run)

@@ -8,19 +8,42 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError, DataError, UnknownNameError
-from kinid.identify.chain import REGISTRATION, TrackedChain
+from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import EncoderContext
+from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES
 from kinid.model.kinematic_model import BODY_TRANSFORMS
 from kinid.plugins.manager import encoders, regularizers
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
-__all__ = ["UNIT_MISMATCH_RATIO", "PrepareStage"]
+__all__ = ["UNIT_MISMATCH_RATIO", "STATIC_MM", "STATIC_DEG", "PrepareStage"]
 
 UNIT_MISMATCH_RATIO = 100.0
 """Data-to-model size ratio beyond which the recording's length unit is taken to be wrong."""
+STATIC_MM = 2.0
+STATIC_DEG = 0.5
+"""With joint readings, a tracked root whose position and rotation stay within these of their
+means (RMS) is a static base: a body of a registered chain, not the anchor
+(:class:`kinid.identify.chain.TrackedChain` ``static_root``)."""
+
+
+def _static_root(model, recording) -> bool:
+    """Whether the recording has joint readings and its tracked root segment does not move."""
+    if not recording.joints or model.floating_bodies():
+        return False
+    root = find_anchor(model, recording.bodies, list(recording.points))
+    if root is None:
+        return False
+    poses = recording.poses[recording.bodies[root]]
+    poses = poses[~np.isnan(poses[:, 0, 0])]
+    spread_mm = 1e3 * np.sqrt(((poses[:, :3, 3] - poses[:, :3, 3].mean(0)) ** 2).sum(1).mean())
+    mean = np.linalg.svd(poses[:, :3, :3].mean(0))
+    mean_rotation = mean[0] @ mean[2]
+    cos = (np.einsum("mij,ij->m", poses[:, :3, :3], mean_rotation) - 1.0) / 2.0
+    spread_deg = np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1.0, 1.0)) ** 2)))
+    return bool(spread_mm < STATIC_MM and spread_deg < STATIC_DEG)
 
 
 class PrepareStage:
@@ -53,14 +76,21 @@ class PrepareStage:
                 "to identify: every joint is fixed, floating or a mimic"
             )
         run.recording = _frame_names(run.model, run.recording)
-        run.chain = TrackedChain(run.model, run.recording.bodies)
+        run.chain = TrackedChain(
+            run.model,
+            run.recording.bodies,
+            points=list(run.recording.points),
+            readings=list(run.recording.joints),
+            learn_scale=config.reading_scale,
+            static_root=_static_root(run.model, run.recording),
+        )
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
         check_units(run)
         run.chain.to(device)
         learn = config.learn
         if learn is None:
             groups = [g for g in run.model.parameter_groups() if g != BODY_TRANSFORMS]
-            learn = (*groups, REGISTRATION)
+            learn = (*groups, REGISTRATION, JOINT_OFFSETS, JOINT_SCALES)
         run.geometry = run.chain.geometry_parameters(learn)
         context = EncoderContext(
             joint_names=list(run.model.joint_names),
@@ -96,9 +126,9 @@ def check_units(run: IdentifyRun) -> None:
     with torch.no_grad():
         model_poses = run.model(run.model.qpos0(), frames=bodies)
     data, model = [], []
-    reference = run.recording.poses[bodies[0]][:, :3, 3]
+    reference = run.recording.positions(bodies[0])
     for name in bodies[1:]:
-        distance = np.linalg.norm(run.recording.poses[name][:, :3, 3] - reference, axis=1)
+        distance = np.linalg.norm(run.recording.positions(name) - reference, axis=1)
         distance = distance[np.isfinite(distance)]
         gap = model_poses[name][:3, 3] - model_poses[bodies[0]][:3, 3]
         if distance.size and float(gap.norm()) > 0.01:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,6 +27,10 @@ __all__ = [
 
 REJECT_OUTLIERS = 10.0
 """Residual norm, in medians, above which the refinement leaves a (frame, body) pair out."""
+GAUGE_ROUNDS = 2
+"""Rounds of removing a calibration's change along its free directions (and polishing)."""
+POLISH_ITERATIONS = 20
+"""Most Levenberg-Marquardt iterations of each polish after such a removal."""
 
 
 class RefineStage:
@@ -51,15 +56,56 @@ class RefineStage:
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
         settings = refine_settings(run)
+        before = _flat(run.geometry)
         angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
+        if chain.readings is not None:
+            angles = _closest_to_start(run, batch, angles, before, settings)
         run.refinement.frames = frames
-        run.refinement.angles = angles
+        with torch.no_grad():  # the measured columns: their readings at the refined offsets
+            run.refinement.angles = chain.joint_values(angles, batch.readings)
         run.joint_std = refined_joint_std(run, run.refinement)
+
+
+def _flat(params: list[torch.nn.Parameter]) -> torch.Tensor:
+    return torch.cat([p.detach().reshape(-1) for p in params]).clone()
+
+
+def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torch.Tensor:
+    """Move a calibration along its free directions to the fit closest to the start model.
+
+    With joint readings the fit leaves directions free that no measurement sees (an offset
+    traded with the lines below it, the registration with the lines, ...). Of all the models
+    that fit equally, the report and the export give the one whose parameters differ least
+    from the start's (the robot's file): the change's part along the free directions is taken
+    out, and the refinement polishes the fit from there (its steps, damped and least-norm,
+    hardly move along those directions again), :data:`GAUGE_ROUNDS` times. The covariance of
+    the last refinement (a pseudo-inverse) is that gauge's.
+    """
+    sizes = [p.numel() for p in run.geometry]
+    polish = replace(settings, max_iterations=POLISH_ITERATIONS)
+    for _ in range(GAUGE_ROUNDS):
+        free = run.refinement.null_space
+        if free is None or free.shape[1] == 0:
+            break
+        change = _flat(run.geometry) - before
+        moved = _flat(run.geometry) - free @ (free.T @ change)
+        with torch.no_grad():
+            for param, value in zip(run.geometry, moved.split(sizes), strict=True):
+                param.copy_(value.reshape(param.shape))
+        angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
+    return angles
 
 
 def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
     """The joints' standard errors from a refinement's covariance, at the chain's geometry."""
     chain = run.chain
+    reference = None
+    if chain.readings is not None:
+        zeros = torch.zeros(run.model.n_dof, dtype=torch.float64)
+
+        def reference() -> torch.Tensor:
+            return chain.readings.raw_zero(zeros.to(run.model.dtype)).detach().double()
+
     return joint_std(
         run.model,
         run.geometry,
@@ -67,6 +113,7 @@ def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
         dict(zip(chain.bodies, chain.trackers, strict=True)),
         world_from_model(chain),
         null_space=outcome.null_space,
+        reference=reference,
     )
 
 

@@ -6,9 +6,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from kinid.identify.diagnostics import diagnose, identifiability
 from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.readings_report import readings_report
 from kinid.identify.run_metrics import ik_metrics, run_metrics
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.stages.refine import refinement_report
@@ -58,6 +60,7 @@ class ReportStage:
             "initial_guess": run.initial_guess,
             "refinement": refinement_report(run),
             "exploration": run.exploration,
+            "joint_readings": readings_report(run),
             "gauge": None if run.gauge is None else run.gauge.as_dict(),
             "training_loss": VARIATIONAL_LOSS if run.regularizer.variational else TRAINING_LOSS,
             "loss_scales": {
@@ -90,7 +93,11 @@ def _angles(run: IdentifyRun) -> np.ndarray:
 
 def _joints(run: IdentifyRun, tracked: dict[str, str], registration: np.ndarray | None) -> dict:
     """``joints``: geometry in the measured frames, diagnostics, standard errors, verdicts."""
-    joints = joint_geometry(run.model, tracked, registration)
+    reference = None
+    if run.chain.readings is not None:  # the raw zero: a reading's offset not folded
+        zeros = torch.zeros(run.model.n_dof, dtype=run.model.dtype)
+        reference = run.chain.readings.raw_zero(zeros).detach().double()
+    joints = joint_geometry(run.model, tracked, registration, reference)
     diagnose(run.model, run.angles, joints)
     ambiguous = (run.exploration or {}).get("ambiguous_joints", {})
     for name, std in (run.joint_std or {}).items():

@@ -27,6 +27,11 @@ frame::
 - Each later non-empty row is one frame, with as many cells as the header. An empty cell or
   ``NaN`` means "not tracked": if any of a body's seven cells in a row is empty or NaN, the
   body is missing in that frame.
+- A body with only the three columns ``<body>.x``, ``<body>.y``, ``<body>.z`` is measured by
+  position only (a laser tracker's reflector, one marker).
+- A column ``joint:<coordinate>`` holds the robot's reading of that joint coordinate (the
+  model's coordinate names; radians or metres, not scaled by the units comment); an empty cell
+  or ``NaN`` means no reading in that frame.
 - A quaternion whose norm is off 1 by more than 0.01 is an error (it is usually a column
   mix-up); smaller deviations (rounding) are normalised away.
 - Errors name the line (1-based, counting comment lines) and the column or body at fault:
@@ -66,6 +71,10 @@ __all__ = ["CSV_COMPONENTS", "read_kinid_csv", "write_kinid_csv"]
 
 CSV_COMPONENTS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 """The seven per-body column suffixes of the wide CSV format, in the order they are written."""
+POINT_COMPONENTS = CSV_COMPONENTS[:3]
+"""The columns of a body measured by position only."""
+JOINT_COLUMN = "joint:"
+"""Prefix of a joint reading's column (``joint:elbow``)."""
 
 
 def _csv_error(path: Path, line: int, reason: str, body: str | None = None) -> DataError:
@@ -89,18 +98,27 @@ def _short(name: str, limit: int = 60) -> str:
 
 def _parse_header(
     cells: list[str], path: Path, line: int
-) -> tuple[bool, dict[str, dict[str, int]]]:
-    """Whether there is a time column, and body → component → column index."""
+) -> tuple[bool, dict[str, dict[str, int]], dict[str, int]]:
+    """Whether there is a time column, body → component → column index, joint → column index."""
     names = [cell.strip() for cell in cells]
     has_time = bool(names) and names[0].lower() == "time"
     bodies: dict[str, dict[str, int]] = {}
+    joints: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()
-    expected = "'time' (first) or '<body>.<" + "|".join(CSV_COMPONENTS) + ">'"
+    expected = "'time' (first), '<body>.<" + "|".join(CSV_COMPONENTS) + ">' or 'joint:<coordinate>'"
     for index, name in enumerate(names):
         if index == 0 and has_time:
             continue
         if name.lower() == "time":
             raise _csv_error(path, line, f"column {index + 1} 'time' must be the first column")
+        if name.lower().startswith(JOINT_COLUMN):
+            joint = name[len(JOINT_COLUMN) :].strip()
+            if not joint:
+                raise _csv_error(path, line, f"column {index + 1} {name!r} names no joint")
+            if joint in joints:
+                raise _csv_error(path, line, f"column {name!r} appears twice")
+            joints[joint] = index
+            continue
         body, dot, component = name.rpartition(".")
         component = component.lower()
         if not dot or component not in CSV_COMPONENTS:
@@ -118,18 +136,19 @@ def _parse_header(
         bodies.setdefault(body, {})[component] = index
     for body, columns in bodies.items():
         lacking = [c for c in CSV_COMPONENTS if c not in columns]
-        if lacking:
+        if lacking and set(columns) != set(POINT_COMPONENTS):
             raise _csv_error(
                 path,
                 line,
                 f"the body lacks column(s) {', '.join('.' + c for c in lacking)}; each body needs "
-                f"the columns <body>.{'/'.join(CSV_COMPONENTS)} (separated by commas, or by "
-                "semicolons or tabs throughout)",
+                f"the columns <body>.{'/'.join(CSV_COMPONENTS)}, or only .x/.y/.z when it is "
+                "measured by position (separated by commas, or by semicolons or tabs "
+                "throughout)",
                 body=_short(body),
             )
     if not bodies:
         raise _csv_error(path, line, f"the header names no body columns; expected {expected}")
-    return has_time, bodies
+    return has_time, bodies, joints
 
 
 def read_kinid_csv(
@@ -169,7 +188,7 @@ def read_kinid_csv(
     decimal_comma = delimiter == ";"  # European spreadsheet exports: "1,5;2,25"
     rows = csv.reader(io.StringIO("".join(lines[start:]), newline=""), delimiter=delimiter)
     header: list[str] | None = None
-    has_time, bodies = False, {}
+    has_time, bodies, joints = False, {}, {}
     stamps: list[float] = []
     values: list[list[float]] = []  # per row: the cells of the body columns, in header order
     row_lines: list[int] = []  # per row: its line in the file
@@ -180,7 +199,7 @@ def read_kinid_csv(
                 continue  # a blank line
             if header is None:
                 header = cells
-                has_time, bodies = _parse_header(cells, path, line)
+                has_time, bodies, joints = _parse_header(cells, path, line)
                 continue
             if decimal_comma:
                 cells = [cell.replace(",", ".") for cell in cells]
@@ -193,8 +212,13 @@ def read_kinid_csv(
             row = []
             for body, columns in bodies.items():
                 for component in CSV_COMPONENTS:
-                    index = columns[component]
+                    index = columns.get(component)
+                    if index is None:  # a point-tracked body
+                        row.append(np.nan)
+                        continue
                     row.append(table_cell(cells[index], path, line, None, f"{body}.{component}"))
+            for joint, index in joints.items():
+                row.append(table_cell(cells[index], path, line, None, JOINT_COLUMN + joint))
             values.append(row)
             row_lines.append(line)
     except csv.Error as exc:
@@ -203,10 +227,16 @@ def read_kinid_csv(
         raise DataError("no header row (the file is empty or only comments)", path=path)
     if not values:
         raise DataError("no data rows after the header", path=path)
-    table = np.array(values, dtype=np.float64).reshape(len(values), len(bodies), 7)
+    everything = np.array(values, dtype=np.float64)
+    table = everything[:, : 7 * len(bodies)].reshape(len(values), len(bodies), 7)
+    readings = {joint: everything[:, 7 * len(bodies) + k] for k, joint in enumerate(joints)}
     poses: dict[str, np.ndarray] = {}
-    for b, body in enumerate(bodies):
+    points: dict[str, np.ndarray] = {}
+    for b, (body, columns) in enumerate(bodies.items()):
         block = table[:, b]  # (m, 7): x y z qw qx qy qz
+        if "qw" not in columns:
+            points[body] = block[:, :3].copy()
+            continue
         tracked = ~np.isnan(block).any(axis=1)
         pose = np.full((len(values), 4, 4), np.nan)
         with np.errstate(over="ignore", invalid="ignore"):  # huge cells give an inf norm
@@ -233,6 +263,8 @@ def read_kinid_csv(
         source=path,
         units=units or file_units,
         meta={},
+        points=points,
+        joints=readings,
     )
 
 
@@ -243,7 +275,7 @@ def write_kinid_csv(recording: Recording, path: Path) -> None:
         DataError: A body name that is empty or has surrounding whitespace. ``OSError`` passes
             through.
     """
-    for name in recording.poses:
+    for name in recording.bodies:
         if not name or name != name.strip():
             raise DataError(
                 "a CSV body name must be non-empty without surrounding whitespace",
@@ -253,6 +285,9 @@ def write_kinid_csv(recording: Recording, path: Path) -> None:
     header = ["time"] if recording.time is not None else []
     for name in recording.poses:
         header += [f"{name}.{c}" for c in CSV_COMPONENTS]
+    for name in recording.points:
+        header += [f"{name}.{c}" for c in POINT_COMPONENTS]
+    header += [JOINT_COLUMN + name for name in recording.joints]
     buffer = io.StringIO()
     buffer.write("# kinid recording, wide CSV format (kinid.recording.formats.kinid_csv)\n")
     buffer.write("# units: m\n")
@@ -268,5 +303,9 @@ def write_kinid_csv(recording: Recording, path: Path) -> None:
                 continue
             quat = np_matrix_to_quat(pose[frame, :3, :3])
             row += [fmt_float(v) for v in pose[frame, :3, 3]] + [fmt_float(v) for v in quat]
+        for name, point in recording.points.items():
+            row += [""] * 3 if not tracked[name][frame] else [fmt_float(v) for v in point[frame]]
+        for values in recording.joints.values():
+            row.append("" if np.isnan(values[frame]) else fmt_float(values[frame]))
         writer.writerow(row)
     atomic_write_text(path, buffer.getvalue())

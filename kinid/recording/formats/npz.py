@@ -7,6 +7,13 @@ seconds, and ``units``, an optional 0-d string array with the length unit of the
 (``np.array("mm")``; ``m``, ``cm`` or ``mm``, default ``m``). It is always loaded with
 ``allow_pickle=False``.
 
+Robot calibrations add two kinds of entry:
+
+- a ``(frames, 3)`` array under a body's name: a body measured by position only (a laser
+  tracker's reflector), in the same unit as the poses, NaN where missing;
+- ``joint:<coordinate>``, a ``(frames,)`` array: the robot's reading of that joint coordinate
+  (the model's coordinate names; radians or metres, not scaled by ``units``), NaN where missing.
+
 :func:`recording_from_arrays` builds a recording from such a key → array mapping; the ``npy``
 format (:mod:`kinid.recording.formats.npy`) shares it.
 """
@@ -30,6 +37,7 @@ from kinid.recording.recording import Recording
 
 __all__ = [
     "RESERVED_KEYS",
+    "JOINT_PREFIX",
     "CORRUPT_ARCHIVE_ERRORS",
     "ZIP_SIGNATURES",
     "recording_from_arrays",
@@ -39,6 +47,8 @@ __all__ = [
 
 RESERVED_KEYS = ("time", "units")
 """Keys of an npz/npy recording that are not bodies."""
+JOINT_PREFIX = "joint:"
+"""Prefix of the key of a joint reading (``joint:elbow``)."""
 
 ZIP_SIGNATURES = (b"PK\x03\x04", b"PK\x05\x06")
 """The first four bytes of a zip archive (an ``.npz``): a local file header, an empty archive."""
@@ -78,6 +88,8 @@ def recording_from_arrays(
             or ``time`` entry, or anything :meth:`Recording.from_arrays` refuses.
     """
     poses: dict[str, np.ndarray] = {}
+    points: dict[str, np.ndarray] = {}
+    joints: dict[str, np.ndarray] = {}
     time = None
     file_units = "m"
     for key, value in arrays.items():
@@ -117,16 +129,35 @@ def recording_from_arrays(
                 )
             time = array
             continue
+        if key.startswith(JOINT_PREFIX):
+            if array.ndim != 1:
+                raise DataError(
+                    f"joint reading {key!r} must be a (frames,) array; got shape {array.shape}",
+                    path=path,
+                    joint=key.removeprefix(JOINT_PREFIX),
+                )
+            joints[key.removeprefix(JOINT_PREFIX)] = array
+            continue
+        if array.ndim == 2 and array.shape[1] == 3:
+            points[key] = array
+            continue
         if array.ndim != 3 or array.shape[1:] != (4, 4):
             raise DataError(
                 f"array {key!r} has shape {array.shape}; a body's poses must be (frames, 4, 4) "
-                "(the reserved keys are 'time' (frames,) and 'units')",
+                "or, measured by position only, (frames, 3) (the reserved keys are 'time' "
+                "(frames,), 'units' and 'joint:<name>' (frames,))",
                 path=path,
                 body=key,
             )
         poses[key] = array
     return Recording.from_arrays(
-        poses, time, source=path, units=units or file_units.strip().lower(), meta=meta
+        poses,
+        time,
+        source=path,
+        units=units or file_units.strip().lower(),
+        meta=meta,
+        points=points,
+        joints=joints,
     )
 
 
@@ -158,7 +189,9 @@ def read_npz(path: Path, *, allow_pickle: bool = False, units: str | None = None
 
 
 def write_npz(recording: Recording, path: Path) -> None:
-    """Write an ``npz`` recording atomically: bodies, ``time`` if any, ``units`` = ``m``.
+    """Write an ``npz`` recording atomically: bodies, points, joint readings, time, units.
+
+    ``units`` is ``m``; ``time`` is written when the recording has time stamps.
 
     Missing parent directories are created.
 
@@ -166,14 +199,17 @@ def write_npz(recording: Recording, path: Path) -> None:
         DataError: A body named like a reserved key (``time``, ``units``). ``OSError`` passes
             through.
     """
-    for name in recording.poses:
-        if name in RESERVED_KEYS:
+    for name in recording.bodies:
+        if name in RESERVED_KEYS or name.startswith(JOINT_PREFIX):
             raise DataError(
                 f"a body named {name!r} cannot be stored in npz (reserved key)",
                 path=path,
                 body=name,
             )
     arrays = {name: np.asarray(pose, dtype=np.float64) for name, pose in recording.poses.items()}
+    arrays.update({name: np.asarray(p, dtype=np.float64) for name, p in recording.points.items()})
+    for name, values in recording.joints.items():
+        arrays[JOINT_PREFIX + name] = np.asarray(values, dtype=np.float64)
     if recording.time is not None:
         arrays["time"] = np.asarray(recording.time, dtype=np.float64)
     arrays["units"] = np.array("m")

@@ -11,17 +11,23 @@ Bodies:
 - every child frame of ``tf2_msgs/TFMessage`` topics (``/tf``, ``/tf_static``) is a body named
   like the frame (``flange``), posed relative to its parent frame.
 
-Rename them with ``--map TOPIC=BODY`` / ``--map FRAME=BODY``. Every body must be posed in one
-frame (the ``frame_id`` of the pose topics and the parent of the tf frames); several are an
-error naming them. Stamps are the messages' ``header.stamp`` (the bag's receive time where a
-publisher left it zero); an all-zero quaternion (an unset pose) is a missing frame. Other topics
-(``sensor_msgs/JointState``, ``geometry_msgs/PointStamped``...) are listed in
+- every topic of ``geometry_msgs/PointStamped`` is a body measured by position only (a laser
+  tracker's reflector), named like the topic;
+- every joint named in a ``sensor_msgs/JointState`` topic is a joint reading named like the
+  joint (its ``position``).
+
+Rename them with ``--map TOPIC=BODY`` / ``--map FRAME=BODY`` (joint readings with
+``--map NAME=COORDINATE``). Every body must be posed in one frame (the ``frame_id`` of the pose
+and point topics and the parent of the tf frames); several are an error naming them. Stamps are
+the messages' ``header.stamp`` (the bag's receive time where a publisher left it zero); an
+all-zero quaternion (an unset pose) is a missing frame. Other topics are listed in
 ``meta["topics"]`` and not read.
 
-Alignment: the body with the most messages is the reference; its stamps are the recording's
-frames. Every other body is interpolated there (positions linearly, rotations by slerp), never
-across a gap longer than :data:`GAP_PERIODS` of its own median message period, nor outside its
-first and last message (those frames are missing); a ``/tf_static`` frame holds at every frame.
+Alignment: the pose body with the most messages is the reference (a point body when there is
+no pose); its stamps are the recording's frames. Every other body and joint is interpolated
+there (positions and joint readings linearly, rotations by slerp), never across a gap longer
+than :data:`GAP_PERIODS` of its own median message period, nor outside its first and last
+message (those frames are missing); a ``/tf_static`` frame holds at every frame.
 ``meta["alignment"]`` gives, per body, its messages, rate, and the frames it was aligned to, left
 missing in a gap, and left missing outside its time span. A body whose messages do not overlap the
 reference's in time is an error naming its topic, as are a bag without any pose topic (listing
@@ -50,17 +56,22 @@ POSE_TYPES = (
 )
 """Message types read as one body per topic."""
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+POINT_TYPE = "geometry_msgs/msg/PointStamped"
+JOINT_TYPE = "sensor_msgs/msg/JointState"
+POSE, POINT, JOINT = "pose", "point", "joint"
+"""Kinds of stream: 7 values (x y z qw qx qy qz), 3 (x y z), 1 (a joint position)."""
 
 
 @dataclass
 class _Stream:
-    """The poses of one body: stamps (ns), positions, quaternions (w, x, y, z)."""
+    """One body's poses or points, or one joint's readings: stamps (ns) and value rows."""
 
     topic: str
-    frame: str
+    frame: str | None
     static: bool = False
     stamps: list[int] = field(default_factory=list)
     poses: list[tuple] = field(default_factory=list)
+    kind: str = POSE
 
 
 def bag_location(path: Path) -> Path | None:
@@ -121,7 +132,8 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
                         "messages": int(connection.msgcount),
                     }
                 )
-            wanted = [c for c in reader.connections if c.msgtype in (*POSE_TYPES, TF_TYPE)]
+            read = (*POSE_TYPES, TF_TYPE, POINT_TYPE, JOINT_TYPE)
+            wanted = [c for c in reader.connections if c.msgtype in read]
             messages = reader.messages(connections=wanted) if wanted else ()  # [] means all
             for connection, received, raw in messages:
                 message = reader.deserialize(raw, connection.msgtype)
@@ -131,16 +143,18 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
     except Exception as exc:  # rosbags' ReaderError, a truncated file's struct/EOF errors...
         text = " ".join(str(exc).split()) or type(exc).__name__
         raise DataError(f"cannot read the ROS bag: {text}", path=path) from None
-    if not streams:
+    if not any(s.kind != JOINT for s in streams.values()):
         listed = ", ".join(f"{t['topic']} ({t['type']})" for t in topics) or "(none)"
         raise DataError(
             "no pose topic (PoseStamped, PoseWithCovarianceStamped, TransformStamped, "
-            f"tf2_msgs/TFMessage) in the bag; its topics: {listed}",
+            f"tf2_msgs/TFMessage, PointStamped) in the bag; its topics: {listed}",
             path=path,
         )
-    frames = sorted({s.frame for s in streams.values()})
+    frames = sorted({s.frame for s in streams.values() if s.kind != JOINT})
     if len(frames) > 1:
-        where = ", ".join(f"{name} in {s.frame!r}" for name, s in sorted(streams.items()))
+        where = ", ".join(
+            f"{name} in {s.frame!r}" for name, s in sorted(streams.items()) if s.kind != JOINT
+        )
         raise DataError(
             f"the bodies are posed in {len(frames)} frames ({where}); kinid needs one world "
             "frame: record them in one frame",
@@ -155,6 +169,26 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
 
 
 def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, received: int) -> None:
+    if msgtype == JOINT_TYPE:
+        names, positions = list(message.name), list(message.position)
+        if len(positions) != len(names):
+            raise DataError(
+                f"topic {topic}: a JointState message has {len(names)} names and "
+                f"{len(positions)} positions"
+            )
+        for name, position in zip(names, positions, strict=True):
+            stream = streams.setdefault(f"joint {name}", _Stream(topic, None, kind=JOINT))
+            stream.stamps.append(_stamp(message.header) or received)
+            stream.poses.append((float(position),))
+        return
+    if msgtype == POINT_TYPE:
+        stream = streams.setdefault(
+            topic, _Stream(topic, message.header.frame_id.lstrip("/"), kind=POINT)
+        )
+        stream.stamps.append(_stamp(message.header) or received)
+        point = message.point
+        stream.poses.append((float(point.x), float(point.y), float(point.z)))
+        return
     if msgtype == TF_TYPE:
         for transform in message.transforms:
             child = transform.child_frame_id.lstrip("/")
@@ -187,11 +221,14 @@ def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, receive
 def _sorted(stream: _Stream) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (ns, unique, increasing) and their (n, 7) poses, unit quaternions, w ≥ 0 chain."""
     stamps = np.asarray(stream.stamps, dtype=np.int64)
-    poses = np.asarray(stream.poses, dtype=np.float64).reshape(-1, 7)
+    width = {POSE: 7, POINT: 3, JOINT: 1}[stream.kind]
+    poses = np.asarray(stream.poses, dtype=np.float64).reshape(-1, width)
     order = np.argsort(stamps, kind="stable")
     stamps, poses = stamps[order], poses[order]
     keep = np.concatenate([[True], np.diff(stamps) > 0])
     stamps, poses = stamps[keep], poses[keep]
+    if stream.kind != POSE:
+        return stamps, poses
     norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
     poses[:, 3:] /= np.where(norms > 0, norms, 1.0)
     poses[norms[:, 0] == 0] = np.nan  # an unset (all-zero) quaternion: no pose there
@@ -214,14 +251,19 @@ def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
     data = {name: _sorted(s) for name, s in streams.items()}
-    moving = [n for n, s in streams.items() if not s.static] or list(streams)
+    placed = [n for n, s in streams.items() if s.kind == POSE] or [
+        n for n, s in streams.items() if s.kind == POINT
+    ]
+    moving = [n for n in placed if not streams[n].static] or placed
     reference = max(moving, key=lambda n: (len(data[n][0]), -sorted(moving).index(n)))
     grid = data[reference][0]
     poses: dict[str, np.ndarray] = {}
+    points: dict[str, np.ndarray] = {}
+    joints: dict[str, np.ndarray] = {}
     alignment: dict[str, dict] = {}
     for name, (stamps, values) in data.items():
         stream = streams[name]
-        rows = np.full((grid.size, 7), np.nan)
+        rows = np.full((grid.size, values.shape[1]), np.nan)
         periods = np.diff(stamps)
         median = float(np.median(periods)) if periods.size else 0.0
         stats = {
@@ -235,7 +277,9 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
         else:
             if stamps[-1] < grid[0] or stamps[0] > grid[-1]:
                 raise DataError(
-                    f"topic {stream.topic}: body {name!r} has no message while the reference "
+                    f"topic {stream.topic}: "
+                    + (name if stream.kind == JOINT else f"body {name!r}")
+                    + " has no message while the reference "
                     f"{streams[reference].topic} records (their times do not overlap)",
                     path=path,
                 )
@@ -246,11 +290,9 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
             span = (stamps[after] - stamps[before]).astype(np.float64)
             gap = span > GAP_PERIODS * median if median > 0 else np.zeros_like(exact)
             t = np.where(span > 0, (grid[inside] - stamps[before]) / np.where(span > 0, span, 1), 0)
-            blend = np.empty((int(inside.sum()), 7))
-            blend[:, :3] = values[before, :3] + t[:, None] * (
-                values[after, :3] - values[before, :3]
-            )
-            blend[:, 3:] = _slerp(values[before, 3:], values[after, 3:], t)
+            blend = values[before] + t[:, None] * (values[after] - values[before])
+            if stream.kind == POSE:
+                blend[:, 3:] = _slerp(values[before, 3:], values[after, 3:], t)
             blend[gap] = np.nan
             rows[inside] = blend
             stats.update(
@@ -258,8 +300,14 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
                 gap_frames=int(gap.sum()),
                 outside_frames=int((~inside).sum()),
             )
-        poses[name] = _matrices(rows)
-        alignment[name] = stats
+        if stream.kind == POSE:
+            poses[name] = _matrices(rows)
+        elif stream.kind == POINT:
+            points[name] = rows
+        else:
+            name = name.removeprefix("joint ")
+            joints[name] = rows[:, 0]
+        alignment[name if stream.kind != JOINT else f"joint:{name}"] = stats
     time = (grid - grid[0]) / 1e9
     meta = {
         "reference": streams[reference].topic,
@@ -267,7 +315,9 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
         "gap_periods": GAP_PERIODS,
         "alignment": alignment,
     }
-    return Recording.from_arrays(poses, time, source=path, units="m", meta=meta)
+    return Recording.from_arrays(
+        poses, time, source=path, units="m", meta=meta, points=points, joints=joints
+    )
 
 
 def _matrices(rows: np.ndarray) -> np.ndarray:

@@ -1,0 +1,126 @@
+"""``report.json``'s ``joint_readings``: each reading's offset, its std, what it trades with.
+
+With joint readings the refinement identifies ``q = s · r + o`` per read coordinate
+(:mod:`kinid.identify.readings`). Not every offset is determined by the data alone: rotating
+everything below a joint about its axis, and re-placing the lines below and the trackers to
+match, changes the offset and no prediction (the registration trades with the lines the same
+way). The run reports the model in the gauge closest to the start model
+(:func:`kinid.identify.stages.refine.refine`'s gauge rounds), and every offset in it with its
+standard error in that gauge; where an offset moves along a free direction of the fit, the
+entry says ``gauge_dependent`` and which parameters it trades with. The joints' lines in the
+measured frames at the raw zero (``joints``), and the predictions, are gauge-free.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinid.identify.calibration_gauge import joint_of_column
+from kinid.identify.uncertainty import UNDETERMINED
+
+if TYPE_CHECKING:
+    from kinid.identify.run import IdentifyRun
+
+__all__ = ["TRADE_SHARE", "parameter_labels", "readings_report"]
+
+TRADE_SHARE = 0.1
+"""Share of an offset's free part a parameter group must carry to be named as traded with."""
+
+
+def parameter_labels(run: IdentifyRun) -> list[str]:
+    """A readable label for every component of the run's flattened geometry θ.
+
+    ``joint <name> axis``/``point``/... for joint parameters, ``tracker <body>`` and
+    ``body <name>`` for frame transforms, ``registration``, ``offset <coordinate>`` and
+    ``scale <coordinate>``.
+    """
+    chain, model = run.chain, run.model
+    owner: dict[int, str] = {}
+    for name, module in model.joints().items():
+        for key, param in module.named_parameters():
+            owner[id(param)] = f"joint {name} {key.removesuffix('_raw')}"
+    trackers = {t: b for b, t in zip(chain.bodies, chain.trackers, strict=True)}
+    for frame, transform in zip(model.frame_names, model.frame_transforms, strict=True):
+        label = f"tracker {trackers[frame]}" if frame in trackers else f"body {frame}"
+        for param in transform.parameters():
+            owner[id(param)] = label
+    if chain.registration is not None:
+        for param in chain.registration.parameters():
+            owner[id(param)] = "registration"
+    labels: list[str] = []
+    for param in run.geometry:
+        if chain.readings is not None and param is chain.readings.offset:
+            labels.extend(f"offset {n}" for n in chain.readings.names)
+        elif chain.readings is not None and param is chain.readings.scale:
+            labels.extend(f"scale {n}" for n in chain.readings.names)
+        else:
+            labels.extend([owner.get(id(param), "other")] * param.numel())
+    return labels
+
+
+def _trades(free: np.ndarray, index: int, labels: list[str]) -> list[str]:
+    """The parameter groups that carry the free part of component ``index``, largest first."""
+    along = free @ free[index]  # the component's projection onto the free directions
+    weights: dict[str, float] = {}
+    for label, value in zip(labels, along, strict=True):
+        weights[label] = weights.get(label, 0.0) + float(value) ** 2
+    weights.pop(labels[index], None)
+    total = sum(weights.values()) or 1.0
+    ranked = sorted(weights.items(), key=lambda item: -item[1])
+    return [label for label, weight in ranked if weight >= TRADE_SHARE * total]
+
+
+def readings_report(run: IdentifyRun) -> dict | None:
+    """The ``joint_readings`` section, or None without readings."""
+    chain = run.chain
+    if chain.readings is None:
+        return None
+    readings = chain.readings
+    folded = {} if run.gauge is None else run.gauge.readings
+    labels = parameter_labels(run)
+    outcome = run.refinement
+    covariance = free = None
+    if outcome is not None and outcome.covariance is not None:
+        covariance = outcome.covariance.detach().cpu().double().numpy()
+        free = outcome.null_space.detach().cpu().double().numpy()
+    read = ~run.dataset.readings.isnan().cpu().numpy()
+    entries: dict[str, dict] = {}
+    for k, (column, name) in enumerate(zip(readings.columns, readings.names, strict=True)):
+        angular = bool(run.model.joint(joint_of_column(run.model, column)).angular)
+        unit, factor = ("deg", math.degrees(1.0)) if angular else ("mm", 1e3)
+        entry = dict(folded.get(name, {}))
+        entry.pop(f"offset_{unit}", None)
+        offset = float(readings.offset.detach()[k])
+        if name in folded:  # the value before it was folded into the origin
+            offset = folded[name][f"offset_{unit}"] / factor
+        entry = {
+            f"offset_{unit}": offset * factor,
+            "scale": float(readings.scale.detach()[k]),
+            "frames_read": float(read[:, column].mean()),
+            **entry,
+        }
+        for kind, label in (("offset", f"offset {name}"), ("scale", f"scale {name}")):
+            if covariance is None or label not in labels:
+                continue
+            index = labels.index(label)
+            std = math.sqrt(max(covariance[index, index], 0.0))
+            entry[f"{kind}_std" + (f"_{unit}" if kind == "offset" else "")] = std * (
+                factor if kind == "offset" else 1.0
+            )
+            if free is not None and free.shape[1]:
+                share = float(np.linalg.norm(free[index]))
+                if share > math.sqrt(UNDETERMINED):
+                    entry[f"{kind}_gauge_dependent"] = True
+                    entry[f"{kind}_trades_with"] = _trades(free, index, labels)
+        entries[name] = entry
+    return {
+        "model": "q = scale * reading + offset (scale 1 unless --reading-scale)",
+        "gauge": "of the models that fit equally, the one whose parameters differ least from "
+        "the start model; a gauge-dependent offset's value and std are that gauge's",
+        "free_directions": 0 if free is None else int(free.shape[1]),
+        "parameters": len(labels),
+        "coordinates": entries,
+    }
