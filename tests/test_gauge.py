@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
 from kinid.identify.chain import TrackedChain
-from kinid.identify.gauge import _rotation_about_line, canonicalize, twist_angle
+from kinid.identify.gauge import rotation_about_line, canonicalize, twist_angle
 
 from .conftest import REPO
 
@@ -62,7 +62,7 @@ def _apply_gauge(model, chain, slide: float, angle: float, flip: bool):
         pos, quat = tracker.numpy()
         matrix = np.eye(4)
         matrix[:3, :3], matrix[:3, 3] = np_quat_to_matrix(quat), pos
-        moved = _rotation_about_line(axis, point, angle) @ matrix
+        moved = rotation_about_line(axis, point, angle) @ matrix
         tracker.quat_raw.copy_(torch.as_tensor(np_matrix_to_quat(moved[:3, :3])))
         tracker.pos.copy_(torch.as_tensor(moved[:3, 3]))
         if flip:

@@ -11,10 +11,28 @@ __all__ = ["show", "convert"]
 
 @click.command()
 @click.argument("model_path", metavar="MODEL", type=click.Path(path_type=Path))
-def show(model_path: Path) -> None:
-    """Print a model's frames and joints (q's columns, types, axes, points, limits)."""
+@click.option(
+    "--diff",
+    "start_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    metavar="START",
+    help="Print how MODEL differs from START (a calibration's changes of the joint origins "
+    "and lines) [default for a run directory: the model it started from].",
+)
+def show(model_path: Path, start_path: Path | None) -> None:
+    """Print a model's frames and joints (q's columns, types, axes, points, limits).
+
+    MODEL may be a run directory: its identified model is shown, with its joint readings'
+    offsets and the differences from the model the run started from.
+    """
     from kinid.model.load import load_robot
 
+    report = None
+    if model_path.is_dir():
+        model_path, report = _run_model(model_path)
+        if start_path is None:
+            start_path = Path(report["model"]["source_abs"] or report["model"]["source"])
     model = load_robot(model_path)
     click.echo(
         f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
@@ -44,6 +62,71 @@ def show(model_path: Path) -> None:
             + (f" q columns: {', '.join(columns)}" if len(columns) > 1 else "")
         )
     click.echo("q columns: " + (", ".join(model.joint_names) or "(none)"))
+    if report is not None:
+        _echo_readings(report)
+    if start_path is not None:
+        _echo_differences(model, load_robot(start_path), start_path)
+
+
+def _run_model(run_dir: Path) -> tuple[Path, dict]:
+    """A run directory's identified model file (its source's format) and its report."""
+    import json
+
+    from kinid.errors import ConfigError
+
+    report_path = run_dir / "report.json"
+    if not report_path.is_file():
+        raise ConfigError(f"{run_dir} is a directory without report.json: not a kinid run")
+    report = json.loads(report_path.read_text(encoding="utf-8"))
+    source = str(report.get("model", {}).get("source") or "")
+    order = ("identified.xml", "identified.urdf")
+    if not source.endswith(".xml"):
+        order = order[::-1]
+    for name in order:
+        if (run_dir / name).is_file():
+            return run_dir / name, report
+    raise ConfigError(f"{run_dir} has no identified.urdf or identified.xml")
+
+
+def _echo_readings(report: dict) -> None:
+    readings = report.get("joint_readings")
+    if not readings:
+        return
+    click.echo("joint readings (q = scale * reading + offset):")
+    for name, entry in readings["coordinates"].items():
+        unit = "deg" if "offset_deg" in entry else "mm"
+        std = entry.get(f"offset_std_{unit}")
+        std_text = "" if std is None else f" ± {std:.2g}"
+        gauge = " (gauge-dependent)" if entry.get("offset_gauge_dependent") else ""
+        folded = " folded into the joint origin" if entry.get("folded") else ""
+        scale = "" if entry["scale"] == 1.0 else f", scale {entry['scale']:.6f}"
+        click.echo(
+            f"  {name}: offset {entry[f'offset_{unit}']:+.4f}{std_text} {unit}{gauge}{scale}"
+            f"{folded}"
+        )
+
+
+def _echo_differences(model, start, start_path: Path) -> None:
+    from kinid.model.differences import model_differences
+
+    changes = model_differences(model, start)
+    click.echo(f"differences from {start_path}:" + ("" if changes else " none"))
+    for change in changes:
+        if change["kind"] == "origin":
+            xyz = " ".join(f"{v:+.3f}" for v in change["xyz_mm"])
+            click.echo(
+                f"  {change['frame']}: origin moved {change['moved_mm']:.3f} mm ({xyz}), "
+                f"turned {change['turned_deg']:.4f} deg"
+            )
+        elif change["kind"] == "joint":
+            click.echo(
+                f"  {change['frame']}: joint {change['joint']} line {change['line']}: axis "
+                f"turned {change['axis_turned_deg']:.4f} deg, point moved "
+                f"{change['point_moved_mm']:.3f} mm"
+            )
+        else:
+            what = change.get("joint", change["frame"])
+            click.echo(f"  {what}: {change['kind']}")
 
 
 @click.command()

@@ -1,4 +1,4 @@
-"""The calibrated model in the gauge closest to the robot's file: corrections in the joint origins.
+"""The calibrated model in the gauge closest to the robot's file: corrections in the origins.
 
 A robot's description puts each joint at its link's origin on a fixed axis (URDF ``<origin>`` and
 ``<axis>``); the controller gives raw readings. After the refinement the identified hinge has
@@ -14,7 +14,8 @@ rewrites each such hinge, without changing any prediction, so that
   robot's raw readings ``r`` (times ``s`` when the scale is learned) predicts the measurements;
   the offset becomes 0.
 
-A read hinge qualifies when it is the only joint of its frame. Others keep their lines and
+A read slide is folded the same way (its direction, and ``F ← F · Trans(axis · o)``). A read
+hinge or slide qualifies when it is the only joint of its frame. Others keep their lines and
 offsets (the report says so); a learned scale cannot be folded (neither URDF nor MJCF has one)
 and is reported.
 """
@@ -28,16 +29,10 @@ import torch
 
 from kinid.geometry import homogeneous
 from kinid.identify.functional import rotation_between, rotation_vectors
-from kinid.model.joint_type import hinge_line
+from kinid.identify.gauge import rotation_about_line
+from kinid.model.joint_type import ROTATION
 
 __all__ = ["fold_readings", "joint_of_column"]
-
-
-def _about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
-    """``(4, 4)`` rotation by ``angle`` about the line through ``point`` along ``axis``."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    rot = np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
-    return homogeneous(rot, point - rot @ point)
 
 
 def fold_readings(model, start, chain) -> dict[str, dict]:
@@ -65,31 +60,34 @@ def fold_readings(model, start, chain) -> dict[str, dict]:
         joint = joint_of_column(model, column)
         module = model.joint(joint)
         offset = float(readings.offset.detach()[k])
-        line = hinge_line(module)
         angular = bool(module.angular)
         entry: dict = {
             "joint": joint,
-            "offset_deg" if angular else "offset_mm": math.degrees(offset)
-            if angular
-            else 1e3 * offset,
+            ("offset_deg" if angular else "offset_mm"): (
+                math.degrees(offset) if angular else 1e3 * offset
+            ),
             "scale": float(readings.scale.detach()[k]),
             "folded": False,
         }
         out[name] = entry
         frame = owners[joint]
-        before = start_joints.get(joint)
-        reference = None if before is None else hinge_line(before)
-        if line is None or reference is None or line.pitch != 0.0:
-            entry["reason"] = "not a hinge: the offset stays in the reading's map"
+        line, reference = _single_line(module), _single_line(start_joints.get(joint))
+        if line is None or reference is None or line.kind != reference.kind:
+            entry["reason"] = "not a hinge or a slide: the offset stays in the reading's map"
             continue
         if model.frame_joint_names(frame) != [joint] or model.mimic_of(joint) is not None:
             entry["reason"] = "its body has other joints: the offset stays in the reading's map"
             continue
         a0, p0 = np.asarray(reference.axis), np.asarray(reference.point)
         a, p = np.asarray(line.axis), np.asarray(line.point)
-        p = p + a * float((p0 - p) @ a)  # the identified line's point nearest the file's pivot
         motion = homogeneous(rotation_between(a0, a), np.zeros(3))
-        motion[:3, 3] = p - motion[:3, :3] @ p0  # takes the file line onto the identified one
+        if line.kind == ROTATION:  # also the shift taking the file's pivot onto the line
+            p = p + a * float((p0 - p) @ a)  # the identified line's point nearest the pivot
+            motion[:3, 3] = p - motion[:3, :3] @ p0
+            fold = rotation_about_line(a0, p0, offset)
+        else:  # a slide: only its direction matters
+            p = p0
+            fold = homogeneous(np.eye(3), a0 * offset)
         transform = model.frame_transforms[index[frame]]
         with torch.no_grad():
             inverse = np.linalg.inv(motion)
@@ -98,8 +96,8 @@ def fold_readings(model, start, chain) -> dict[str, dict]:
                     below = model.frame_transforms[child]
                     below.set_matrix(inverse @ below.matrix())
             origin = transform.matrix()
-            transform.set_matrix(origin @ motion @ _about_line(a0, p0, offset))
-            module.set_line(_line_index(module, line), a0, p0)
+            transform.set_matrix(origin @ motion @ fold)
+            module.set_line(0, a0, p0)
             readings.offset[k] = 0.0
         change = np.linalg.inv(origin) @ transform.matrix()
         entry["folded"] = True
@@ -110,12 +108,14 @@ def fold_readings(model, start, chain) -> dict[str, dict]:
     return out
 
 
-def _line_index(module, line) -> int:
-    """The index of ``line`` among the joint's lines."""
-    for k, candidate in enumerate(module.lines()):
-        if candidate.dof == line.dof and candidate.kind == line.kind:
-            return k
-    return 0
+def _single_line(module):
+    """The joint's only line when it is a plain hinge or slide of one coordinate, else None."""
+    if module is None or module.ndof != 1:
+        return None
+    lines = module.lines()
+    if len(lines) != 1 or lines[0].axis is None or lines[0].pitch != 0.0:
+        return None
+    return lines[0]
 
 
 def joint_of_column(model, column: int) -> str:

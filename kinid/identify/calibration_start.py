@@ -30,8 +30,10 @@ __all__ = ["ALTERNATIONS", "MIN_READ_FRAMES", "calibration_start"]
 
 MIN_READ_FRAMES = 10
 """Fewest training frames with every coordinate read that the calibration start needs."""
-ALTERNATIONS = 5
-"""Rounds of registration, trackers and reflectors (each is exact given the others)."""
+ALTERNATIONS = 200
+"""Most rounds of registration, trackers and reflectors (each is exact given the others)."""
+SETTLED_M = 1e-9
+"""The rounds stop once no tracker origin moves by more than this (metres)."""
 
 
 def _project_rotation(matrix: np.ndarray) -> np.ndarray:
@@ -84,8 +86,12 @@ def calibration_start(run: IdentifyRun) -> dict | None:
         body_poses = np.linalg.inv(body_poses[:, chain.anchor : chain.anchor + 1]) @ body_poses
         mask[:, chain.anchor] = False
     registration = np.eye(4)
+    previous = None
     for _ in range(ALTERNATIONS):
         origins = np.stack([t.matrix()[:, 3] for t in trackers])  # (n, 4)
+        if previous is not None and np.abs(origins - previous).max() < SETTLED_M:
+            break
+        previous = origins
         source = np.einsum("bnij,nj->bni", body_poses, origins)[..., :3]
         registration = _kabsch(source[mask], measured[..., :3, 3][mask])
         for i in range(len(chain.bodies)):

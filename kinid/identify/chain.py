@@ -190,6 +190,18 @@ class TrackedChain(torch.nn.Module):
                     out[column] = index[below[0]] if len(below) == 1 else -1
         return out
 
+    def measured_frames(self) -> dict[str, str]:
+        """Body → its tracker frame, for the pose-tracked bodies: the frames the data measure.
+
+        A point-tracked body's tracker has no measured orientation, so it is not a frame to
+        express joints in.
+        """
+        return {
+            body: tracker
+            for body, tracker in zip(self.bodies, self.trackers, strict=True)
+            if body not in self.points
+        }
+
     @property
     def anchor_name(self) -> str | None:
         """Name of the anchoring body, or None."""

@@ -78,6 +78,8 @@ class PoseDataset:
     ) -> None:
         self.recording = recording
         self.bodies = chain.bodies
+        self.points = [self.bodies.index(name) for name in chain.points]
+        """Columns of the bodies measured by position only."""
         poses = np.stack([_measured(recording, name) for name in self.bodies], axis=1)
         measured = ~np.isnan(poses[..., 0, 0])  # (m, n)
         poses = np.where(measured[..., None, None], poses, 0.0)

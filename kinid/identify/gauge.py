@@ -43,7 +43,7 @@ from kinid.geometry import homogeneous, np_matrix_to_quat
 from kinid.model.joint_type import JointLine, hinge_line
 from kinid.model.kinematic_model import TRACKER
 
-__all__ = ["GaugeFix", "canonicalize", "twist_angle"]
+__all__ = ["GaugeFix", "canonicalize", "rotation_about_line", "twist_angle"]
 
 
 @dataclass
@@ -110,7 +110,8 @@ def _label(name: str, k: int, lines: list[JointLine]) -> str:
     return name if len(lines) == 1 else f"{name}[{k}]"
 
 
-def _rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
+def rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
+    """``(4, 4)`` rotation by ``angle`` (radians) about a line (``point``, ``axis``)."""
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     rot = np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
     return homogeneous(rot, point - rot @ point)
@@ -230,7 +231,7 @@ def _fix_angle_offset(
     if abs(tau) < 1e-15:
         return
     # Rot(q) = Rot(q + τ)·Rot(-τ): the content of the owner after the joint turns by -τ
-    turn = _rotation_about_line(axis_o, point_o, -tau)
+    turn = rotation_about_line(axis_o, point_o, -tau)
     saved = {key: value.clone() for key, value in model.state_dict().items()}
     with torch.no_grad():
         if not _carry(model, owner, turn, index):

@@ -9,6 +9,7 @@ were measured. The training residual is physical: position error in units of ``p
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor
@@ -79,13 +80,17 @@ class PoseErrors(dict):
     """
 
 
-def pose_errors(pred: Tensor, target: Tensor, mask: Tensor) -> PoseErrors:
+def pose_errors(
+    pred: Tensor, target: Tensor, mask: Tensor, points: Sequence[int] = ()
+) -> PoseErrors:
     """Reported errors of predicted poses ``(m, n, 3, 4)`` against measured ones.
 
     Args:
         pred: Predicted affine poses.
         target: Measured affine poses (any values where ``mask`` is False).
         mask: ``(m, n)`` True where measured.
+        points: Columns of the bodies measured by position only: left out of the rotation
+            error (``rot_rmse_deg`` is NaN when every measured pair is such a body's).
 
     Returns:
         The metrics over all measured pairs (NaN where there are none).
@@ -99,26 +104,31 @@ def pose_errors(pred: Tensor, target: Tensor, mask: Tensor) -> PoseErrors:
     squared = (pred_m - target_m).square().sum()
     mse = float(squared) / (16.0 * pairs)
     pos = (pred_m[..., 3] - target_m[..., 3]).square().sum(-1)
-    angles = _angles(pred_m, target_m)
+    turning = mask.clone()
+    turning[:, list(points)] = False
+    angles = _angles(pred[turning], target[turning])
+    rot = math.degrees(float(angles.square().mean().sqrt())) if angles.numel() else math.nan
     return PoseErrors(
         mse=mse,
         pos_rmse_mm=1e3 * float(pos.mean().sqrt()),
-        rot_rmse_deg=math.degrees(float(angles.square().mean().sqrt())),
+        rot_rmse_deg=rot,
         frames=int(mask.any(dim=1).sum()),
         pairs=pairs,
     )
 
 
-def reported_errors(pred: Tensor, target: Tensor, mask: Tensor, anchor: int | None) -> PoseErrors:
+def reported_errors(
+    pred: Tensor, target: Tensor, mask: Tensor, anchor: int | None, points: Sequence[int] = ()
+) -> PoseErrors:
     """The errors a run reports.
 
     ``mse`` is over every measured pair (the paper's metric); position and rotation RMSE are over
     the predicted bodies only: the ``anchor`` column, which the chain reproduces exactly, is left
-    out of those.
+    out of those, and the position-only bodies (``points``) out of the rotation error.
     """
     predicted = mask.clone()
     if anchor is not None:
         predicted[:, anchor] = False
-    out = pose_errors(pred, target, predicted)
+    out = pose_errors(pred, target, predicted, points)
     out["mse"] = pose_errors(pred, target, mask)["mse"]
     return out

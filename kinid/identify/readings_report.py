@@ -122,5 +122,6 @@ def readings_report(run: IdentifyRun) -> dict | None:
         "the start model; a gauge-dependent offset's value and std are that gauge's",
         "free_directions": 0 if free is None else int(free.shape[1]),
         "parameters": len(labels),
+        "base_parameters": len(labels) - (0 if free is None else int(free.shape[1])),
         "coordinates": entries,
     }

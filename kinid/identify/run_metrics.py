@@ -42,13 +42,13 @@ def run_metrics(run: IdentifyRun) -> dict:
             continue
         _, pred = encode_frames(run.encoder, chain, dataset, frames)
         batch = dataset.batch(frames, pred.device)
-        errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor)
+        errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor, dataset.points)
         for key in _KEYS:
             summary[f"{label}_{key}"] = errors[key]
         for index, name in enumerate(dataset.bodies):
             only = torch.zeros_like(batch.mask)
             only[:, index] = batch.mask[:, index]
-            body = pose_errors(pred, batch.world, only)
+            body = pose_errors(pred, batch.world, only, dataset.points)
             per_body[name][label] = {k: body[k] for k in _KEYS}
     return {"summary": summary, "per_body": per_body}
 
@@ -69,5 +69,5 @@ def ik_metrics(run: IdentifyRun) -> dict:
     q = solve_ik(chain, batch, start, pos_scale=train.pos_scale, rot_scale=train.rot_scale)
     with torch.no_grad():
         pred = chain(q, batch.anchor, batch.readings)
-    errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor)
+    errors = reported_errors(pred, batch.world, batch.mask, dataset.anchor, dataset.points)
     return {f"val_ik_{key}": errors[key] for key in _KEYS}

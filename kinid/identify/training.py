@@ -179,7 +179,9 @@ class Trainer:
                     continue
                 _, pred = encode_frames(self.encoder, self.chain, self.dataset, frames)
                 loss = float(mean_squared_residual(self._scaled(pred, batch), batch.mask))
-                errors = reported_errors(pred, batch.world, batch.mask, self.dataset.anchor)
+                errors = reported_errors(
+                    pred, batch.world, batch.mask, self.dataset.anchor, self.dataset.points
+                )
                 out[label] = {**errors, "loss": loss}
         self.modules.train()
         return out

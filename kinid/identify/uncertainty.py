@@ -59,7 +59,7 @@ def joint_std(
     params: list[torch.nn.Parameter],
     covariance: torch.Tensor,
     tracked: dict[str, str],
-    world_from_model: np.ndarray | None = None,
+    world_from_model: np.ndarray | Callable[[], np.ndarray | None] | None = None,
     step: float = 1e-7,
     null_space: torch.Tensor | None = None,
     reference: Callable[[], torch.Tensor] | None = None,
@@ -75,7 +75,9 @@ def joint_std(
         params: The parameters the covariance is over, in its order (restored afterwards).
         covariance: ``(p, p)`` covariance of the flattened ``params``.
         tracked: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
-        world_from_model: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
+        world_from_model: As for :func:`kinid.identify.joint_geometry.joint_geometry`, or a
+            function giving it from the current parameters (a learned registration is among
+            ``params``: the joints in the data's world move with it).
         step: Forward-difference step on each parameter.
         null_space: ``(p, k)`` directions the data leave free. A reported quantity that moves
             along one of them is not determined by the data: its std is ``inf`` (the
@@ -86,8 +88,9 @@ def joint_std(
     """
 
     def geometry() -> dict:
+        registration = world_from_model() if callable(world_from_model) else world_from_model
         return joint_geometry(
-            model, tracked, world_from_model, None if reference is None else reference()
+            model, tracked, registration, None if reference is None else reference()
         )
 
     flat = torch.cat([p.detach().reshape(-1) for p in params])

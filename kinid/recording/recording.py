@@ -148,9 +148,8 @@ class Recording:
         frames = None
         extra_points = measured_points(points or {}, poses, scale, where)
         extra_joints = joint_readings(joints or {}, where)
-        for array in [*extra_points.values(), *extra_joints.values()]:
-            if frames is None:
-                frames = array.shape[0]
+        if not poses:
+            frames = next(iter(extra_points.values())).shape[0]
         for name, raw in poses.items():
             try:
                 array = np.array(raw, dtype=np.float64)

@@ -41,8 +41,9 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
     for name, joint in report["joints"].items():
         lines.append("  " + "  |  ".join(_joint_parts(name, joint)))
         verdict = joint.get("identifiability", "")
-        if verdict.startswith("poorly"):
+        if verdict.startswith(("poorly", "not determined")):
             lines.append(f"    warning: {name} is {verdict}")
+    lines += _readings_lines(report.get("joint_readings"))
     refinement = report.get("refinement")
     if refinement:
         outliers = refinement.get("outlier_frames", {}).get("count", 0)
@@ -62,6 +63,39 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
             f"time: {seconds:.1f} s: " + ", ".join(f"{k} {v:.1f} s" for k, v in timing.items())
         )
     lines.append(f"wrote {out}/: " + ", ".join(sorted(files)))
+    return lines
+
+
+def _readings_lines(readings: Mapping | None) -> list[str]:
+    """Each joint reading's offset with its std, whether the data fix it, where it went."""
+    if not readings:
+        return []
+    lines = [
+        f"joint readings, q = scale * reading + offset; the data determine "
+        f"{readings['base_parameters']} combinations of the {readings['parameters']} "
+        f"parameters ({readings['gauge']}):"
+    ]
+    for name, entry in readings["coordinates"].items():
+        unit = "deg" if "offset_deg" in entry else "mm"
+        text = f"  {name}: offset {entry[f'offset_{unit}']:+.4f}"
+        std = entry.get(f"offset_std_{unit}")
+        if std is not None:
+            text += f" ± {std:.2g}"
+        text += f" {unit}"
+        if entry.get("scale_std") is not None:
+            text += f", scale {entry['scale']:.6f} ± {entry['scale_std']:.2g}"
+        if entry.get("offset_gauge_dependent"):
+            text += "; gauge-dependent, trades with " + (
+                ", ".join(entry.get("offset_trades_with", [])) or "other parameters"
+            )
+        if entry.get("folded"):
+            text += (
+                f"; folded into the joint origin (moved {entry['origin_moved_mm']:.3f} mm, "
+                f"turned {entry['origin_turned_deg']:.4f}°)"
+            )
+        elif entry.get("reason"):
+            text += f"; not folded: {entry['reason']}"
+        lines.append(text)
     return lines
 
 

@@ -40,8 +40,11 @@ class GaugeStage:
         for column, entry in zip(
             getattr(run.chain.readings, "columns", []), fix.readings.values(), strict=True
         ):
-            if entry["folded"]:  # the model's coordinate is now the reading itself
-                fix.offset[column] -= math.radians(entry["offset_deg"])
+            if entry["folded"]:  # the model's coordinate is now the reading (times its scale)
+                if "offset_deg" in entry:
+                    fix.offset[column] -= math.radians(entry["offset_deg"])
+                else:
+                    fix.offset[column] -= 1e-3 * entry["offset_mm"]
         run.gauge = fix
         exact = True
         device = run.model.device

@@ -83,6 +83,7 @@ def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torc
     """
     sizes = [p.numel() for p in run.geometry]
     polish = replace(settings, max_iterations=POLISH_ITERATIONS)
+    first = run.refinement
     for _ in range(GAUGE_ROUNDS):
         free = run.refinement.null_space
         if free is None or free.shape[1] == 0:
@@ -93,6 +94,10 @@ def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torc
             for param, value in zip(run.geometry, moved.split(sizes), strict=True):
                 param.copy_(value.reshape(param.shape))
         angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
+        run.refinement.iterations += first.iterations
+        run.refinement.cost_start = first.cost_start
+        run.refinement.history = first.history + run.refinement.history
+        first = run.refinement
     return angles
 
 
@@ -110,8 +115,8 @@ def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
         run.model,
         run.geometry,
         outcome.covariance,
-        dict(zip(chain.bodies, chain.trackers, strict=True)),
-        world_from_model(chain),
+        chain.measured_frames(),
+        lambda: world_from_model(chain),
         null_space=outcome.null_space,
         reference=reference,
     )

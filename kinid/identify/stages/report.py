@@ -54,7 +54,7 @@ class ReportStage:
         registration = world_from_model(run.chain)
         tracked = dict(zip(run.chain.bodies, run.chain.trackers, strict=True))
         run.report = {
-            "joints": _joints(run, tracked, registration),
+            "joints": _joints(run, run.chain.measured_frames(), registration),
             "metrics": {**metrics["summary"], **ik_metrics(run), "per_body": metrics["per_body"]},
             "start_metrics": run.start_metrics.get("summary", {}),
             "initial_guess": run.initial_guess,
