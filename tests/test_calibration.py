@@ -160,7 +160,8 @@ def test_folding_keeps_every_prediction_and_the_export_takes_raw_readings(tmp_pa
         np.testing.assert_allclose(got, expected, atol=1e-9)
         for joint in nominal.joint_names:  # the file's axes and pivots, unchanged
             np.testing.assert_allclose(
-                exported.joint(joint).lines()[0].axis, nominal.joint(joint).lines()[0].axis,
+                exported.joint(joint).lines()[0].axis,
+                nominal.joint(joint).lines()[0].axis,
                 atol=1e-9,
             )
     result = CliRunner().invoke(cli, ["show", str(tmp_path / "run")])
