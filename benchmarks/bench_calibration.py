@@ -13,7 +13,8 @@ noise — over ``--seeds`` independent recordings:
 - kinid starts from the file (default settings) and from the truth (the noise floor: the same
   estimator, the readings' true offsets folded in);
 - the determined quantities are each joint's axis and line at the raw zero in the
-  instrument's frame (``joints`` of ``report.json``); their errors against the truth, the
+  instrument's frame and, with a measured flange pose, in the flange cluster's frame
+  (``joints`` of ``report.json``); their errors against the truth, the
   floor (RMS over the seeds of the truth-started errors), the share over three reported
   standard errors, and the held-out position RMS on 500 new configurations against the
   measurement noise (3D: √3 × the per-axis noise) are printed as a Markdown table;
@@ -88,17 +89,24 @@ def _fold_offsets(model, offsets: np.ndarray):
 
 
 def _line_errors(found: dict, true: dict) -> dict[str, tuple[float, float]]:
-    """Per joint: axis angle (deg) and line distance at the true point (mm), world side."""
+    """Per joint and measured frame: axis angle (deg) and line distance at the true point (mm).
+
+    Keys ``joint`` for the parent side (the instrument's world, or the base's cluster) and
+    ``joint@child`` for the flange's cluster where it is a frame (a measured flange pose).
+    """
     out = {}
     for name, entry in true.items():
-        a_t, p_t = np.asarray(entry["axis_in_parent"]), np.asarray(entry["point_in_parent"])
-        a_f, p_f = (
-            np.asarray(found[name]["axis_in_parent"]),
-            np.asarray(found[name]["point_in_parent"]),
-        )
-        angle = math.degrees(math.acos(min(1.0, abs(float(a_t @ a_f)))))
-        gap = p_t - p_f
-        out[name] = (angle, 1e3 * float(np.linalg.norm(gap - (gap @ a_f) * a_f)))
+        for side in ("parent", "child"):
+            if entry[f"axis_in_{side}"] is None or found[name][f"axis_in_{side}"] is None:
+                continue
+            a_t = np.asarray(entry[f"axis_in_{side}"])
+            p_t = np.asarray(entry[f"point_in_{side}"])
+            a_f = np.asarray(found[name][f"axis_in_{side}"])
+            p_f = np.asarray(found[name][f"point_in_{side}"])
+            angle = math.degrees(math.acos(min(1.0, abs(float(a_t @ a_f)))))
+            gap = p_t - p_f
+            key = name if side == "parent" else f"{name}@child"
+            out[key] = (angle, 1e3 * float(np.linalg.norm(gap - (gap @ a_f) * a_f)))
     return out
 
 
@@ -139,9 +147,11 @@ def one_case(arm: str, measure: str, seed: int, poses: int, base: bool = False) 
     seconds = time.perf_counter() - began
     errors = _line_errors(run.report["joints"], truth["joints"])
     z = []
-    for name, (angle, distance) in errors.items():
+    for key, (angle, distance) in errors.items():
+        name, _, child = key.partition("@")
+        side = "child" if child else "parent"
         std = run.report["joints"][name]["std"]
-        z += [angle / std["axis_in_parent_deg"], distance / std["point_in_parent_mm"]]
+        z += [angle / std[f"axis_in_{side}_deg"], distance / std[f"point_in_{side}_mm"]]
     held = _held_out(run, truth_model, truth, flange, seed, noise_mm)
     # the floor: the same estimator from the truth (offsets folded, readings = true q)
     floor_start = _fold_offsets(truth_model, truth["offsets"])
@@ -187,15 +197,14 @@ def _row(arm: str, measure: str, poses: int, results: list[dict], unread: str) -
         for k in (0, 1)
         for key in ("errors", "floor")
     }
-    worst = {
-        k: max(joints, key=lambda n: rms[(n, k, "errors")] / max(rms[(n, k, "floor")], 1e-12))
-        for k in (0, 1)
-    }
     parts = []
     for k, unit in ((0, "°"), (1, " mm")):
-        name = worst[k]
-        found, floor = rms[(name, k, "errors")], rms[(name, k, "floor")]
-        parts.append(f"{found:.2g}{unit} / {floor:.2g}{unit} ({found / max(floor, 1e-12):.2f}×)")
+        largest = max(joints, key=lambda n: rms[(n, k, "errors")])
+        ratio = max(rms[(n, k, "errors")] / max(rms[(n, k, "floor")], 1e-12) for n in joints)
+        parts.append(
+            f"{rms[(largest, k, 'errors')]:.2g}{unit} ({largest}; floor "
+            f"{rms[(largest, k, 'floor')]:.2g}{unit}) | {ratio:.2f}"
+        )
     z = np.concatenate([r["z"] for r in results])
     noise = math.sqrt(3) * NOISE[measure][0]
     held = [r["held"][0] / noise for r in results]
@@ -224,11 +233,12 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(
-        "| arm | flange measured | poses | runs | axis error RMS / floor, worst joint | line "
-        "error RMS / floor, worst joint | share > 3 std | held-out RMS / noise, mean (worst) | "
-        "held-out vs truth (mm) | wall time per run (s, median) | without readings |"
+        "| arm | flange measured | poses | runs | largest axis error, RMS over runs | worst "
+        "axis error / floor | largest line error, RMS | worst line error / floor | share > 3 "
+        "std | held-out RMS / noise, mean (worst) | held-out vs truth (mm) | wall time per run "
+        "(s, median) | without readings |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for arm in args.arms.split(","):
         for measure in args.measures.split(","):
             for poses in (int(p) for p in args.poses.split(",")):

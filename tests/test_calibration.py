@@ -311,3 +311,21 @@ def test_a_read_slide_and_learned_scales_fold_and_are_found(tmp_path) -> None:
     assert abs(entry["scale"] - 1.01) < 4 * entry["scale_std"] and abs(entry["scale"] - 1.01) < 1e-3
     np.testing.assert_allclose(run.model.joint("lift").lines()[0].axis, [0.0, 0.0, 1.0], atol=1e-12)
     assert run.report["metrics"]["val_pos_rmse_mm"] < 1.3 * math.sqrt(3) * 0.1
+
+
+def test_a_point_tracked_segment_beside_pose_tracked_ones() -> None:
+    """A finger whose fingertip is measured by one marker only (no readings): the analytic start
+    leaves that pair alone, the model fits the marker (its angles by IK), and the rotation error
+    leaves the marker out."""
+    model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
+    recording, _, _ = kinid.simulate(model, 300, noise_mm=0.1, noise_deg=0.05, seed=2)
+    tip = recording.bodies[-1]
+    poses = {name: pose for name, pose in recording.poses.items() if name != tip}
+    points = {tip: recording.poses[tip][:, :3, 3]}
+    mixed = kinid.Recording.from_arrays(poses, recording.time, points=points)
+    config = IdentifyConfig.from_options({"epochs": 3, "warmup_epochs": 2, "explore": False})
+    run = identify(model, mixed, config)
+    assert run.chain.points == [tip]
+    assert tip not in run.initial_guess.get("pairs", {})
+    assert run.report["metrics"]["val_ik_pos_rmse_mm"] < 0.6  # the model's own fit
+    assert math.isnan(run.report["metrics"]["per_body"][tip]["val"]["rot_rmse_deg"])

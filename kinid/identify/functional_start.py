@@ -99,6 +99,8 @@ def functional_start(
     for child in order[1:]:
         if only is not None and chain.bodies[child] not in only:
             continue
+        if chain.bodies[child] in chain.points or chain.bodies[parents[child]] in chain.points:
+            continue  # a position-only body has no relative pose to fit a hinge to
         choice = (choices or {}).get(chain.bodies[child])
         pairs[chain.bodies[child]] = _start_pair(run, parents[child], child, choice, angles)
     return {"method": "functional", "pairs": pairs}
