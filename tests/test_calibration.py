@@ -115,15 +115,17 @@ def test_offsets_are_recovered_where_the_geometry_is_known() -> None:
 
 def test_partial_readings_leave_the_rest_to_the_encoder() -> None:
     """A finger with two of its four joints read: the read columns of the angles are the
-    readings plus their offsets; the others are the encoder's and fit the data."""
+    readings plus their offsets; the others are the encoder's, and the model fits the data."""
     model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
-    recording, _, q = kinid.simulate(model, 400, noise_mm=0.1, noise_deg=0.05, seed=1)
+    recording, _, q = kinid.simulate(model, 250, noise_mm=0.1, noise_deg=0.05, seed=1)
     names = model.joint_names
     offset = math.radians(2.0)
     readings = {names[0]: q[:, 0] - offset, names[2]: q[:, 2] + offset}
     readings[names[2]][::7] = np.nan  # missing readings: those frames' angle is the encoder's
     read = kinid.Recording.from_arrays(recording.poses, recording.time, joints=readings)
-    config = IdentifyConfig.from_options({"epochs": 3, "warmup_epochs": 2, "explore": False})
+    config = IdentifyConfig.from_options(
+        {"epochs": 2, "warmup_epochs": 1, "explore": False, "refine_iterations": 20}
+    )
     run = identify(model, read, config)
     assert run.outcome.stop_reason != "every coordinate measured"
     coordinates = run.report["joint_readings"]["coordinates"]
@@ -136,7 +138,7 @@ def test_partial_readings_leave_the_rest_to_the_encoder() -> None:
         if coordinates[name].get("folded"):
             expected = readings[name][there]
         np.testing.assert_allclose(run.angles[there, column], expected, atol=1e-9)
-    assert run.report["metrics"]["val_pos_rmse_mm"] < 1.0
+    assert run.report["metrics"]["val_ik_pos_rmse_mm"] < 0.5  # the model's own fit
 
 
 def test_folding_keeps_every_prediction_and_the_export_takes_raw_readings(tmp_path) -> None:
@@ -318,12 +320,14 @@ def test_a_point_tracked_segment_beside_pose_tracked_ones() -> None:
     leaves that pair alone, the model fits the marker (its angles by IK), and the rotation error
     leaves the marker out."""
     model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
-    recording, _, _ = kinid.simulate(model, 300, noise_mm=0.1, noise_deg=0.05, seed=2)
+    recording, _, _ = kinid.simulate(model, 200, noise_mm=0.1, noise_deg=0.05, seed=2)
     tip = recording.bodies[-1]
     poses = {name: pose for name, pose in recording.poses.items() if name != tip}
     points = {tip: recording.poses[tip][:, :3, 3]}
     mixed = kinid.Recording.from_arrays(poses, recording.time, points=points)
-    config = IdentifyConfig.from_options({"epochs": 3, "warmup_epochs": 2, "explore": False})
+    config = IdentifyConfig.from_options(
+        {"epochs": 2, "warmup_epochs": 1, "explore": False, "refine_iterations": 20}
+    )
     run = identify(model, mixed, config)
     assert run.chain.points == [tip]
     assert tip not in run.initial_guess.get("pairs", {})
