@@ -170,18 +170,39 @@ def test_folding_keeps_every_prediction_and_the_export_takes_raw_readings(tmp_pa
     assert result.exit_code == 0, result.output
     assert "differences from" in result.output and "link2: origin moved" in result.output
     assert "joint2: offset" in result.output
+    report_path = tmp_path / "run" / "report.json"
+    report = json.loads(report_path.read_text())
+    report["model"] = {"source": None}  # a run on a model built in code: no diff, no error
+    report_path.write_text(json.dumps(report))
+    result = CliRunner().invoke(cli, ["show", str(tmp_path / "run")])
+    assert result.exit_code == 0 and "differences" not in result.output, result.output
+    for damaged in ("{", "[1, 2]"):
+        report_path.write_text(damaged)
+        result = CliRunner().invoke(cli, ["show", str(tmp_path / "run")])
+        assert result.exit_code != 0 and "report.json" in result.output, result.output
+        assert "Traceback" not in result.output
 
 
-def test_a_static_base_is_a_body_of_a_registered_chain() -> None:
+@pytest.mark.parametrize("noise", [0.2, 0.05])
+def test_a_static_base_is_a_body_of_a_registered_chain(noise: float) -> None:
     """A tracked robot base that does not move: not the anchor (whose noise would reach every
-    prediction), a measured body of a registered chain."""
+    prediction), a measured body of a registered chain. Measured precisely, it fits to the noise
+    from the start while the flange is millimetres off: the robust weights take each body's own
+    median, or every flange pair would be left out as an outlier."""
     nominal = _arm()
     recording, _ = simulate_calibration(
-        perturb(nominal, 0.5, 2.0, seed=6), "flange", 150, noise_mm=0.2, base_tracked=True, seed=6
+        perturb(nominal, 0.5, 2.0, seed=4),
+        "flange",
+        150,
+        noise_mm=noise,
+        noise_deg=noise / 2,
+        base_tracked=True,
+        seed=1,
     )
     run = identify(nominal, recording, IdentifyConfig(**FAST))
     assert run.chain.anchor is None and run.chain.static_root == "base_link"
-    assert run.report["metrics"]["val_pos_rmse_mm"] < 1.3 * math.sqrt(3) * 0.2
+    assert run.report["refinement"]["downweighted_pairs"] < 0.2
+    assert run.report["metrics"]["val_pos_rmse_mm"] < 1.3 * math.sqrt(3) * noise
 
 
 def test_joint_readings_gradients_match_finite_differences() -> None:
@@ -265,6 +286,19 @@ def test_identify_on_the_command_line_reports_the_readings(tmp_path) -> None:
     assert float(first["joint2"]) == pytest.approx(recording.joints["joint2"][0], abs=1e-12)
 
 
+def test_points_alone_without_readings_are_refused_before_anything_is_written(tmp_path) -> None:
+    recording, _ = simulate_calibration(_arm(), "flange", 60, measure="point", seed=0)
+    bare = kinid.Recording.from_arrays({}, recording.time, points=recording.points)
+    data = tmp_path / "points.npz"
+    write_recording(bare, data)
+    out = tmp_path / "run"
+    result = CliRunner().invoke(
+        cli, ["identify", "--robot", str(ARM), "--data", str(data), "--out", str(out)]
+    )
+    assert result.exit_code != 0 and "by position only (flange)" in result.output
+    assert "Traceback" not in result.output and not out.exists()
+
+
 def test_the_same_data_without_readings_is_not_determined() -> None:
     """The readings are what make an arm tracked at its flange identifiable."""
     nominal = _arm()
@@ -333,3 +367,17 @@ def test_a_point_tracked_segment_beside_pose_tracked_ones() -> None:
     assert tip not in run.initial_guess.get("pairs", {})
     assert run.report["metrics"]["val_ik_pos_rmse_mm"] < 0.6  # the model's own fit
     assert math.isnan(run.report["metrics"]["per_body"][tip]["val"]["rot_rmse_deg"])
+
+
+def test_evaluate_scores_every_line_of_a_calibration(tmp_path) -> None:
+    """With every coordinate read, no joint angle is free: kinid evaluate counts every line."""
+    nominal = _arm()
+    truth_model = perturb(nominal, 0.5, 2.0, seed=2)
+    recording, truth = simulate_calibration(truth_model, "flange", 150, noise_mm=0.2, seed=2)
+    run = identify(nominal, recording, IdentifyConfig(**FAST))
+    from kinid.tools.evaluate import compare_joints
+
+    errors = compare_joints(run.report, {"joints": truth["joints"]})
+    counted = [side for sides in errors.values() for side in sides.values() if side is not None]
+    assert len(counted) == 12  # six joints, in the instrument's and the flange's frames
+    assert max(side["axis_deg"] for side in counted) < 0.2

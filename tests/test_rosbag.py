@@ -242,6 +242,23 @@ def test_a_bag_of_points_alone_is_aligned_on_the_points(tmp_path: Path) -> None:
     np.testing.assert_allclose(recording.joints["j1"][1:], np.arange(1, 10) / 10 - 0.01)
 
 
+def test_a_robots_own_tf_tree_beside_the_instruments_topics_is_left_out(tmp_path) -> None:
+    """A calibration bag recorded with everything: the robot's tf links (each in its parent's
+    frame) do not clash with the laser tracker's frame; a JointState without positions (a
+    gripper driver's efforts) gives no reading and no error."""
+    bag = Bag()
+    for k in range(20):
+        t = k / 10
+        bag.pose("/tracker/point", POINT, t, (t, 0, 0), frame="tracker_world")
+        bag.pose("/joint_states", JOINTS, t + 0.01, (t, 0.5 * t), child=["j1", "j2"])
+        bag.pose("/tf", TF, t + 0.01, (0, 0, 0.1), angle=t, frame="base_link", child="link1")
+        bag.pose("/tf", TF, t + 0.02, (0.3, 0, 0), angle=t, frame="link1", child="link2")
+        bag.pose("/gripper/joint_states", JOINTS, t, (), child=["finger"])
+    recording = kinid.read_recording(bag.write(tmp_path / "all", "mcap"))
+    assert recording.bodies == ["/tracker/point"] and sorted(recording.joints) == ["j1", "j2"]
+    assert recording.meta["tf_frames_left_out"] == {"link1": "base_link", "link2": "link1"}
+
+
 def _error(path: Path, **kwargs) -> str:
     with pytest.raises(DataError) as info:
         kinid.read_recording(path, **kwargs)

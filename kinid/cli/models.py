@@ -31,8 +31,9 @@ def show(model_path: Path, start_path: Path | None) -> None:
     report = None
     if model_path.is_dir():
         model_path, report = _run_model(model_path)
-        if start_path is None:
-            start_path = Path(report["model"]["source_abs"] or report["model"]["source"])
+        source = report["model"].get("source_abs") or report["model"].get("source")
+        if start_path is None and source:  # a run on a model built in code has no file
+            start_path = Path(source)
     model = load_robot(model_path)
     click.echo(
         f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
@@ -77,8 +78,13 @@ def _run_model(run_dir: Path) -> tuple[Path, dict]:
     report_path = run_dir / "report.json"
     if not report_path.is_file():
         raise ConfigError(f"{run_dir} is a directory without report.json: not a kinid run")
-    report = json.loads(report_path.read_text(encoding="utf-8"))
-    source = str(report.get("model", {}).get("source") or "")
+    try:
+        report = json.loads(report_path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{report_path} is damaged: not JSON ({exc})") from None
+    if not isinstance(report, dict) or not isinstance(report.get("model"), dict):
+        raise ConfigError(f"{report_path} is not a kinid report (no model section)")
+    source = str(report["model"].get("source") or "")
     order = ("identified.xml", "identified.urdf")
     if not source.endswith(".xml"):
         order = order[::-1]
@@ -90,7 +96,7 @@ def _run_model(run_dir: Path) -> tuple[Path, dict]:
 
 def _echo_readings(report: dict) -> None:
     readings = report.get("joint_readings")
-    if not readings:
+    if not isinstance(readings, dict) or not isinstance(readings.get("coordinates"), dict):
         return
     click.echo("joint readings (q = scale * reading + offset):")
     for name, entry in readings["coordinates"].items():

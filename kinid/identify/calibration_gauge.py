@@ -15,8 +15,9 @@ rewrites each such hinge, without changing any prediction, so that
   the offset becomes 0.
 
 A read slide is folded the same way (its direction, and ``F ← F · Trans(axis · o)``). A read
-hinge or slide qualifies when it is the only joint of its frame. Others keep their lines and
-offsets (the report says so); a learned scale cannot be folded (neither URDF nor MJCF has one)
+hinge or slide qualifies when it is the only joint of its frame and no mimic joint follows it
+(whose coordinate would move with the offset). Others keep their lines and offsets (the report
+says so); a learned scale cannot be folded (neither URDF nor MJCF has one)
 and is reported.
 """
 
@@ -77,6 +78,9 @@ def fold_readings(model, start, chain) -> dict[str, dict]:
             continue
         if model.frame_joint_names(frame) != [joint] or model.mimic_of(joint) is not None:
             entry["reason"] = "its body has other joints: the offset stays in the reading's map"
+            continue
+        if any((model.mimic_of(other) or ("",))[0] == joint for other in model.joints()):
+            entry["reason"] = "a mimic joint follows it: the offset stays in the reading's map"
             continue
         a0, p0 = np.asarray(reference.axis), np.asarray(reference.point)
         a, p = np.asarray(line.axis), np.asarray(line.point)

@@ -26,6 +26,7 @@ from kinid.identify.batch import Batch
 from kinid.identify.forward_ad import FORWARD_AD, chain_arguments
 from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
+from kinid.identify.residual_weights import residual_dof, robust_weights
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
 
@@ -64,6 +65,9 @@ class RefineSettings:
         anderson: Once the robust weights are fixed, extrapolate the steps by Anderson
             acceleration (:mod:`kinid.identify.anderson`), kept only where it lowers the cost
             further than the plain step.
+        per_body: Take the robust weights' median per tracked body instead of over all
+            pairs: a calibration's static base fits to the noise from the start while the
+            flange is still millimetres off, and one median would reject every flange pair.
         progress: Called with ``(iteration, cost)`` after each accepted step.
     """
 
@@ -79,6 +83,7 @@ class RefineSettings:
     keep_elements: int = 60_000_000
     geodesic: bool = True
     anderson: bool = True
+    per_body: bool = False
     progress: Callable[[int, float], None] | None = None
 
 
@@ -130,42 +135,6 @@ MAX_ATTEMPTS = 30
 DAMPING_UP = 2.0
 DAMPING_DOWN = 3.0
 """Damping factors on a rejected and an accepted step (slow decrease: "delayed gratification")."""
-
-
-def _weights(residual: Tensor, mask: Tensor, huber: float, reject: float = 0.0) -> Tensor:
-    """Robust weight of each (frame, body) pair from its residual norm.
-
-    Pairs above ``huber × median`` get the Huber weight ``huber × median / norm``; pairs above
-    ``reject × median`` (when ``reject > 0``) get 0: they are outliers (a swapped marker, a
-    flipped cluster), and a pose that wrong carries no information on the geometry.
-    """
-    norms = residual.norm(dim=-1)  # (m, n)
-    informative = mask & (norms > 1e-6)  # the anchor's pairs are reproduced (to rounding)
-    if huber <= 0 or not bool(informative.any()):
-        return mask.to(residual.dtype)
-    median = norms[informative].median().clamp(min=1e-12)
-    threshold = huber * median
-    weights = torch.where(norms > threshold, threshold / norms.clamp(min=1e-30), 1.0)
-    if reject > 0:
-        weights = torch.where(norms > reject * median, 0.0, weights)
-    return weights * mask.to(residual.dtype)
-
-
-def _dof(chain, batch: Batch, residual: Tensor, n_theta: int) -> float:
-    """Residual degrees of freedom: measured numbers less the free coordinates and parameters.
-
-    6 per informative pose pair, 3 per point pair; a coordinate whose reading is in the batch is
-    not free.
-    """
-    informative = batch.mask & (residual.norm(dim=-1) > 1e-6)
-    per_pair = torch.full((informative.shape[1],), 6.0, dtype=torch.float64)
-    for name in getattr(chain, "points", ()):
-        per_pair[chain.bodies.index(name)] = 3.0
-    measured = informative.to(torch.float64).cpu() @ per_pair
-    free = float(batch.world.shape[0] * getattr(chain.model, "n_dof", 0))
-    if batch.readings is not None and getattr(chain, "readings", None) is not None:
-        free -= float((~torch.isnan(batch.readings)).sum())
-    return max(float(measured.sum()) - free - n_theta, 1.0)
 
 
 def refine(
@@ -293,10 +262,10 @@ def refine(
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
         r = all_residuals(theta, q)
-        weights = _weights(r, batch.mask, settings.huber, settings.reject)
+        weights = robust_weights(r, batch.mask, settings.huber, settings.reject, settings.per_body)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
-        dof = _dof(chain, batch, r, n_theta)
+        dof = residual_dof(chain, batch, r, n_theta)
         damping = 1e-3
         settled_steps = 0
         current = None  # the normal equations at the current point, when computed
@@ -365,7 +334,9 @@ def refine(
             if reweighting:
                 # iteratively reweighted; then the weights stay, so the objective is fixed and
                 # the convergence test is meaningful (a hard rejection threshold can cycle)
-                weights = _weights(r, batch.mask, settings.huber, settings.reject)
+                weights = robust_weights(
+                    r, batch.mask, settings.huber, settings.reject, settings.per_body
+                )
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
                 settled_steps = 0  # a new objective: its convergence is counted afresh
                 reweighting = outcome.iterations < settings.reweight_iterations
@@ -383,7 +354,9 @@ def refine(
 
     with torch.no_grad():
         start = all_residuals(theta, q)
-        start_weights = _weights(start, batch.mask, settings.huber, settings.reject)
+        start_weights = robust_weights(
+            start, batch.mask, settings.huber, settings.reject, settings.per_body
+        )
         outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
@@ -393,7 +366,7 @@ def refine(
             param.copy_(value)
         outcome.cost_end = cost
         informative = batch.mask & (r.norm(dim=-1) > 1e-6)
-        outcome.dof = _dof(chain, batch, r, n_theta)
+        outcome.dof = residual_dof(chain, batch, r, n_theta)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
         outcome.weights = weights

@@ -19,7 +19,7 @@ Two more kinds of measurement may come with the poses (robot calibration):
   ``(m, 3)`` array in the same world and length unit as the poses, NaN where missing. The point
   sits at an unknown place on the body, which the run identifies.
 - **joint readings**: the robot's own reading of a joint coordinate (an encoder), an ``(m,)``
-  array per q column (named as the model's coordinates, :attr:`kinid.KinematicModel.dof_names`),
+  array per q column (named as the model's coordinates, :attr:`kinid.KinematicModel.joint_names`),
   in the model's units (radians for angles, metres for slides; ``units`` does not scale them),
   NaN where missing. The run treats a reading as the coordinate up to a learnable offset.
 """

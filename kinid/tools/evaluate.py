@@ -10,7 +10,10 @@ separates a line from a side when no joint lies between the joint and that side'
 (``joints_to_parent`` / ``joints_to_child`` is 0: the gauge-free entries) and, for the lines of
 a multi-DOF joint (listed from the parent outwards), no other line of the joint lies between:
 line ``k`` of ``n`` counts in the parent frame when ``k = 0`` and in the child frame when
-``k = n - 1``.
+``k = n - 1``. In a calibration whose joint readings cover every coordinate (``report.json``'s
+``joint_readings``) no joint's angle is free, so the lines at the raw zero are gauge-free on
+every side: all of them count (the truth must then be given at the raw zero too, as
+:func:`kinid.tools.calibration_sim.simulate_calibration` gives it).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ def _line_error(axis_t, point_t, axis_f, point_f) -> dict:
     return {"axis_deg": angle, "line_mm": line}
 
 
-def _side_error(truth: dict, found: dict, side: str) -> dict | None:
+def _side_error(truth: dict, found: dict, side: str, every_line: bool = False) -> dict | None:
     """``{"frame", "axis_deg", "line_mm", "n_lines", "lines"}`` or None when nothing counts.
 
     ``lines`` holds ``{"line", "axis_deg", "line_mm"}`` of the one counted line of the joint's
@@ -54,7 +57,7 @@ def _side_error(truth: dict, found: dict, side: str) -> dict | None:
     frame = truth.get(f"{side}_frame")
     if frame is None or found.get(f"{side}_frame") != frame:
         return None
-    if truth.get(f"joints_to_{side}", 0) != 0:
+    if truth.get(f"joints_to_{side}", 0) != 0 and not every_line:
         return None
     true_lines, found_lines = _lines(truth, side), _lines(found, side)
     if len(true_lines) != len(found_lines):
@@ -81,12 +84,16 @@ def compare_joints(report: dict, truth: dict) -> dict[str, dict]:
     """
     found_joints = report.get("joints", report)
     true_joints = truth.get("joints", truth)
+    readings = (report.get("joint_readings") or {}).get("coordinates") or {}
+    names = (report.get("model") or {}).get("joint_names") or []
+    every_line = bool(names) and set(names) <= set(readings)
     out = {}
     for name, true_entry in true_joints.items():
         if name not in found_joints:
             continue
         out[name] = {
-            side: _side_error(true_entry, found_joints[name], side) for side in ("parent", "child")
+            side: _side_error(true_entry, found_joints[name], side, every_line)
+            for side in ("parent", "child")
         }
     return out
 

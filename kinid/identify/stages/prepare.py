@@ -76,6 +76,15 @@ class PrepareStage:
                 "to identify: every joint is fixed, floating or a mimic"
             )
         run.recording = _frame_names(run.model, run.recording)
+        if not run.recording.poses and not run.recording.joints:
+            raise DataError(
+                "every body is measured by position only ("
+                + ", ".join(run.recording.points)
+                + ") and there are no joint readings: positions alone determine neither the "
+                "joint angles nor the geometry; add the robot's joint readings "
+                "(joint:<coordinate>) or a pose-tracked body",
+                path=run.recording.source,
+            )
         run.chain = TrackedChain(
             run.model,
             run.recording.bodies,

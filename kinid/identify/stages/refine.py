@@ -56,7 +56,7 @@ class RefineStage:
         batch = dataset.batch(frames, device)
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
         settings = refine_settings(run)
-        before = _flat(run.geometry)
+        before = _start_values(run)
         angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
         if chain.readings is not None:
             angles = _closest_to_start(run, batch, angles, before, settings)
@@ -70,14 +70,32 @@ def _flat(params: list[torch.nn.Parameter]) -> torch.Tensor:
     return torch.cat([p.detach().reshape(-1) for p in params]).clone()
 
 
+def _start_values(run: IdentifyRun) -> torch.Tensor:
+    """The geometry to stay closest to: the start model's joints and offsets, else as now.
+
+    The joints' parameters and the readings' offsets are the start model's (the file's, zero
+    offsets: :attr:`IdentifyRun.start_state`), whatever the autoencoder did with them; the
+    trackers and the registration, which no file gives, are the values the refinement starts
+    from (the calibration start's).
+    """
+    lookup = {id(p): name for name, p in run.chain.named_parameters()}
+    saved = run.start_state or {}
+    values = []
+    for param in run.geometry:
+        name = lookup[id(param)]
+        own = name.startswith(("model.joint_modules.", "readings.")) and name in saved
+        values.append((saved[name] if own else param).detach().reshape(-1).to(param))
+    return torch.cat(values).clone()
+
+
 def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torch.Tensor:
     """Move a calibration along its free directions to the fit closest to the start model.
 
     With joint readings the fit leaves directions free that no measurement sees (an offset
     traded with the lines below it, the registration with the lines, ...). Of all the models
     that fit equally, the report and the export give the one whose parameters differ least
-    from the start's (the robot's file): the change's part along the free directions is taken
-    out, and the refinement polishes the fit from there (its steps, damped and least-norm,
+    from :func:`_start_values` (the robot's file): the change's part along the free directions
+    is taken out, and the refinement polishes the fit from there (its steps, damped and least-norm,
     hardly move along those directions again), :data:`GAUGE_ROUNDS` times. The covariance of
     the last refinement (a pseudo-inverse) is that gauge's.
     """
@@ -131,6 +149,7 @@ def refine_settings(run: IdentifyRun) -> RefineSettings:
         pos_scale=train.pos_scale,
         rot_scale=train.rot_scale,
         max_iterations=run.config.refine_iterations,
+        per_body=run.chain.readings is not None,
         progress=run.refine_progress,
     )
 
@@ -156,8 +175,8 @@ def refinement_report(run: IdentifyRun) -> dict | None:
         low = (weights <= 0.0) & measured
         bodies = run.dataset.bodies
         out["outlier_frames"] = {
-            "rule": f"left out: residual norm over {REJECT_OUTLIERS:g}x the median of all "
-            "(frame, body) pairs",
+            "rule": f"left out: residual norm over {REJECT_OUTLIERS:g}x the median of "
+            + ("the body's pairs" if run.chain.readings is not None else "all (frame, body) pairs"),
             "count": int(low.any(axis=1).sum()),
             "per_body": {bodies[b]: int(low[:, b].sum()) for b in range(len(bodies))},
             "frames": [int(f) for f in np.asarray(outcome.frames)[low.any(axis=1)][:200]],

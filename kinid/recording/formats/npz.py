@@ -116,11 +116,13 @@ def recording_from_arrays(
             item = array.item()
             file_units = item.decode(errors="replace") if isinstance(item, bytes) else str(item)
             continue
+        joint = key.removeprefix(JOINT_PREFIX) if key.startswith(JOINT_PREFIX) else None
         if array.dtype.kind not in "iuf":
             raise DataError(
                 f"array {key!r} holds {array.dtype} values; expected numbers",
                 path=path,
-                body=None if key == "time" else key,
+                body=None if key == "time" or joint is not None else key,
+                joint=joint,
             )
         if key == "time":
             if array.ndim != 1:
@@ -129,7 +131,11 @@ def recording_from_arrays(
                 )
             time = array
             continue
-        if key.startswith(JOINT_PREFIX):
+        if joint is not None:
+            if not joint:
+                raise DataError(
+                    f"key {key!r} names no joint coordinate (joint:<coordinate>)", path=path
+                )
             if array.ndim != 1:
                 raise DataError(
                     f"joint reading {key!r} must be a (frames,) array; got shape {array.shape}",

@@ -18,7 +18,10 @@ Bodies:
 
 Rename them with ``--map TOPIC=BODY`` / ``--map FRAME=BODY`` (joint readings with
 ``--map NAME=COORDINATE``). Every body must be posed in one frame (the ``frame_id`` of the pose
-and point topics and the parent of the tf frames); several are an error naming them. Stamps are
+and point topics and the parent of the tf frames); several are an error naming them, except
+that when the pose and point topics share one frame, tf frames posed in others (a robot's own tf
+tree) are left out and listed in ``meta["tf_frames_left_out"]``. A ``JointState`` message with
+no positions (a driver publishing only efforts) gives no reading. Stamps are
 the messages' ``header.stamp`` (the bag's receive time where a publisher left it zero); an
 all-zero quaternion (an unset pose) is a missing frame. Other topics are listed in
 ``meta["topics"]`` and not read.
@@ -72,6 +75,8 @@ class _Stream:
     stamps: list[int] = field(default_factory=list)
     poses: list[tuple] = field(default_factory=list)
     kind: str = POSE
+    tf: bool = False
+    """A frame of a ``TFMessage`` topic (``/tf``, ``/tf_static``)."""
 
 
 def bag_location(path: Path) -> Path | None:
@@ -150,6 +155,7 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
             f"tf2_msgs/TFMessage, PointStamped) in the bag; its topics: {listed}",
             path=path,
         )
+    left_out = _tf_outside_the_world(streams)
     frames = sorted({s.frame for s in streams.values() if s.kind != JOINT})
     if len(frames) > 1:
         where = ", ".join(
@@ -165,12 +171,34 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
     for entry in topics:
         entry["read"] = entry["topic"] in used
     recording.meta.update({"topics": topics, "frame": frames[0]})
+    if left_out:
+        recording.meta["tf_frames_left_out"] = left_out
     return recording
+
+
+def _tf_outside_the_world(streams: dict[str, _Stream]) -> dict[str, str]:
+    """Drop the tf frames posed outside the frame of the pose and point topics (in place).
+
+    A robot's bag carries its whole tf tree (``robot_state_publisher``: each link in its
+    parent's frame) beside the instrument's topics; those links are the robot's own model, not
+    measurements in the instrument's world. Done only when the pose and point topics share one
+    frame. Returns the dropped frames and their parents.
+    """
+    own = {s.frame for s in streams.values() if s.kind != JOINT and not s.tf}
+    if len(own) != 1:
+        return {}
+    (world,) = own
+    dropped = {n: s.frame for n, s in streams.items() if s.tf and s.frame != world}
+    for name in dropped:
+        del streams[name]
+    return dropped
 
 
 def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, received: int) -> None:
     if msgtype == JOINT_TYPE:
         names, positions = list(message.name), list(message.position)
+        if not positions:
+            return  # a driver publishing only velocities or efforts: no reading here
         if len(positions) != len(names):
             raise DataError(
                 f"topic {topic}: a JointState message has {len(names)} names and "
@@ -194,7 +222,7 @@ def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, receive
             child = transform.child_frame_id.lstrip("/")
             static = topic.rsplit("/", 1)[-1] == "tf_static"  # /tf_static, /robot/tf_static
             stream = streams.setdefault(
-                child, _Stream(topic, transform.header.frame_id.lstrip("/"), static)
+                child, _Stream(topic, transform.header.frame_id.lstrip("/"), static, tf=True)
             )
             parent = transform.header.frame_id.lstrip("/")
             if parent != stream.frame:
