@@ -3,14 +3,15 @@
 When the readings give every coordinate, the model at the readings (offsets 0) predicts where
 every tracked body is, up to what the run identifies: the registration of a chain without a
 tracked root, the tracker offsets, the reflector positions of point-tracked bodies. Each of
-those has a closed form given the others, so a few alternations place them all:
+those has a closed form given the others, so alternating them (until no tracker moves by a
+nanometre, at most :data:`ALTERNATIONS` rounds) places them all:
 
 - the registration: the rigid fit (Kabsch) of the predicted tracked positions to the measured
-  ones over every frame;
-- a pose-tracked body's tracker: the mean (projected onto SO(3)) of the correction
-  ``predicted⁻¹ · measured`` over the frames;
-- a point-tracked body's reflector: the linear least-squares point ``c`` on the body with
-  ``R_f c + t_f = measured_f``.
+  ones over every frame (for an anchored chain, in the anchor's measured frame: the inverse of
+  the anchor's tracker offset);
+- a tracker's (or a reflector's) point on its body: the linear least-squares ``c`` with
+  ``R_f c + t_f = measured_f``; a pose-tracked body's tracker rotation: the mean (projected
+  onto SO(3)) of the correction ``predicted⁻¹ · measured`` over the frames.
 
 The start model's geometry (the robot's nominal one) is kept: a calibration corrects it by
 little, and the refinement does that.
@@ -126,7 +127,7 @@ def _tracker(world: np.ndarray, measured: np.ndarray, tracker) -> np.ndarray:
     point = np.linalg.lstsq(world[:, :3, :3].reshape(-1, 3), target.reshape(-1), rcond=None)[0]
     offset = tracker.matrix()
     if not tracker.pos.requires_grad:
-        return offset  # a fixed tracker (the gauge of a static root)
+        return offset  # a tracker the run does not learn (--learn without tracker_offsets)
     if tracker.quat_raw.requires_grad:
         correction = np.swapaxes(world[:, :3, :3], 1, 2) @ measured[:, :3, :3]
         offset[:3, :3] = _project_rotation(correction.mean(0))
