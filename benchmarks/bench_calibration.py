@@ -28,6 +28,7 @@ seed on 2 cores.
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 import importlib.metadata
 import math
@@ -42,8 +43,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import kinid  # noqa: E402
+from kinid.identify.calibration_gauge import fold_into_origin  # noqa: E402
 from kinid.identify.config import IdentifyConfig  # noqa: E402
 from kinid.tools.calibration_sim import joint_space_samples, simulate_calibration  # noqa: E402
+from kinid.tools.evaluate import compare_joints  # noqa: E402
 from kinid.tools.simulate import perturb  # noqa: E402
 
 run_module = importlib.import_module("kinid.identify.run")
@@ -69,44 +72,25 @@ def _load(arm: str):
 
 def _fold_offsets(model, offsets: np.ndarray):
     """A copy of ``model`` whose coordinates are the raw readings (the true offsets folded)."""
-    import copy
-
-    from kinid.identify.gauge import rotation_about_line
-    from kinid.model.joint_type import hinge_line
-
     out = copy.deepcopy(model)
-    index = {n: i for i, n in enumerate(out.frame_names)}
-    for name, joint in out.joints().items():
-        line = hinge_line(joint)
-        if line is None or not out.joint_columns(name):
-            continue
-        frame = next(f for f in out.frame_names if name in out.frame_joint_names(f))
-        (column,) = out.joint_columns(name)
-        transform = out.frame_transforms[index[frame]]
-        turn = rotation_about_line(np.asarray(line.axis), np.asarray(line.point), offsets[column])
-        transform.set_matrix(transform.matrix() @ turn)
+    for name in out.joint_names:  # the arms' joints: one hinge per coordinate, named alike
+        fold_into_origin(out, name, float(offsets[out.joint_names.index(name)]))
     return out
 
 
-def _line_errors(found: dict, true: dict) -> dict[str, tuple[float, float]]:
-    """Per joint and measured frame: axis angle (deg) and line distance at the true point (mm).
+def _line_errors(report: dict, true: dict) -> dict[str, tuple[float, float]]:
+    """Per joint and measured frame: axis angle (deg) and line distance (mm) from the truth.
 
-    Keys ``joint`` for the parent side (the instrument's world, or the base's cluster) and
+    ``kinid evaluate``'s errors (every line counts in a calibration that reads every joint);
+    keys ``joint`` for the parent side (the instrument's world, or the base's cluster) and
     ``joint@child`` for the flange's cluster where it is a frame (a measured flange pose).
     """
     out = {}
-    for name, entry in true.items():
-        for side in ("parent", "child"):
-            if entry[f"axis_in_{side}"] is None or found[name][f"axis_in_{side}"] is None:
-                continue
-            a_t = np.asarray(entry[f"axis_in_{side}"])
-            p_t = np.asarray(entry[f"point_in_{side}"])
-            a_f = np.asarray(found[name][f"axis_in_{side}"])
-            p_f = np.asarray(found[name][f"point_in_{side}"])
-            angle = math.degrees(math.acos(min(1.0, abs(float(a_t @ a_f)))))
-            gap = p_t - p_f
-            key = name if side == "parent" else f"{name}@child"
-            out[key] = (angle, 1e3 * float(np.linalg.norm(gap - (gap @ a_f) * a_f)))
+    for name, sides in compare_joints(report, {"joints": true}).items():
+        for side, error in sides.items():
+            if error is not None:
+                key = name if side == "parent" else f"{name}@child"
+                out[key] = (error["axis_deg"], error["line_mm"])
     return out
 
 
@@ -145,7 +129,7 @@ def one_case(arm: str, measure: str, seed: int, poses: int, base: bool = False) 
     began = time.perf_counter()
     run = run_module.identify(nominal, recording, IdentifyConfig())
     seconds = time.perf_counter() - began
-    errors = _line_errors(run.report["joints"], truth["joints"])
+    errors = _line_errors(run.report, truth["joints"])
     z = []
     for key, (angle, distance) in errors.items():
         name, _, child = key.partition("@")
@@ -156,7 +140,7 @@ def one_case(arm: str, measure: str, seed: int, poses: int, base: bool = False) 
     # the floor: the same estimator from the truth (offsets folded, readings = true q)
     floor_start = _fold_offsets(truth_model, truth["offsets"])
     floor_run = run_module.identify(floor_start, recording, IdentifyConfig())
-    floor = _line_errors(floor_run.report["joints"], truth["joints"])
+    floor = _line_errors(floor_run.report, truth["joints"])
     return {
         "errors": errors,
         "floor": floor,

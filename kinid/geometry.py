@@ -13,6 +13,7 @@ import torch
 from torch import Tensor
 
 __all__ = [
+    "np_nearest_rotation",
     "homogeneous",
     "translation",
     "pose_matrix",
@@ -187,6 +188,15 @@ def np_rotvec_to_matrix(rotvecs: np.ndarray) -> np.ndarray:
     k -= k.transpose(0, 2, 1)
     sin, cos = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
     return np.eye(3) + sin * k + (1.0 - cos) * (k @ k)
+
+
+def np_nearest_rotation(matrix: np.ndarray) -> np.ndarray:
+    """The rotation closest to a ``(3, 3)`` matrix in the Frobenius norm (SVD, det +1).
+
+    The mean of rotation matrices projected back onto SO(3) is their chordal mean.
+    """
+    u, _, vt = np.linalg.svd(matrix)
+    return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
 
 
 def homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from kinid.identify.readings import JointReadings
 from kinid.recording.io import write_recording
 from kinid.runs.outputs import write_run
 from kinid.tools.calibration_sim import joint_space_samples, simulate_calibration
+from kinid.tools.evaluate import compare_joints
 from kinid.tools.simulate import perturb
 
 identify = importlib.import_module("kinid.identify.run").identify
@@ -32,15 +33,6 @@ FAST = {"refine_iterations": 30}
 
 def _arm() -> kinid.KinematicModel:
     return kinid.load_robot(ARM)
-
-
-def _line_errors(found: dict, true: dict, name: str) -> tuple[float, float]:
-    """Axis angle (deg) and line distance (mm) of a joint in its parent frame."""
-    a_t, p_t = np.asarray(true[name]["axis_in_parent"]), np.asarray(true[name]["point_in_parent"])
-    a_f, p_f = np.asarray(found[name]["axis_in_parent"]), np.asarray(found[name]["point_in_parent"])
-    gap = p_t - p_f
-    angle = math.degrees(math.acos(min(1.0, abs(float(a_t @ a_f)))))
-    return angle, 1e3 * float(np.linalg.norm(gap - (gap @ a_f) * a_f))
 
 
 def _predicted(run, readings: np.ndarray, body: str) -> np.ndarray:
@@ -73,10 +65,11 @@ def test_a_calibration_finds_the_true_joint_lines_and_predicts_new_poses(measure
     assert run.outcome.stop_reason == "every coordinate measured"
     # a minimal parametrisation of 6 hinges: 4 per line, plus the flange pose (or point)
     assert run.report["joint_readings"]["base_parameters"] == 24 + (6 if measure == "pose" else 3)
+    errors = compare_joints(run.report, {"joints": truth["joints"]})
     for name in nominal.joint_names:
         entry = run.report["joints"][name]
         assert entry["identifiability"] == "well determined", (name, entry["identifiability"])
-        angle, distance = _line_errors(run.report["joints"], truth["joints"], name)
+        angle, distance = errors[name]["parent"]["axis_deg"], errors[name]["parent"]["line_mm"]
         std = entry["std"]
         assert angle < 4 * std["axis_in_parent_deg"] + 1e-6, (name, angle, std)
         assert distance < 4 * std["point_in_parent_mm"] + 1e-6, (name, distance, std)
@@ -375,8 +368,6 @@ def test_evaluate_scores_every_line_of_a_calibration(tmp_path) -> None:
     truth_model = perturb(nominal, 0.5, 2.0, seed=2)
     recording, truth = simulate_calibration(truth_model, "flange", 150, noise_mm=0.2, seed=2)
     run = identify(nominal, recording, IdentifyConfig(**FAST))
-    from kinid.tools.evaluate import compare_joints
-
     errors = compare_joints(run.report, {"joints": truth["joints"]})
     counted = [side for sides in errors.values() for side in sides.values() if side is not None]
     assert len(counted) == 12  # six joints, in the instrument's and the flange's frames

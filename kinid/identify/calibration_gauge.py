@@ -33,7 +33,7 @@ from kinid.identify.functional import rotation_between, rotation_vectors
 from kinid.identify.gauge import rotation_about_line
 from kinid.model.joint_type import ROTATION
 
-__all__ = ["fold_readings", "joint_of_column"]
+__all__ = ["fold_into_origin", "fold_readings", "joint_of_column"]
 
 
 def fold_readings(model, start, chain) -> dict[str, dict]:
@@ -46,70 +46,85 @@ def fold_readings(model, start, chain) -> dict[str, dict]:
             zeroed where folded).
 
     Returns:
-        Per read joint: ``{"offset_deg" (or "offset_mm"), "scale", "folded", "origin_moved_mm",
-        "origin_turned_deg"}``; ``folded`` False (with ``reason``) where the joint was left
-        as it is.
+        Per read joint: ``{"joint", "offset_deg" (or "offset_mm"), "scale", "folded",
+        "origin_moved_mm", "origin_turned_deg"}``; ``folded`` False (with ``reason``) where
+        the joint was left as it is.
     """
     readings = chain.readings
     if readings is None:
         return {}
     out: dict[str, dict] = {}
-    index = {n: i for i, n in enumerate(model.frame_names)}
     start_joints = start.joints()
-    owners = {j: f for f in model.frame_names for j in model.frame_joint_names(f)}
     for k, (column, name) in enumerate(zip(readings.columns, readings.names, strict=True)):
         joint = joint_of_column(model, column)
-        module = model.joint(joint)
         offset = float(readings.offset.detach()[k])
-        angular = bool(module.angular)
+        angular = bool(model.joint(joint).angular)
         entry: dict = {
             "joint": joint,
             ("offset_deg" if angular else "offset_mm"): (
                 math.degrees(offset) if angular else 1e3 * offset
             ),
             "scale": float(readings.scale.detach()[k]),
-            "folded": False,
         }
+        entry.update(fold_into_origin(model, joint, offset, _single_line(start_joints.get(joint))))
+        if entry["folded"]:
+            with torch.no_grad():
+                readings.offset[k] = 0.0
         out[name] = entry
-        frame = owners[joint]
-        line, reference = _single_line(module), _single_line(start_joints.get(joint))
-        if line is None or reference is None or line.kind != reference.kind:
-            entry["reason"] = "not a hinge or a slide: the offset stays in the reading's map"
-            continue
-        if model.frame_joint_names(frame) != [joint] or model.mimic_of(joint) is not None:
-            entry["reason"] = "its body has other joints: the offset stays in the reading's map"
-            continue
-        if any((model.mimic_of(other) or ("",))[0] == joint for other in model.joints()):
-            entry["reason"] = "a mimic joint follows it: the offset stays in the reading's map"
-            continue
-        a0, p0 = np.asarray(reference.axis), np.asarray(reference.point)
-        a, p = np.asarray(line.axis), np.asarray(line.point)
-        motion = homogeneous(rotation_between(a0, a), np.zeros(3))
-        if line.kind == ROTATION:  # also the shift taking the file's pivot onto the line
-            p = p + a * float((p0 - p) @ a)  # the identified line's point nearest the pivot
-            motion[:3, 3] = p - motion[:3, :3] @ p0
-            fold = rotation_about_line(a0, p0, offset)
-        else:  # a slide: only its direction matters
-            p = p0
-            fold = homogeneous(np.eye(3), a0 * offset)
-        transform = model.frame_transforms[index[frame]]
-        with torch.no_grad():
-            inverse = np.linalg.inv(motion)
-            for child, parent in enumerate(model._parents):
-                if parent == index[frame]:
-                    below = model.frame_transforms[child]
-                    below.set_matrix(inverse @ below.matrix())
-            origin = transform.matrix()
-            transform.set_matrix(origin @ motion @ fold)
-            module.set_line(0, a0, p0)
-            readings.offset[k] = 0.0
-        change = np.linalg.inv(origin) @ transform.matrix()
-        entry["folded"] = True
-        entry["origin_moved_mm"] = float(1e3 * np.linalg.norm(change[:3, 3]))
-        entry["origin_turned_deg"] = float(
-            np.degrees(np.linalg.norm(rotation_vectors(change[None, :3, :3])[0]))
-        )
     return out
+
+
+def fold_into_origin(model, joint: str, offset: float, start_line=None) -> dict:
+    """Fold a coordinate offset (and the line's change from ``start_line``) into the origin.
+
+    Afterwards ``T(q)`` of the model equals ``T(q + offset)`` before, for every ``q``: the
+    joint's frame transform becomes ``F · M · fold(offset)`` and the frames right below it get
+    ``M⁻¹`` in front, with ``M`` the least motion taking ``start_line`` onto the joint's line
+    (the identity without ``start_line``), whose axis and pivot the joint then takes.
+
+    Returns:
+        ``{"folded": True, "origin_moved_mm", "origin_turned_deg"}``, or ``{"folded": False,
+        "reason"}`` when the joint is not a lone hinge or slide of its body, or a mimic joint
+        follows it.
+    """
+    module = model.joint(joint)
+    line = _single_line(module)
+    reference = line if start_line is None else start_line
+    frame = next(f for f in model.frame_names if joint in model.frame_joint_names(f))
+    if line is None or line.kind != reference.kind:
+        return {"folded": False, "reason": "not a hinge or a slide: the offset stays in the map"}
+    if model.frame_joint_names(frame) != [joint] or model.mimic_of(joint) is not None:
+        return {"folded": False, "reason": "its body has other joints: the offset stays in the map"}
+    if any((model.mimic_of(other) or ("",))[0] == joint for other in model.joints()):
+        return {"folded": False, "reason": "a mimic joint follows it: the offset stays in the map"}
+    a0, p0 = np.asarray(reference.axis), np.asarray(reference.point)
+    a, p = np.asarray(line.axis), np.asarray(line.point)
+    motion = homogeneous(rotation_between(a0, a), np.zeros(3))
+    if line.kind == ROTATION:  # also the shift taking the file's pivot onto the line
+        p = p + a * float((p0 - p) @ a)  # the identified line's point nearest the pivot
+        motion[:3, 3] = p - motion[:3, :3] @ p0
+        fold = rotation_about_line(a0, p0, offset)
+    else:  # a slide: only its direction matters
+        fold = homogeneous(np.eye(3), a0 * offset)
+    index = model.frame_names.index(frame)
+    transform = model.frame_transforms[index]
+    with torch.no_grad():
+        inverse = np.linalg.inv(motion)
+        for child, parent in enumerate(model._parents):
+            if parent == index:
+                below = model.frame_transforms[child]
+                below.set_matrix(inverse @ below.matrix())
+        origin = transform.matrix()
+        transform.set_matrix(origin @ motion @ fold)
+        module.set_line(0, a0, p0)
+    change = np.linalg.inv(origin) @ transform.matrix()
+    return {
+        "folded": True,
+        "origin_moved_mm": float(1e3 * np.linalg.norm(change[:3, 3])),
+        "origin_turned_deg": float(
+            np.degrees(np.linalg.norm(rotation_vectors(change[None, :3, :3])[0]))
+        ),
+    }
 
 
 def _single_line(module):

@@ -24,6 +24,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from kinid.geometry import np_nearest_rotation
+from kinid.model import kernel
+from kinid.recording.formats.c3d_clusters import fit_cluster_poses
+
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
@@ -37,20 +41,14 @@ SETTLED_M = 1e-9
 """The rounds stop once no tracker origin moves by more than this (metres)."""
 
 
-def _project_rotation(matrix: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(matrix)
-    d = np.sign(np.linalg.det(u @ vt))
-    return u @ np.diag([1.0, 1.0, d]) @ vt
-
-
 def _kabsch(source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """``(4, 4)`` rigid ``T`` minimising ``Σ |T·source - target|²`` (``(k, 3)`` points)."""
-    a, b = source.mean(0), target.mean(0)
-    rotation = _project_rotation((target - b).T @ (source - a))
-    out = np.eye(4)
-    out[:3, :3] = rotation
-    out[:3, 3] = b - rotation @ a
-    return out
+    """``(4, 4)`` rigid ``T`` minimising ``Σ |T·source - target|²`` (``(k, 3)`` points).
+
+    The identity when the points are degenerate (collinear): the rounds then go on from the
+    trackers alone.
+    """
+    fitted, _ = fit_cluster_poses(source, target[None])
+    return np.eye(4) if np.isnan(fitted[0]).any() else fitted[0]
 
 
 def calibration_start(run: IdentifyRun) -> dict | None:
@@ -76,13 +74,12 @@ def calibration_start(run: IdentifyRun) -> dict | None:
     mask = batch.mask.cpu().numpy().copy()
     # an anchored chain is a registered one in the anchor's measured frame: the constant
     # registration is the inverse of the anchor's tracker offset
-    measured = _homogeneous(batch.relative.detach().cpu().double().numpy())  # (b, n, 4, 4)
+    measured = kernel.homogeneous(batch.relative).detach().cpu().double().numpy()  # (b, n, 4, 4)
     with torch.no_grad():
         q = chain.joint_values(torch.zeros_like(batch.readings), batch.readings)
         bodies = model.forward_affine(q, frames=chain.bodies)  # body frames, model world
-        body_poses = np.stack(
-            [_homogeneous(bodies[name].cpu().double().numpy()) for name in chain.bodies], axis=1
-        )
+        stacked = torch.stack([bodies[name] for name in chain.bodies], dim=1)
+        body_poses = kernel.homogeneous(stacked).cpu().double().numpy()
     if chain.anchor is not None:
         body_poses = np.linalg.inv(body_poses[:, chain.anchor : chain.anchor + 1]) @ body_poses
         mask[:, chain.anchor] = False
@@ -130,13 +127,6 @@ def _tracker(world: np.ndarray, measured: np.ndarray, tracker) -> np.ndarray:
         return offset  # a tracker the run does not learn (--learn without tracker_offsets)
     if tracker.quat_raw.requires_grad:
         correction = np.swapaxes(world[:, :3, :3], 1, 2) @ measured[:, :3, :3]
-        offset[:3, :3] = _project_rotation(correction.mean(0))
+        offset[:3, :3] = np_nearest_rotation(correction.mean(0))
     offset[:3, 3] = point
     return offset
-
-
-def _homogeneous(affine: np.ndarray) -> np.ndarray:
-    out = np.zeros((*affine.shape[:-2], 4, 4))
-    out[..., :3, :] = affine
-    out[..., 3, 3] = 1.0
-    return out

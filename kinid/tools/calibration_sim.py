@@ -21,10 +21,11 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError
-from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_rotvec_to_matrix, pose_matrix
+from kinid.geometry import np_matrix_to_quat, np_rotvec_to_matrix
 from kinid.identify.joint_geometry import joint_geometry
 from kinid.model.kinematic_model import KinematicModel
 from kinid.recording.recording import Recording
+from kinid.tools.simulate import random_rotation
 
 __all__ = ["MAX_SAMPLE_ANGLE", "simulate_calibration", "joint_space_samples"]
 
@@ -44,12 +45,6 @@ def joint_space_samples(model: KinematicModel, count: int, rng: np.random.Genera
     )
     middle, half = 0.5 * (low + high), 0.45 * (high - low)
     return middle + half * rng.uniform(-1.0, 1.0, size=(count, model.n_dof))
-
-
-def _random_rotation(rng: np.random.Generator, max_deg: float) -> np.ndarray:
-    axis = rng.normal(size=3)
-    angle = math.radians(max_deg) * rng.uniform(0.0, 1.0)
-    return pose_matrix(np.zeros(3), np_axis_angle_quat(axis / np.linalg.norm(axis), angle))
 
 
 def simulate_calibration(
@@ -95,9 +90,9 @@ def simulate_calibration(
     for name, joint in truth.joints().items():
         scale = math.radians(offsets_deg) if joint.angular else 1e-3 * offsets_deg
         offsets[list(truth.joint_columns(name))] *= scale
-    registration = _random_rotation(rng, 180.0)
+    registration = random_rotation(rng, 180.0)
     registration[:3, 3] = rng.uniform(-1.0, 1.0, size=3) + np.array([0.0, 0.0, 1.0])
-    tracker = _random_rotation(rng, 25.0 if measure == "pose" else 0.0)
+    tracker = random_rotation(rng, 25.0 if measure == "pose" else 0.0)
     direction = rng.normal(size=3)
     tracker[:3, 3] = rng.uniform(0.02, 0.05) * direction / np.linalg.norm(direction)
     base = truth.frame_names[0]
@@ -114,7 +109,7 @@ def simulate_calibration(
         measured[flange] = noisy
     else:
         points[flange] = noisy[:, :3, 3]
-    base_tracker = _random_rotation(rng, 25.0)
+    base_tracker = random_rotation(rng, 25.0)
     if base_tracked:
         base_pose = registration @ world[base].double().numpy() @ base_tracker
         base_noisy = base_pose.copy()

@@ -30,7 +30,7 @@ from kinid.model.joint_type import ROTATION, TRANSLATION
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.recording.recording import Recording
 
-__all__ = ["simulate", "perturb", "default_tracked_bodies", "smooth_signal"]
+__all__ = ["simulate", "perturb", "default_tracked_bodies", "random_rotation", "smooth_signal"]
 
 MAX_ANGLE = math.radians(60.0)
 MAX_SLIDE = 0.05
@@ -79,13 +79,18 @@ def _coordinates(model: KinematicModel, rng: np.random.Generator, time: np.ndarr
     return center + limit * smooth_signal(rng, time, model.n_dof)
 
 
-def _random_offset(rng: np.random.Generator, max_deg: float, max_mm: float) -> np.ndarray:
+def random_rotation(rng: np.random.Generator, max_deg: float) -> np.ndarray:
+    """``(4, 4)``: a rotation about a random axis by up to ``max_deg`` (uniform), no shift."""
     axis = rng.normal(size=3)
     angle = math.radians(max_deg) * rng.uniform(0.0, 1.0)
-    quat = np_axis_angle_quat(axis / np.linalg.norm(axis), angle)
+    return pose_matrix(np.zeros(3), np_axis_angle_quat(axis / np.linalg.norm(axis), angle))
+
+
+def _random_offset(rng: np.random.Generator, max_deg: float, max_mm: float) -> np.ndarray:
+    offset = random_rotation(rng, max_deg)
     direction = rng.normal(size=3)
-    pos = 1e-3 * max_mm * rng.uniform(0.0, 1.0) * direction / np.linalg.norm(direction)
-    return pose_matrix(pos, quat)
+    offset[:3, 3] = 1e-3 * max_mm * rng.uniform(0.0, 1.0) * direction / np.linalg.norm(direction)
+    return offset
 
 
 def _gaps(rng: np.random.Generator, frames: int, share: float) -> np.ndarray:

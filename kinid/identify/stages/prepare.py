@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError, DataError, UnknownNameError
+from kinid.geometry import np_nearest_rotation
 from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
 from kinid.identify.dataset import PoseDataset
 from kinid.identify.encoder import EncoderContext
@@ -39,8 +40,7 @@ def _static_root(model, recording) -> bool:
     poses = recording.poses[recording.bodies[root]]
     poses = poses[~np.isnan(poses[:, 0, 0])]
     spread_mm = 1e3 * np.sqrt(((poses[:, :3, 3] - poses[:, :3, 3].mean(0)) ** 2).sum(1).mean())
-    mean = np.linalg.svd(poses[:, :3, :3].mean(0))
-    mean_rotation = mean[0] @ mean[2]
+    mean_rotation = np_nearest_rotation(poses[:, :3, :3].mean(0))
     cos = (np.einsum("mij,ij->m", poses[:, :3, :3], mean_rotation) - 1.0) / 2.0
     spread_deg = np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1.0, 1.0)) ** 2)))
     return bool(spread_mm < STATIC_MM and spread_deg < STATIC_DEG)
