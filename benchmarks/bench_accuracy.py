@@ -171,56 +171,20 @@ def _exploration(found: dict | None) -> dict | None:
 
 def _noise_floor(case: Case, recording, truth: dict, q: np.ndarray) -> dict:
     """Refinement started at the truth: true model, true tracker offsets, true angles."""
-    import torch
-
     import kinid
-    from kinid.geometry import np_matrix_to_quat
-    from kinid.identify.chain import REGISTRATION, TrackedChain
-    from kinid.identify.dataset import PoseDataset
-    from kinid.identify.joint_geometry import joint_geometry
-    from kinid.identify.refine import RefineSettings, refine
-    from kinid.identify.run import IdentifyConfig
-    from kinid.model.kinematic_model import BODY_TRANSFORMS
     from kinid.tools.evaluate import compare_joints
+    from kinid.tools.noise_floor import noise_floor
 
     began = time.perf_counter()
-    config = IdentifyConfig()
-    model = kinid.load_robot(MODELS / case.model)
-    chain = TrackedChain(model, recording.bodies)
-    offsets = truth["simulation"]["tracker_offsets"]
-    index = {name: i for i, name in enumerate(model.frame_names)}
-    with torch.no_grad():
-        for body, tracker in zip(chain.bodies, chain.trackers, strict=True):
-            offset = np.asarray(offsets[body], dtype=np.float64)
-            transform = model.frame_transforms[index[tracker]]
-            transform.quat_raw.copy_(torch.as_tensor(np_matrix_to_quat(offset[:3, :3])))
-            transform.pos.copy_(torch.as_tensor(offset[:3, 3]))
-    dataset = PoseDataset(recording, chain, config.val_fraction)
-    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
-    params = chain.geometry_parameters((*groups, REGISTRATION))
-    batch = dataset.batch(dataset.train_frames)
-    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
-    settings = RefineSettings(pos_scale=config.train.pos_scale, rot_scale=config.train.rot_scale)
-    _, outcome = refine(chain, params, batch, q_true, settings)
-    tracked = dict(zip(chain.bodies, chain.trackers, strict=True))
-    joints = joint_geometry(model, tracked)
-    covariance = getattr(outcome, "covariance", None)
-    if covariance is not None:
-        try:
-            from kinid.identify.uncertainty import joint_std
-
-            for name, std in joint_std(model, params, covariance, tracked).items():
-                joints[name]["std"] = std
-        except Exception as exc:  # an API in flux must not lose the floor itself
-            print(f"bench_accuracy: floor std not computed: {exc}", file=sys.stderr)
+    floor = noise_floor(kinid.load_robot(MODELS / case.model), recording, truth, q)
     return {
         "method": "floor",
         "wall_s": time.perf_counter() - began,
         "refinement": {
-            "iterations": getattr(outcome, "iterations", None),
-            "converged": getattr(outcome, "converged", None),
+            "iterations": floor.outcome.iterations,
+            "converged": floor.outcome.converged,
         },
-        "joints": _entries(compare_joints({"joints": joints}, truth), joints),
+        "joints": _entries(compare_joints({"joints": floor.joints}, truth), floor.joints),
     }
 
 
