@@ -5,15 +5,18 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 import torch
 
 import kinid
+from kinid.identify.arrow import Normal, newton_decrement
 from kinid.identify.diagnostics import identifiability
 from kinid.identify.joint_geometry import joint_geometry
 from kinid.identify.refine import refine
 from kinid.identify.run import IdentifyConfig, identify
 from kinid.identify.training import TrainSettings, encode_frames
 from kinid.tools.evaluate import compare_joints, summary
+from kinid.tools.noise_floor import noise_floor
 from kinid.tools.simulate import perturb
 
 from .conftest import REPO
@@ -186,3 +189,59 @@ def test_an_arm_tracked_only_at_base_and_flange_is_not_determined():
     verdicts = {n: j["identifiability"] for n, j in run.report["joints"].items()}
     assert all(not v.startswith("well determined") for v in verdicts.values()), verdicts
     assert any(v.startswith("not determined by the data") for v in verdicts.values()), verdicts
+
+
+def test_newton_decrement_is_the_gain_of_the_undamped_step_on_a_linear_problem():
+    generator = torch.Generator().manual_seed(0)
+    frames, d, p = 7, 2, 3
+    j_q = torch.randn(frames, 6, d, generator=generator, dtype=torch.float64)
+    j_t = torch.randn(frames, 6, p, generator=generator, dtype=torch.float64)
+    r = torch.randn(frames, 6, generator=generator, dtype=torch.float64)
+    normal = Normal(
+        u=j_q.transpose(1, 2) @ j_q,
+        w=j_t.transpose(1, 2) @ j_q,
+        v=(j_t.transpose(1, 2) @ j_t).sum(0),
+        g_q=(j_q.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1),
+        g_t=(j_t.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1).sum(0),
+        scores=torch.zeros(frames, p, dtype=torch.float64),
+    )
+    # the dense Jacobian of all residuals in (θ, q_1, ..., q_m)
+    dense = torch.zeros(frames * 6, p + frames * d, dtype=torch.float64)
+    for f in range(frames):
+        dense[6 * f : 6 * f + 6, :p] = j_t[f]
+        dense[6 * f : 6 * f + 6, p + d * f : p + d * f + d] = j_q[f]
+    step = torch.linalg.lstsq(dense, -r.reshape(-1, 1)).solution
+    best = float((r.reshape(-1, 1) + dense @ step).square().sum())
+    zero_q, zero_t = torch.zeros(d, d, dtype=torch.float64), torch.zeros(p, p, dtype=torch.float64)
+    decrement = newton_decrement(normal, zero_q, zero_t)
+    assert decrement > 0.0
+    assert abs(decrement - (float(r.square().sum()) - best)) < 1e-10
+
+
+@pytest.mark.slow
+def test_the_3_hinge_knee_reaches_its_floor_where_small_damped_steps_had_stopped_it():
+    """The accuracy benchmark's 3-hinge knee, seed 0 (5000 frames, 0.5 mm / 0.2°).
+
+    In its flat valley the damped steps each gain little while the minimum is still standard
+    errors away: the former stop on three such steps left the internal-external axis at 5.7×
+    its floor. The stop on the undamped step's predicted gain reaches the floor.
+    """
+    path = REPO / "models" / "knee_3dof.xml"
+    true = kinid.load_robot(path)
+    recording, truth, q = kinid.simulate(
+        true,
+        5000,
+        noise_mm=0.5,
+        noise_deg=0.2,
+        seed=0,
+        track=["femur", "tibia"],
+        dropout=0.02,
+        tracker_offsets=True,
+    )
+    run = identify(perturb(true, 10.0, 5.0, seed=0), recording, IdentifyConfig())
+    floor = noise_floor(kinid.load_robot(path), recording, truth, q)
+    found = compare_joints(run.report, truth)
+    best = compare_joints({"joints": floor.joints}, truth)
+    for name, side in (("knee_flexion", "parent"), ("knee_rotation", "child")):
+        for error in ("axis_deg", "line_mm"):
+            assert found[name][side][error] < 1.5 * best[name][side][error], (name, side, error)

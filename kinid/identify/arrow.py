@@ -13,7 +13,15 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-__all__ = ["NULL_RTOL", "Normal", "coupling", "scaled_norm", "solve_arrow", "uncertainty"]
+__all__ = [
+    "NULL_RTOL",
+    "Normal",
+    "coupling",
+    "newton_decrement",
+    "scaled_norm",
+    "solve_arrow",
+    "uncertainty",
+]
 
 NULL_RTOL = 1e-10
 """Eigenvalues of the reduced normal matrix below this fraction of the largest count as zero."""
@@ -50,6 +58,29 @@ def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]
     step_t = torch.linalg.solve(schur, rhs)
     correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
     return step_t, -(u_inv_g.squeeze(-1) + correction)
+
+
+def newton_decrement(normal: Normal, eye_q: Tensor, eye_t: Tensor) -> float:
+    """The cost decrease an undamped Gauss-Newton step from this point would give.
+
+    ``gᵀ H⁻¹ g`` for the arrow system ``H`` (regularised by ``eye_q``, ``eye_t``): divided by the
+    residual variance it is the squared distance to the minimum of the local quadratic model in
+    standard errors, so it measures how far the estimate still is from converged, however strong
+    the damping of the steps that got it there.
+
+    Args:
+        normal: The normal equations at the point.
+        eye_q: ``(d, d)`` regularisation of the frame blocks.
+        eye_t: ``(p, p)`` regularisation of the geometry block.
+
+    Returns:
+        The predicted decrease of the cost (non-negative up to rounding).
+    """
+    u_d, v_d = normal.u + eye_q, normal.v + eye_t
+    u_inv_wt = torch.linalg.solve(u_d, normal.w.transpose(1, 2))
+    system = (u_d, normal.w, u_inv_wt, v_d - coupling(normal.w, u_inv_wt))
+    step_t, step_q = solve_arrow(system, normal.g_t, normal.g_q)
+    return -float(normal.g_t @ step_t + (normal.g_q * step_q).sum())
 
 
 def scaled_norm(step_t: Tensor, step_q: Tensor, scale_t: Tensor, scale_q: Tensor) -> float:

@@ -7,127 +7,43 @@ couplings between them. The frame blocks are eliminated (Schur complement), the 
 θ is solved, and the frame steps follow by back-substitution. The Jacobians follow the chain's
 tree: each parameter's local derivative, carried to the tracked bodies below it
 (:mod:`kinid.identify.geometry_jacobian`). Pairs whose residual
-is far above the typical one are down-weighted (Huber weights, iteratively reweighted), and the
-iteration stops on a convergence test, not a fixed count.
+is far above the typical one are down-weighted (Huber weights, iteratively reweighted). The
+iteration stops on a convergence test, not a fixed count: once even an undamped step would gain
+less than a small fraction of the residual variance (:func:`kinid.identify.arrow.newton_decrement`).
+At such a point the frames left out as outliers are restarted from their neighbours' angles
+(:mod:`kinid.identify.frame_rescue`) and the weights renewed; the iteration goes on if that
+changed the optimum. Settings and outcome: :mod:`kinid.identify.refine_settings`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from kinid.identify.anderson import Anderson
-from kinid.identify.arrow import Normal, coupling, scaled_norm, solve_arrow, uncertainty
+from kinid.identify.arrow import (
+    Normal,
+    coupling,
+    newton_decrement,
+    scaled_norm,
+    solve_arrow,
+    uncertainty,
+)
 from kinid.identify.batch import Batch
 from kinid.identify.forward_ad import FORWARD_AD, chain_arguments
+from kinid.identify.frame_rescue import rescue_frames
 from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
+from kinid.identify.refine_settings import RefineOutcome, RefineSettings
 from kinid.identify.residual_weights import residual_dof, robust_weights
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
 
 
-@dataclass
-class RefineSettings:
-    """Settings of the refinement.
-
-    Attributes:
-        max_iterations: Most LM iterations.
-        tolerance: Stop when an accepted step lowers the cost by less than this fraction.
-        huber: Residual norm (in loss units, per pair) above ``huber × median`` gets weight
-            ``huber × median / norm``; 0 disables the robust weights.
-        reject: Pairs with a residual norm above ``reject × median`` are left out (weight 0)
-            as outliers; 0 keeps every pair.
-        reweight_iterations: The robust weights are recomputed after each of the first this
-            many steps, then kept fixed until convergence.
-        chi2_tolerance: Also stop when a step lowers the cost by less than this many residual
-            variances (cost / degrees of freedom): the estimate then moves by a small fraction of
-            its standard error per step.
-        pos_scale: Position residual scale (metres).
-        rot_scale: Rotation residual scale (radians).
-        chunk_elements: Jacobian entries held at once (frames are processed in chunks of
-            about this many entries of their body blocks,
-            :func:`kinid.identify.geometry_jacobian.entries_per_frame`, so memory stays
-            bounded; 8 M: 64 MB in float64).
-        keep_elements: The normal equations keep every chunk's Jacobians for the geodesic
-            acceleration's products when they have at most this many entries in all (60 M:
-            480 MB in float64); above it those products are recomputed by automatic
-            differentiation.
-        geodesic: Add the geodesic acceleration to each step, which follows curved, narrow
-            valleys of the cost (weakly determined joints) in far fewer iterations. Once an
-            accepted step's acceleration is below :data:`STRAIGHT` of its speed the valley is
-            straight there, and the remaining steps go without it (it costs a quarter of an
-            iteration).
-        anderson: Once the robust weights are fixed, extrapolate the steps by Anderson
-            acceleration (:mod:`kinid.identify.anderson`), kept only where it lowers the cost
-            further than the plain step.
-        per_body: Take the robust weights' median per tracked body instead of over all
-            pairs: a calibration's static base fits to the noise from the start while the
-            flange is still millimetres off, and one median would reject every flange pair.
-        progress: Called with ``(iteration, cost)`` after each accepted step.
-    """
-
-    max_iterations: int = 100
-    tolerance: float = 1e-10
-    huber: float = 3.0
-    reject: float = 10.0
-    reweight_iterations: int = 10
-    chi2_tolerance: float = 1e-2
-    pos_scale: float = 1e-3
-    rot_scale: float = math.radians(0.25)
-    chunk_elements: int = 8_000_000
-    keep_elements: int = 60_000_000
-    geodesic: bool = True
-    anderson: bool = True
-    per_body: bool = False
-    progress: Callable[[int, float], None] | None = None
-
-
-@dataclass
-class RefineOutcome:
-    """What the refinement did.
-
-    Attributes:
-        iterations: LM iterations run.
-        cost_start: Weighted cost before.
-        cost_end: Weighted cost after.
-        converged: Whether the convergence test was met.
-        downweighted: Share of (frame, body) pairs with a robust weight below 1.
-        history: Cost after each iteration.
-        covariance: See the attribute docstring.
-    """
-
-    iterations: int = 0
-    cost_start: float = math.nan
-    cost_end: float = math.nan
-    converged: bool = False
-    downweighted: float = 0.0
-    history: list[float] = field(default_factory=list)
-    accelerated: int = 0
-    """Steps where the Anderson extrapolation was taken instead of the plain step."""
-    weights: Tensor | None = None
-    """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
-    null_space: Tensor | None = None
-    """``(p, k)`` directions of the geometry the data leave free (see
-    :func:`kinid.identify.arrow.uncertainty`)."""
-    covariance: Tensor | None = None
-    """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
-    arbitrary; only gauge-free functions of it are meaningful)."""
-    frames: object = None
-    """``(m,)`` numpy indices of the frames refined (set by the run's refine stage), or None."""
-    angles: Tensor | None = None
-    """``(m, n_dof)`` refined coordinates of those frames (set by the run's refine stage)."""
-    dof: float = math.nan
-    """Residual degrees of freedom (6 per informative pair, less the coordinates and the
-    parameters): ``cost_end / dof`` is the residual variance, the unit of a Δχ²."""
-
-
-SETTLED_STEPS = 3
-"""Consecutive steps below ``chi2_tolerance`` that end the refinement."""
+MAX_REFRESHES = 5
+"""Times the frozen robust weights are renewed at a converged point before it is kept."""
 STRAIGHT = 0.05
 """Acceleration-to-speed ratio of an accepted step below which the geodesic term is dropped."""
 MAX_ATTEMPTS = 30
@@ -267,15 +183,50 @@ def refine(
         cost_first = cost
         dof = residual_dof(chain, batch, r, n_theta)
         damping = 1e-3
-        settled_steps = 0
         current = None  # the normal equations at the current point, when computed
         eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
         eye_t = 1e-9 * torch.eye(n_theta, dtype=theta.dtype, device=theta.device)
         converged = False
         reweighting, geodesic = True, settings.geodesic
         accelerate: Anderson | None = None
+        refreshes = 0
+
+        def settled(normal: Normal, at_cost: float) -> bool:
+            # converged once even an undamped step would gain less than a small fraction of
+            # the residual variance (a flat valley's damped steps gain little each while the
+            # minimum is still standard errors away)
+            remaining = newton_decrement(normal, eye_q, eye_t)
+            return remaining < settings.chi2_tolerance * at_cost / dof
+
+        rest = False  # no progress left under the current weights
         for _ in range(settings.max_iterations - outcome.iterations):
-            current = normal_equations(theta, q, weights)
+            if current is None:
+                current = normal_equations(theta, q, weights)
+            if rest or (not reweighting and settled(current, cost)):
+                if refreshes < MAX_REFRESHES and n_dof > 0:
+                    # frames left out because their angles are lost, not their poses wrong
+                    for param, value in zip(params, unpack(theta), strict=True):
+                        param.copy_(value)
+                    q, rescued = rescue_frames(
+                        chain, batch, q, r, weights, settings.pos_scale, settings.rot_scale
+                    )
+                    outcome.rescued_frames += rescued
+                    if rescued:
+                        r = all_residuals(theta, q)
+                # the weights of the residuals here, not where they were frozen: identical
+                # data must give one answer whatever path the iteration took to it
+                fresh = robust_weights(
+                    r, batch.mask, settings.huber, settings.reject, settings.per_body
+                )
+                fresh_cost = float((fresh.unsqueeze(-1) * r.square()).sum())
+                trial = normal_equations(theta, q, fresh)
+                if refreshes >= MAX_REFRESHES or settled(trial, fresh_cost):
+                    weights, cost, current = fresh, fresh_cost, trial
+                    converged = True
+                    break
+                weights, cost, current = fresh, fresh_cost, trial
+                refreshes, rest = refreshes + 1, False
+                accelerate = None  # a new objective: the extrapolation's history is stale
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
             accepted = False
             scale_t, scale_q = v.diagonal(), u.diagonal(dim1=1, dim2=2)
@@ -306,8 +257,8 @@ def refine(
                 damping = min(damping * DAMPING_UP, 1e12)
             outcome.iterations += 1
             if not accepted:
-                converged = True  # no descent left at any damping: a minimum
-                break
+                rest = True  # no descent left at any damping: a minimum
+                continue
             if accelerate is None and not reweighting and settings.anderson:
                 # the objective is fixed from here on: extrapolate the late, linear steps
                 metric = torch.cat([scale_t, scale_q.reshape(-1)]).clamp(min=1e-30).sqrt()
@@ -322,11 +273,6 @@ def refine(
                         theta_new, q_new, r_new, cost_new = theta_aa, q_aa, r_aa, cost_aa
                         outcome.accelerated += 1
             gain = (cost - cost_new) / max(cost, 1e-300)
-            # the decrease in units of the residual variance: below ~0.01 the step moved the
-            # estimate by a small fraction of its own standard error
-            small = (cost - cost_new) < settings.chi2_tolerance * cost_new / dof
-            settled_steps = settled_steps + 1 if small else 0
-            settled = settled_steps >= SETTLED_STEPS  # a damped step can be small by itself
             theta, q, r = theta_new, q_new, r_new
             current = None
             damping = max(damping / DAMPING_DOWN, 1e-12)
@@ -338,7 +284,6 @@ def refine(
                     r, batch.mask, settings.huber, settings.reject, settings.per_body
                 )
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
-                settled_steps = 0  # a new objective: its convergence is counted afresh
                 reweighting = outcome.iterations < settings.reweight_iterations
             else:
                 cost = cost_new
@@ -347,10 +292,11 @@ def refine(
                 settings.progress(outcome.iterations, cost)
             tiny = float(step_t.abs().max()) <= 1e-12 * (1.0 + float(theta.abs().max()))
             exact = cost <= 1e-24 * max(cost_first, 1.0)
-            if gain < settings.tolerance or tiny or exact or (settled and not reweighting):
-                converged = True  # no progress that matters, no step left, or an exact fit
+            if exact:
+                converged = True
                 break
-        return theta, q, r, weights, cost, current, converged
+            rest = gain < settings.tolerance or tiny  # no progress that matters, no step left
+        return theta, q, r, weights, cost, current, converged or rest
 
     with torch.no_grad():
         start = all_residuals(theta, q)

@@ -166,6 +166,7 @@ def refinement_report(run: IdentifyRun) -> dict | None:
         "cost_end": outcome.cost_end,
         "frames": int(len(outcome.frames)),
         "downweighted_pairs": outcome.downweighted,
+        "rescued_frames": outcome.rescued_frames,
     }
     if outcome.weights is not None:
         weights = outcome.weights.detach().cpu().numpy()

@@ -1,0 +1,76 @@
+"""Frames rejected because their angles are lost are taken back; wrong poses stay out."""
+
+from __future__ import annotations
+
+import torch
+
+import kinid
+from kinid.identify.chain import REGISTRATION, TrackedChain
+from kinid.identify.dataset import PoseDataset
+from kinid.identify.frame_rescue import rescue_frames
+from kinid.identify.metrics import pose_residual
+from kinid.identify.refine import RefineSettings, refine
+from kinid.identify.residual_weights import robust_weights
+from kinid.model.kinematic_model import BODY_TRANSFORMS
+
+from .conftest import REPO
+
+LOST = slice(100, 120)
+
+
+def _knee_at_truth(frames: int = 600):
+    """The true 1-DOF knee, its recording's training batch and the true angles."""
+    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
+    recording, _, q = kinid.simulate(model, frames, noise_mm=0.5, noise_deg=0.2, seed=4)
+    chain = TrackedChain(model, recording.bodies)
+    dataset = PoseDataset(recording, chain, 0.1)
+    batch = dataset.batch(dataset.train_frames)
+    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
+    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
+    return chain, chain.geometry_parameters((*groups, REGISTRATION)), batch, q_true
+
+
+def _residual_and_weights(chain, batch, q):
+    settings = RefineSettings()
+    with torch.no_grad():
+        pred = chain(q, batch.anchor, batch.readings)
+    r = pose_residual(pred, batch.world, batch.mask, settings.pos_scale, settings.rot_scale)
+    return r, robust_weights(r, batch.mask, settings.huber, settings.reject)
+
+
+def test_a_stretch_of_lost_angles_is_restarted_from_its_neighbours():
+    chain, _, batch, q_true = _knee_at_truth()
+    q = q_true.clone()
+    q[LOST] += 2.5  # the tibia half a turn away: every pair of the stretch is rejected
+    r, weights = _residual_and_weights(chain, batch, q)
+    assert bool((weights[LOST, 1] == 0).all())
+    settings = RefineSettings()
+    rescued, count = rescue_frames(
+        chain, batch, q, r, weights, settings.pos_scale, settings.rot_scale
+    )
+    assert count == LOST.stop - LOST.start
+    assert float((rescued[LOST] - q_true[LOST]).abs().max()) < 0.03  # noise level (was 2.5)
+    assert torch.equal(rescued[: LOST.start], q[: LOST.start])  # fitting frames untouched
+
+
+def test_a_wrong_pose_is_not_taken_back():
+    chain, _, batch, q_true = _knee_at_truth()
+    batch.world[LOST, 1, :, 3] += 0.2  # the tibia's cluster 20 cm off: wrong poses, right angles
+    r, weights = _residual_and_weights(chain, batch, q_true)
+    assert bool((weights[LOST, 1] == 0).all())
+    settings = RefineSettings()
+    rescued, count = rescue_frames(
+        chain, batch, q_true, r, weights, settings.pos_scale, settings.rot_scale
+    )
+    assert count == 0 and torch.equal(rescued, q_true)
+
+
+def test_the_refinement_takes_lost_frames_back_into_the_fit():
+    chain, params, batch, q_true = _knee_at_truth()
+    q = q_true.clone()
+    q[LOST] += 2.5
+    angles, outcome = refine(chain, params, batch, q)
+    assert outcome.rescued_frames >= LOST.stop - LOST.start
+    assert bool((outcome.weights[LOST, 1] > 0).all())  # back in the fit
+    assert float((angles[LOST] - q_true[LOST]).abs().max()) < 0.03
+    assert outcome.converged
