@@ -79,6 +79,10 @@ def test_summary_lines_give_fit_joints_refinement_and_files():
         "wrote run/: a.urdf, z.json",
     ]
     assert "converged, on 90" in summary_lines(_report(True), 1.0, Path("run"), [])[-3]
+    rescued = _report(True)
+    rescued["refinement"]["rescued_frames"] = 12
+    line = summary_lines(rescued, 1.0, Path("run"), [])[-3]
+    assert line.endswith("0 outlier frames left out; 12 frames with lost angles taken back")
 
 
 def _recording() -> Recording:

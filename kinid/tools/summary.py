@@ -50,9 +50,11 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
         state = (
             "converged" if refinement["converged"] else "NOT converged (raise --refine-iterations)"
         )
+        rescued = refinement.get("rescued_frames", 0)
+        taken_back = f"; {rescued} frames with lost angles taken back" if rescued else ""
         lines.append(
             f"refinement: {refinement['iterations']} iterations, {state}, on "
-            f"{refinement['frames']} frames; {outliers} outlier frames left out"
+            f"{refinement['frames']} frames; {outliers} outlier frames left out{taken_back}"
         )
     exploration = report.get("exploration")
     if exploration:
