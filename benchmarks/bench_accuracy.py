@@ -25,11 +25,14 @@ Noise levels: ``0.1`` (0.1 mm / 0.1°), ``0.5`` (0.5 mm / 0.2°), ``1.0`` (1.0 m
 Writes ``--out`` (JSON, every run and entry) and prints markdown tables: first the distribution
 over the recordings (``--seeds N``: N independently simulated recordings per case, each with
 its own motion, tracker offsets, dropouts and start errors) of each gauge-free entry's error
-relative to that recording's floor, then the RMS over recordings and every run. Runs one thing at a
+relative to that recording's floor, then the RMS over recordings and every run. ``--first-seed``
+and ``--start-error`` make recordings and starts that development never saw (for example
+``--first-seed 100 --start-error 8,5``). Runs one thing at a
 time; set ``OMP_NUM_THREADS`` to control the threads (the subprocess inherits the environment).
 
     python benchmarks/bench_accuracy.py [--cases knee_1dof,finger_4dof] [--noise 0.5]
-        [--frames 5000] [--seeds 10] [--out results.json] [--quick] [--tables results.json]
+        [--frames 5000] [--seeds 10] [--first-seed 100] [--start-error 8,5]
+        [--out results.json] [--quick] [--tables results.json]
 """
 
 from __future__ import annotations
@@ -73,7 +76,14 @@ PERTURB_DEG = 10.0
 PERTURB_MM = 5.0
 
 
-def _simulate(case: Case, noise: tuple[float, float], frames: int, seed: int, work: Path):
+def _simulate(
+    case: Case,
+    noise: tuple[float, float],
+    frames: int,
+    seed: int,
+    work: Path,
+    start_error: tuple[float, float] = (PERTURB_DEG, PERTURB_MM),
+):
     """Simulate like ``kinid simulate --tracker-offsets --dropout 0.02 --perturb-*``.
 
     Returns:
@@ -95,7 +105,7 @@ def _simulate(case: Case, noise: tuple[float, float], frames: int, seed: int, wo
         dropout=DROPOUT,
         tracker_offsets=True,
     )
-    start = perturb(model, PERTURB_DEG, PERTURB_MM, seed=seed)
+    start = perturb(model, *start_error, seed=seed)
     work.mkdir(parents=True, exist_ok=True)
     data = work / "data.npz"
     write_recording(recording, data)
@@ -248,12 +258,25 @@ def _references(case: Case, recording, truth: dict) -> list[dict]:
     return rows
 
 
-def run_case(name: str, level: str, frames: int, seed: int, extra: list[str]) -> list[dict]:
-    """Every method on one simulated recording; one result dict per method."""
+def run_case(
+    name: str,
+    level: str,
+    frames: int,
+    seed: int,
+    extra: list[str],
+    start_error: tuple[float, float] = (PERTURB_DEG, PERTURB_MM),
+) -> list[dict]:
+    """Every method on one simulated recording; one result dict per method.
+
+    ``start_error`` is the start model's axis tilt (degrees) and point shift (millimetres).
+    """
     case = CASES[name]
     with tempfile.TemporaryDirectory(prefix=f"kinid-bench-{name}-") as tmp:
-        data, start, recording, truth, q = _simulate(case, NOISE[level], frames, seed, Path(tmp))
-        rows = [_run_identify(data, start, Path(tmp), extra)]
+        work = Path(tmp)
+        data, start, recording, truth, q = _simulate(
+            case, NOISE[level], frames, seed, work, start_error
+        )
+        rows = [_run_identify(data, start, work, extra)]
         try:
             rows.append(_noise_floor(case, recording, truth, q))
         except Exception as exc:  # report, keep benchmarking the other cases
@@ -263,6 +286,7 @@ def run_case(name: str, level: str, frames: int, seed: int, extra: list[str]) ->
     common = {"case": name, "noise": level, "noise_mm": NOISE[level][0]}
     common |= {"noise_deg": NOISE[level][1], "frames": frames, "seed": seed}
     common["start_model"] = start.name
+    common["start_error"] = {"axis_deg": start_error[0], "point_mm": start_error[1]}
     return [common | row for row in rows]
 
 
@@ -412,7 +436,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
     parser.add_argument("--noise", default=",".join(NOISE), help="comma-separated noise levels")
     parser.add_argument("--frames", type=int, default=5000)
-    parser.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per case and noise")
+    parser.add_argument("--seeds", type=int, default=1, help="N seeds per case and noise")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="the seeds are FIRST..FIRST+N-1 (default 0): recordings not used in development",
+    )
+    parser.add_argument(
+        "--start-error",
+        default=f"{PERTURB_DEG:g},{PERTURB_MM:g}",
+        metavar="DEG,MM",
+        help="the start model's axis tilt and point shift (default %(default)s)",
+    )
     parser.add_argument("--quick", action="store_true", help="1000 frames, noise 0.5 only")
     parser.add_argument("--out", type=Path, default=Path("bench_accuracy_results.json"))
     parser.add_argument(
@@ -439,12 +475,16 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [v for v in value if v not in known]
         if unknown:
             parser.error(f"unknown {what} {', '.join(unknown)}; available: {', '.join(known)}")
+    try:
+        tilt, shift = (float(v) for v in args.start_error.split(","))
+    except ValueError:
+        parser.error(f"--start-error takes DEG,MM (two numbers), not {args.start_error!r}")
     rows: list[dict] = []
     for name in cases:
         for level in levels:
-            for seed in range(args.seeds):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
                 print(f"{name} noise {level} seed {seed} ...", file=sys.stderr, flush=True)
-                rows.extend(run_case(name, level, frames, seed, args.identify_arg))
+                rows.extend(run_case(name, level, frames, seed, args.identify_arg, (tilt, shift)))
                 args.out.write_text(json.dumps({"rows": rows}, indent=2) + "\n")
     print(distributions(rows))
     print()
