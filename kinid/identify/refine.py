@@ -37,7 +37,7 @@ from kinid.identify.frame_rescue import rescue_frames
 from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
 from kinid.identify.metrics import pose_residual
 from kinid.identify.refine_settings import RefineOutcome, RefineSettings
-from kinid.identify.residual_weights import frame_redundancy, residual_dof, robust_weights
+from kinid.identify.residual_weights import residual_dof, robust_weights
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
 
@@ -98,12 +98,6 @@ def refine(
 
     def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
         return torch.cat([residual(theta_vec, q_mat[s], batch[s]) for s in pieces])
-
-    judged = frame_redundancy(chain, batch) > 0  # frames whose residual can tell a wrong pose
-
-    def weights_of(r: Tensor) -> Tensor:
-        huber, reject = settings.huber, settings.reject
-        return robust_weights(r, batch.mask, huber, reject, settings.per_body, judged)
 
     def weighted_on(s: slice, weights: Tensor):
         """The weighted, flattened ``(c, k)`` residual of the frames ``s`` as a function."""
@@ -184,7 +178,7 @@ def refine(
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
         r = all_residuals(theta, q)
-        weights = weights_of(r)
+        weights = robust_weights(r, batch.mask, settings.huber, settings.reject, settings.per_body)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
         dof = residual_dof(chain, batch, r, n_theta)
@@ -221,7 +215,9 @@ def refine(
                         r = all_residuals(theta, q)
                 # the weights of the residuals here, not where they were frozen: identical
                 # data must give one answer whatever path the iteration took to it
-                fresh = weights_of(r)
+                fresh = robust_weights(
+                    r, batch.mask, settings.huber, settings.reject, settings.per_body
+                )
                 fresh_cost = float((fresh.unsqueeze(-1) * r.square()).sum())
                 trial = normal_equations(theta, q, fresh)
                 if refreshes >= MAX_REFRESHES or settled(trial, fresh_cost):
@@ -284,7 +280,9 @@ def refine(
             if reweighting:
                 # iteratively reweighted; then the weights stay, so the objective is fixed and
                 # the convergence test is meaningful (a hard rejection threshold can cycle)
-                weights = weights_of(r)
+                weights = robust_weights(
+                    r, batch.mask, settings.huber, settings.reject, settings.per_body
+                )
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
                 reweighting = outcome.iterations < settings.reweight_iterations
             else:
@@ -302,7 +300,9 @@ def refine(
 
     with torch.no_grad():
         start = all_residuals(theta, q)
-        start_weights = weights_of(start)
+        start_weights = robust_weights(
+            start, batch.mask, settings.huber, settings.reject, settings.per_body
+        )
         outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
