@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 import kinid
@@ -74,3 +76,20 @@ def test_the_refinement_takes_lost_frames_back_into_the_fit():
     assert bool((outcome.weights[LOST, 1] > 0).all())  # back in the fit
     assert float((angles[LOST] - q_true[LOST]).abs().max()) < 0.03
     assert outcome.converged
+
+
+def test_a_frame_with_only_the_anchor_measured_is_no_start():
+    chain, _, batch, q_true = _knee_at_truth()
+    tibia = chain.bodies.index("tibia")
+    q = q_true.clone()
+    q[LOST] += 2.5
+    for gap in (slice(LOST.start - 5, LOST.start), slice(LOST.stop, LOST.stop + 5)):
+        batch.mask[gap, tibia] = False  # the tibia missing: any angles fit these frames
+        q[gap] = q_true[gap] + math.pi  # the antipode: no descent from there
+    r, weights = _residual_and_weights(chain, batch, q)
+    settings = RefineSettings()
+    rescued, count = rescue_frames(
+        chain, batch, q, r, weights, settings.pos_scale, settings.rot_scale
+    )
+    assert count == LOST.stop - LOST.start
+    assert float((rescued[LOST] - q_true[LOST]).abs().max()) < 0.03

@@ -54,11 +54,13 @@ def rescue_frames(
         largest one the weights accept).
     """
     rejected = ((weights <= 0.0) & batch.mask).any(dim=1)
-    fitting = torch.nonzero(batch.mask.any(dim=1) & ~rejected).flatten()
+    norms = residual.norm(dim=-1)
+    # a frame whose only measured pose is the anchor's fits whatever its angles: no start
+    seen = (batch.mask & (norms > 1e-6)).any(dim=1)
+    fitting = torch.nonzero(seen & ~rejected).flatten()
     lost = torch.nonzero(rejected).flatten()
     if len(lost) == 0 or len(fitting) == 0:
         return q, 0
-    norms = residual.norm(dim=-1)
     kept = (weights > 0.0) & batch.mask
     ceiling = float(norms[kept].max()) if bool(kept.any()) else float(norms.max())
 
