@@ -372,3 +372,31 @@ def test_evaluate_scores_every_line_of_a_calibration(tmp_path) -> None:
     counted = [side for sides in errors.values() for side in sides.values() if side is not None]
     assert len(counted) == 12  # six joints, in the instrument's and the flange's frames
     assert max(side["axis_deg"] for side in counted) < 0.2
+
+
+def test_frames_the_refinement_took_back_are_reported_after_the_gauge_polish(monkeypatch):
+    """With readings the refinement is polished in the closest-to-start gauge; the frames its
+    first round took back are still counted in the report."""
+    stage = importlib.import_module("kinid.identify.stages.refine")
+    first_refine, calls = stage.refine, []
+
+    def losing_a_stretch(chain, params, batch, q, settings):
+        if not calls:  # the encoder lost the unread coordinate's angles of a stretch
+            q = q.clone()
+            q[100:120, 1] += 2.5
+        angles, outcome = first_refine(chain, params, batch, q, settings)
+        calls.append(outcome.rescued_frames)
+        return angles, outcome
+
+    monkeypatch.setattr(stage, "refine", losing_a_stretch)
+    model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
+    recording, _, q = kinid.simulate(model, 250, noise_mm=0.1, noise_deg=0.05, seed=1)
+    names, offset = model.joint_names, math.radians(2.0)
+    readings = {names[0]: q[:, 0] - offset, names[2]: q[:, 2] + offset}
+    read = kinid.Recording.from_arrays(recording.poses, recording.time, joints=readings)
+    options = {"epochs": 2, "warmup_epochs": 1, "explore": False, "refine_iterations": 20}
+    run = importlib.import_module("kinid.identify.run").identify(
+        model, read, IdentifyConfig.from_options(options)
+    )
+    assert calls[0] > 0 and len(calls) > 1  # taken back, then polished
+    assert run.report["refinement"]["rescued_frames"] == sum(calls)

@@ -93,3 +93,74 @@ def test_a_frame_with_only_the_anchor_measured_is_no_start():
     )
     assert count == LOST.stop - LOST.start
     assert float((rescued[LOST] - q_true[LOST]).abs().max()) < 0.03
+
+
+class _ChainWithoutReadings(TrackedChain):
+    """A chain whose forward takes no readings (as third-party chains may)."""
+
+    def forward(self, q, anchor_pose=None):
+        return super().forward(q, anchor_pose)
+
+
+def test_a_chain_that_takes_no_readings_is_refined_with_rejected_pairs():
+    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
+    recording, _, q = kinid.simulate(model, 600, noise_mm=0.5, noise_deg=0.2, seed=4)
+    chain = _ChainWithoutReadings(model, recording.bodies)
+    dataset = PoseDataset(recording, chain, 0.1)
+    batch = dataset.batch(dataset.train_frames)
+    batch.world[LOST, 1, :, 3] += 0.2  # wrong poses: rejected, and the rescue tries them
+    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
+    params = chain.geometry_parameters((*groups, REGISTRATION))
+    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
+    _, outcome = refine(chain, params, batch, q_true)
+    assert outcome.converged and outcome.rescued_frames == 0
+
+
+def test_a_frame_with_a_wrong_pose_is_not_taken_back_by_fitting_it_unweighted():
+    """One pose 30 mm off (rejected) beside one 5 mm off (down-weighted): IK on all of them
+    would fit better unweighted, but the wrong pose still would not fit, so the frame stays."""
+    model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
+    recording, _, q = kinid.simulate(model, 600, noise_mm=0.5, noise_deg=0.2, seed=4)
+    chain = TrackedChain(model, recording.bodies)
+    dataset = PoseDataset(recording, chain, 0.1)
+    batch = dataset.batch(dataset.train_frames)
+    batch.world[LOST, chain.bodies.index("proximal"), 0, 3] += 0.03
+    batch.world[LOST, chain.bodies.index("middle"), 1, 3] += 0.005
+    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
+    params = chain.geometry_parameters((*groups, REGISTRATION))
+    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
+    _, outcome = refine(chain, params, batch, q_true)
+    assert outcome.rescued_frames == 0 and outcome.converged
+    assert bool((outcome.weights[LOST, chain.bodies.index("proximal")] == 0).all())
+
+
+def test_a_frame_measuring_only_a_static_base_is_no_start():
+    model = kinid.load_robot(REPO / "models" / "arm_6dof.urdf")
+    recording, _, q = kinid.simulate(
+        model,
+        600,
+        noise_mm=0.5,
+        noise_deg=0.2,
+        seed=4,
+        track=["base_link", "link6"],
+        root_motion=False,
+    )
+    chain = TrackedChain(model, recording.bodies, static_root=True)  # registered, no anchor
+    dataset = PoseDataset(recording, chain, 0.1)
+    batch = dataset.batch(dataset.train_frames)
+    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
+    q_lost = q_true.clone()
+    q_lost[LOST, 0] += 2.5
+    flange = chain.bodies.index("link6")
+    for gap in (slice(LOST.start - 5, LOST.start), slice(LOST.stop, LOST.stop + 5)):
+        batch.mask[gap, flange] = False  # only the base: any angles fit these frames
+        q_lost[gap] = q_true[gap] + math.pi
+    settings = RefineSettings()
+    r, _ = _residual_and_weights(chain, batch, q_lost)
+    weights = robust_weights(r, batch.mask, settings.huber, settings.reject, per_body=True)
+    rescued, count = rescue_frames(
+        chain, batch, q_lost, r, weights, settings.pos_scale, settings.rot_scale
+    )
+    assert count == LOST.stop - LOST.start
+    turned = torch.remainder(rescued[LOST] - q_true[LOST] + math.pi, 2 * math.pi) - math.pi
+    assert float(turned.abs().max()) < 0.05  # the right branch, not just a fitting flange

@@ -9,7 +9,7 @@ and a pair of weight 0 no longer pulls its angles anywhere. Such a frame stays o
 the estimate loses its information. Motion is smooth, so the angles of the nearest frames that
 fit are a good start for it: each rejected frame is solved again by inverse kinematics (geometry
 fixed) from the angles of its nearest fitting frame before and after it, and takes the result
-when that fits its poses better.
+when every one of its poses then fits as well as an accepted one.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
+from kinid.identify.forward_ad import chain_arguments
 from kinid.identify.ik import solve_ik
 from kinid.identify.metrics import pose_residual
 
@@ -49,20 +50,18 @@ def rescue_frames(
         rot_scale: Rotation residual scale (radians).
 
     Returns:
-        The coordinates with the rescued frames' replaced, and how many frames were rescued
-        (their poses now fit better, counting a pair's squared residual at most up to the
-        largest one the weights accept).
+        The coordinates with the rescued frames' replaced, and how many frames were rescued:
+        every pose of such a frame now fits within the largest residual the weights accept, and
+        better than before (a pair's squared residual counted at most up to that one).
     """
     rejected = ((weights <= 0.0) & batch.mask).any(dim=1)
     norms = residual.norm(dim=-1)
-    # a frame whose only measured pose is the anchor's fits whatever its angles: no start
-    seen = (batch.mask & (norms > 1e-6)).any(dim=1)
-    fitting = torch.nonzero(seen & ~rejected).flatten()
+    fitting = torch.nonzero(_moves(chain, batch.mask).any(dim=1) & ~rejected).flatten()
     lost = torch.nonzero(rejected).flatten()
-    if len(lost) == 0 or len(fitting) == 0:
-        return q, 0
     kept = (weights > 0.0) & batch.mask
-    ceiling = float(norms[kept].max()) if bool(kept.any()) else float(norms.max())
+    if len(lost) == 0 or len(fitting) == 0 or not bool(kept.any()):
+        return q, 0
+    ceiling = float(norms[kept].max())  # the largest residual the weights still accept
 
     def truncated_cost(r: Tensor, rows: Tensor) -> Tensor:
         per_pair = r.norm(dim=-1).clamp(max=ceiling).square()
@@ -76,13 +75,31 @@ def rescue_frames(
         start = q[neighbour]
         candidate = solve_ik(chain, part, start, RESCUE_IK_ITERATIONS, pos_scale, rot_scale)
         with torch.no_grad():
-            pred = chain(candidate, part.anchor, part.readings)
+            pred = chain(*chain_arguments(candidate, part))
         r = pose_residual(pred, part.world, part.mask, pos_scale, rot_scale)
         cost = truncated_cost(r, lost)
-        better = cost < best_cost
+        # taken back only when every pose of the frame then fits as well as an accepted one: a
+        # frame with a truly wrong pose stays as the weighted fit left it
+        back = ((r.norm(dim=-1) <= ceiling) | ~part.mask).all(dim=1)
+        better = back & (cost < best_cost)
         best_q = torch.where(better[:, None], candidate, best_q)
         best_cost = torch.where(better, cost, best_cost)
     changed = (best_q != q[lost]).any(dim=1)
     out = q.clone()
     out[lost] = best_q
     return out, int(changed.sum())
+
+
+def _moves(chain, mask: Tensor) -> Tensor:
+    """``(m, n)`` the measured pairs whose pose depends on the frame's angles.
+
+    The anchor's and a static root's do not: a frame that measures only them fits whatever its
+    angles, so its angles are no start for a neighbour.
+    """
+    moving = mask.clone()
+    anchor, root = getattr(chain, "anchor", None), getattr(chain, "static_root", None)
+    if anchor is not None:
+        moving[:, anchor] = False
+    if root:
+        moving[:, list(chain.bodies).index(root)] = False
+    return moving

@@ -11,7 +11,7 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import forward_jacobian
+from kinid.identify.forward_ad import chain_arguments, forward_jacobian
 from kinid.identify.geometry_jacobian import residual_jacobians
 from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 
@@ -61,7 +61,7 @@ def solve_ik(
         n_dof = q.shape[1]
 
         def residual(qq: Tensor) -> Tensor:
-            pred = chain(qq, batch.anchor, batch.readings)
+            pred = chain(*chain_arguments(qq, batch))
             return pose_residual(pred, batch.world, batch.mask, pos_scale, rot_scale).flatten(1)
 
         no_theta = q.new_zeros(0)

@@ -113,6 +113,7 @@ def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torc
                 param.copy_(value.reshape(param.shape))
         angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
         run.refinement.iterations += first.iterations
+        run.refinement.rescued_frames += first.rescued_frames
         run.refinement.cost_start = first.cost_start
         run.refinement.history = first.history + run.refinement.history
         first = run.refinement
