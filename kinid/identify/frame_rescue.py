@@ -9,7 +9,7 @@ and a pair of weight 0 no longer pulls its angles anywhere. Such a frame stays o
 the estimate loses its information. Motion is smooth, so the angles of the nearest frames that
 fit are a good start for it: each rejected frame is solved again by inverse kinematics (geometry
 fixed) from the angles of its nearest fitting frame before and after it, and takes the result
-when every one of its poses then fits as well as an accepted one.
+when fewer of its poses are then off the accepted ones.
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def rescue_frames(
 
     Returns:
         The coordinates with the rescued frames' replaced, and how many frames were rescued:
-        every pose of such a frame now fits within the largest residual the weights accept, and
-        better than before (a pair's squared residual counted at most up to that one).
+        fewer poses of such a frame are now off the largest residual the weights accept, and
+        it fits better than before (a pair's squared residual counted at most up to that one).
     """
     rejected = ((weights <= 0.0) & batch.mask).any(dim=1)
     norms = residual.norm(dim=-1)
@@ -68,6 +68,7 @@ def rescue_frames(
         return (per_pair * batch.mask[rows]).sum(dim=1)
 
     part = batch[lost]
+    off_before = ((norms[lost] > ceiling) & part.mask).sum(dim=1)
     best_q, best_cost = q[lost], truncated_cost(residual[lost], lost)
     after = torch.searchsorted(fitting, lost).clamp(max=len(fitting) - 1)
     before = (after - 1).clamp(min=0)
@@ -78,10 +79,10 @@ def rescue_frames(
             pred = chain(*chain_arguments(candidate, part))
         r = pose_residual(pred, part.world, part.mask, pos_scale, rot_scale)
         cost = truncated_cost(r, lost)
-        # taken back only when every pose of the frame then fits as well as an accepted one: a
-        # frame with a truly wrong pose stays as the weighted fit left it
-        back = ((r.norm(dim=-1) <= ceiling) | ~part.mask).all(dim=1)
-        better = back & (cost < best_cost)
+        # taken back only when fewer of the frame's poses are then off the accepted ones: a
+        # frame whose wrong pose stays wrong stays as the weighted fit left it
+        off = ((r.norm(dim=-1) > ceiling) & part.mask).sum(dim=1)
+        better = (off < off_before) & (cost < best_cost)
         best_q = torch.where(better[:, None], candidate, best_q)
         best_cost = torch.where(better, cost, best_cost)
     changed = (best_q != q[lost]).any(dim=1)

@@ -227,7 +227,6 @@ def refine(
                 weights, cost, current = fresh, fresh_cost, trial
                 refreshes, rest = refreshes + 1, False
                 accelerate = None  # a new objective: the extrapolation's history is stale
-                damping = 1e-3  # and the damping that a rest point may have driven up
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
             accepted = False
             scale_t, scale_q = v.diagonal(), u.diagonal(dim1=1, dim2=2)
