@@ -20,11 +20,11 @@ from .conftest import REPO
 LOST = slice(100, 120)
 
 
-def _knee_at_truth(frames: int = 600):
-    """The true 1-DOF knee, its recording's training batch and the true angles."""
-    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, _, q = kinid.simulate(model, frames, noise_mm=0.5, noise_deg=0.2, seed=4)
-    chain = TrackedChain(model, recording.bodies)
+def _at_truth(model_file="knee_1dof.urdf", chain_type=TrackedChain, static_root=False, **sim):
+    """A true model's chain, its geometry, its recording's training batch and the true angles."""
+    model = kinid.load_robot(REPO / "models" / model_file)
+    recording, _, q = kinid.simulate(model, 600, noise_mm=0.5, noise_deg=0.2, seed=4, **sim)
+    chain = chain_type(model, recording.bodies, static_root=static_root)
     dataset = PoseDataset(recording, chain, 0.1)
     batch = dataset.batch(dataset.train_frames)
     q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
@@ -41,7 +41,7 @@ def _residual_and_weights(chain, batch, q):
 
 
 def test_a_stretch_of_lost_angles_is_restarted_from_its_neighbours():
-    chain, _, batch, q_true = _knee_at_truth()
+    chain, _, batch, q_true = _at_truth()
     q = q_true.clone()
     q[LOST] += 2.5  # the tibia half a turn away: every pair of the stretch is rejected
     r, weights = _residual_and_weights(chain, batch, q)
@@ -56,7 +56,7 @@ def test_a_stretch_of_lost_angles_is_restarted_from_its_neighbours():
 
 
 def test_a_wrong_pose_is_not_taken_back():
-    chain, _, batch, q_true = _knee_at_truth()
+    chain, _, batch, q_true = _at_truth()
     batch.world[LOST, 1, :, 3] += 0.2  # the tibia's cluster 20 cm off: wrong poses, right angles
     r, weights = _residual_and_weights(chain, batch, q_true)
     assert bool((weights[LOST, 1] == 0).all())
@@ -68,7 +68,7 @@ def test_a_wrong_pose_is_not_taken_back():
 
 
 def test_the_refinement_takes_lost_frames_back_into_the_fit():
-    chain, params, batch, q_true = _knee_at_truth()
+    chain, params, batch, q_true = _at_truth()
     q = q_true.clone()
     q[LOST] += 2.5
     angles, outcome = refine(chain, params, batch, q)
@@ -79,7 +79,7 @@ def test_the_refinement_takes_lost_frames_back_into_the_fit():
 
 
 def test_a_frame_with_only_the_anchor_measured_is_no_start():
-    chain, _, batch, q_true = _knee_at_truth()
+    chain, _, batch, q_true = _at_truth()
     tibia = chain.bodies.index("tibia")
     q = q_true.clone()
     q[LOST] += 2.5
@@ -103,15 +103,8 @@ class _ChainWithoutReadings(TrackedChain):
 
 
 def test_a_chain_that_takes_no_readings_is_refined_with_rejected_pairs():
-    model = kinid.load_robot(REPO / "models" / "knee_1dof.urdf")
-    recording, _, q = kinid.simulate(model, 600, noise_mm=0.5, noise_deg=0.2, seed=4)
-    chain = _ChainWithoutReadings(model, recording.bodies)
-    dataset = PoseDataset(recording, chain, 0.1)
-    batch = dataset.batch(dataset.train_frames)
+    chain, params, batch, q_true = _at_truth(chain_type=_ChainWithoutReadings)
     batch.world[LOST, 1, :, 3] += 0.2  # wrong poses: rejected, and the rescue tries them
-    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
-    params = chain.geometry_parameters((*groups, REGISTRATION))
-    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
     _, outcome = refine(chain, params, batch, q_true)
     assert outcome.converged and outcome.rescued_frames == 0
 
@@ -119,36 +112,18 @@ def test_a_chain_that_takes_no_readings_is_refined_with_rejected_pairs():
 def test_a_frame_with_a_wrong_pose_is_not_taken_back_by_fitting_it_unweighted():
     """One pose 30 mm off (rejected) beside one 5 mm off (down-weighted): IK on all of them
     would fit better unweighted, but the wrong pose still would not fit, so the frame stays."""
-    model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
-    recording, _, q = kinid.simulate(model, 600, noise_mm=0.5, noise_deg=0.2, seed=4)
-    chain = TrackedChain(model, recording.bodies)
-    dataset = PoseDataset(recording, chain, 0.1)
-    batch = dataset.batch(dataset.train_frames)
+    chain, params, batch, q_true = _at_truth("finger_4dof.urdf")
     batch.world[LOST, chain.bodies.index("proximal"), 0, 3] += 0.03
     batch.world[LOST, chain.bodies.index("middle"), 1, 3] += 0.005
-    groups = [g for g in model.parameter_groups() if g != BODY_TRANSFORMS]
-    params = chain.geometry_parameters((*groups, REGISTRATION))
-    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
     _, outcome = refine(chain, params, batch, q_true)
     assert outcome.rescued_frames == 0 and outcome.converged
     assert bool((outcome.weights[LOST, chain.bodies.index("proximal")] == 0).all())
 
 
 def test_a_frame_measuring_only_a_static_base_is_no_start():
-    model = kinid.load_robot(REPO / "models" / "arm_6dof.urdf")
-    recording, _, q = kinid.simulate(
-        model,
-        600,
-        noise_mm=0.5,
-        noise_deg=0.2,
-        seed=4,
-        track=["base_link", "link6"],
-        root_motion=False,
+    chain, _, batch, q_true = _at_truth(  # registered: the static base is no anchor
+        "arm_6dof.urdf", static_root=True, track=["base_link", "link6"], root_motion=False
     )
-    chain = TrackedChain(model, recording.bodies, static_root=True)  # registered, no anchor
-    dataset = PoseDataset(recording, chain, 0.1)
-    batch = dataset.batch(dataset.train_frames)
-    q_true = torch.as_tensor(q[dataset.train_frames], dtype=torch.float64)
     q_lost = q_true.clone()
     q_lost[LOST, 0] += 2.5
     flange = chain.bodies.index("link6")

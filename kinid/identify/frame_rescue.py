@@ -62,26 +62,25 @@ def rescue_frames(
     if len(lost) == 0 or len(fitting) == 0 or not bool(kept.any()):
         return q, 0
     ceiling = float(norms[kept].max())  # the largest residual the weights still accept
-
-    def truncated_cost(r: Tensor, rows: Tensor) -> Tensor:
-        per_pair = r.norm(dim=-1).clamp(max=ceiling).square()
-        return (per_pair * batch.mask[rows]).sum(dim=1)
-
     part = batch[lost]
-    off_before = ((norms[lost] > ceiling) & part.mask).sum(dim=1)
-    best_q, best_cost = q[lost], truncated_cost(residual[lost], lost)
+
+    def judged(r: Tensor) -> tuple[Tensor, Tensor]:
+        """Per lost frame: its poses off the accepted ones, and its cost truncated there."""
+        pair_norms = r.norm(dim=-1)
+        off = ((pair_norms > ceiling) & part.mask).sum(dim=1)
+        return off, (pair_norms.clamp(max=ceiling).square() * part.mask).sum(dim=1)
+
+    off_before, best_cost = judged(residual[lost])
+    best_q = q[lost]
     after = torch.searchsorted(fitting, lost).clamp(max=len(fitting) - 1)
     before = (after - 1).clamp(min=0)
     for neighbour in (fitting[before], fitting[after]):
-        start = q[neighbour]
-        candidate = solve_ik(chain, part, start, RESCUE_IK_ITERATIONS, pos_scale, rot_scale)
+        candidate = solve_ik(chain, part, q[neighbour], RESCUE_IK_ITERATIONS, pos_scale, rot_scale)
         with torch.no_grad():
             pred = chain(*chain_arguments(candidate, part))
-        r = pose_residual(pred, part.world, part.mask, pos_scale, rot_scale)
-        cost = truncated_cost(r, lost)
+        off, cost = judged(pose_residual(pred, part.world, part.mask, pos_scale, rot_scale))
         # taken back only when fewer of the frame's poses are then off the accepted ones: a
         # frame whose wrong pose stays wrong stays as the weighted fit left it
-        off = ((r.norm(dim=-1) > ceiling) & part.mask).sum(dim=1)
         better = (off < off_before) & (cost < best_cost)
         best_q = torch.where(better[:, None], candidate, best_q)
         best_cost = torch.where(better, cost, best_cost)

@@ -99,6 +99,9 @@ def refine(
     def all_residuals(theta_vec: Tensor, q_mat: Tensor) -> Tensor:
         return torch.cat([residual(theta_vec, q_mat[s], batch[s]) for s in pieces])
 
+    def weights_of(r: Tensor) -> Tensor:
+        return robust_weights(r, batch.mask, settings.huber, settings.reject, settings.per_body)
+
     def weighted_on(s: slice, weights: Tensor):
         """The weighted, flattened ``(c, k)`` residual of the frames ``s`` as a function."""
         part, sqrt_w = batch[s], weights[s].sqrt().unsqueeze(-1)
@@ -178,7 +181,7 @@ def refine(
     def minimize(theta: Tensor, q: Tensor):
         """Levenberg-Marquardt with geodesic acceleration at the current scales."""
         r = all_residuals(theta, q)
-        weights = robust_weights(r, batch.mask, settings.huber, settings.reject, settings.per_body)
+        weights = weights_of(r)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
         dof = residual_dof(chain, batch, r, n_theta)
@@ -200,7 +203,7 @@ def refine(
 
         rest = False  # no progress left under the current weights
         for _ in range(settings.max_iterations - outcome.iterations):
-            if current is None:
+            if current is None and not rest:  # at rest the weights are renewed first
                 current = normal_equations(theta, q, weights)
             if rest or (not reweighting and settled(current, cost)):
                 if refreshes < MAX_REFRESHES and n_dof > 0:
@@ -215,16 +218,12 @@ def refine(
                         r = all_residuals(theta, q)
                 # the weights of the residuals here, not where they were frozen: identical
                 # data must give one answer whatever path the iteration took to it
-                fresh = robust_weights(
-                    r, batch.mask, settings.huber, settings.reject, settings.per_body
-                )
-                fresh_cost = float((fresh.unsqueeze(-1) * r.square()).sum())
-                trial = normal_equations(theta, q, fresh)
-                if refreshes >= MAX_REFRESHES or settled(trial, fresh_cost):
-                    weights, cost, current = fresh, fresh_cost, trial
+                weights = weights_of(r)
+                cost = float((weights.unsqueeze(-1) * r.square()).sum())
+                current = normal_equations(theta, q, weights)
+                if refreshes >= MAX_REFRESHES or settled(current, cost):
                     converged = True
                     break
-                weights, cost, current = fresh, fresh_cost, trial
                 refreshes, rest = refreshes + 1, False
                 accelerate = None  # a new objective: the extrapolation's history is stale
             u, w, v, g_q, g_t = current.u, current.w, current.v, current.g_q, current.g_t
@@ -280,9 +279,7 @@ def refine(
             if reweighting:
                 # iteratively reweighted; then the weights stay, so the objective is fixed and
                 # the convergence test is meaningful (a hard rejection threshold can cycle)
-                weights = robust_weights(
-                    r, batch.mask, settings.huber, settings.reject, settings.per_body
-                )
+                weights = weights_of(r)
                 cost = float((weights.unsqueeze(-1) * r.square()).sum())
                 reweighting = outcome.iterations < settings.reweight_iterations
             else:
@@ -300,9 +297,7 @@ def refine(
 
     with torch.no_grad():
         start = all_residuals(theta, q)
-        start_weights = robust_weights(
-            start, batch.mask, settings.huber, settings.reject, settings.per_body
-        )
+        start_weights = weights_of(start)
         outcome.cost_start = float((start_weights.unsqueeze(-1) * start.square()).sum())
         theta, q, r, weights, cost, current, outcome.converged = minimize(theta, q)
         if current is None:
