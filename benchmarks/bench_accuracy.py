@@ -9,14 +9,17 @@ error (mm) of:
 - ``identify``: ``kinid identify --robot start.urdf --data data.npz`` run as a subprocess with
   the CLI's default settings (so what is measured is what a user gets), with its wall time,
   ``val_mse`` and the reported standard errors (``joints.<name>.std``, when refinement ran);
-- ``floor``: the noise floor, the same estimator (:func:`kinid.identify.refine.refine`) started
+- ``floor``: the noise floor, the same estimator (:func:`kinid.identify.refinement.refine.refine`)
+started
   at the truth: the true model with the true tracker offsets, the true per-frame angles;
 - ``sara`` (1-DOF knee only): the classical functional reference, SARA's axis with the SCoRE
-  least-squares point on it (:func:`kinid.identify.functional.sara_axis`) from the raw femur and
+  least-squares point on it (:func:`kinid.identify.start.functional.sara_axis`) from the raw femur
+  and
   tibia poses of the training frames. Those are the tracker (measured) frames, the frames in which
   ``truth.json`` and ``report.json`` express the joints, so the estimates compare directly;
 - ``functional`` (1-DOF knee only): kinid's own cheap start
-  (:func:`kinid.identify.functional.hinge_axis` and :func:`kinid.identify.functional.pivot_point`).
+  (:func:`kinid.identify.start.functional.hinge_axis` and
+  :func:`kinid.identify.start.functional.pivot_point`).
 
 Cases: ``knee_1dof`` (femur, tibia tracked), ``knee_3dof`` (femur, tibia; two untracked
 intermediate bodies), ``finger_4dof`` (every segment tracked), ``arm_6dof`` (only base and flange).
@@ -211,8 +214,8 @@ def _training_frames(recording, val_fraction: float) -> tuple[np.ndarray, np.nda
 
 def _references(case: Case, recording, truth: dict) -> list[dict]:
     """SARA (+ SCoRE point) and kinid's functional start on the two tracked segments."""
-    from kinid.identify.functional import hinge_axis, pivot_point, relative_poses, sara_axis
     from kinid.identify.run import IdentifyConfig
+    from kinid.identify.start.functional import hinge_axis, pivot_point, relative_poses, sara_axis
     from kinid.tools.evaluate import compare_joints
 
     (joint,) = truth["joints"]

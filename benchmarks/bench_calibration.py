@@ -43,8 +43,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import kinid  # noqa: E402
-from kinid.identify.calibration_gauge import fold_into_origin  # noqa: E402
 from kinid.identify.config import IdentifyConfig  # noqa: E402
+from kinid.identify.gauges.calibration import fold_into_origin  # noqa: E402
 from kinid.tools.calibration_sim import joint_space_samples, simulate_calibration  # noqa: E402
 from kinid.tools.evaluate import compare_joints  # noqa: E402
 from kinid.tools.simulate import perturb  # noqa: E402

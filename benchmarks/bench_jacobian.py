@@ -1,9 +1,11 @@
 """Benchmark: the refinement's Jacobians, forward-mode AD through the chain vs. along the tree.
 
-Times :func:`kinid.identify.geometry_jacobian.autodiff_jacobians` (what the refinement's
-``normal_equations`` does: :func:`kinid.identify.ik.forward_jacobian` for ``jq`` and ``jt``, one
+Times :func:`kinid.identify.refinement.geometry_jacobian.autodiff_jacobians` (what the refinement's
+``normal_equations`` does: :func:`kinid.identify.refinement.ik.forward_jacobian` for ``jq`` and
+``jt``, one
 tangent per column through the whole chain) against
-:func:`kinid.identify.geometry_jacobian.residual_jacobians` (local derivatives propagated along
+:func:`kinid.identify.refinement.geometry_jacobian.residual_jacobians` (local derivatives
+propagated along
 the tree) on the weighted pose residual of a chunk of frames, learning the axes, positions and
 tracker offsets, in float64. Cases:
 
@@ -11,7 +13,7 @@ tracker offsets, in float64. Cases:
   hinges, 7 tracked bodies, p = 84), a 445-frame chunk; ``real-all``: all 2700 training frames
   in one call; ``real-chunks``: all 2700 in chunks of 445, as the refinement goes through them
   (forward-mode AD one chunk at a time against
-  :func:`~kinid.identify.geometry_jacobian.residual_jacobian_chunks`);
+  :func:`~kinid.identify.refinement.geometry_jacobian.residual_jacobian_chunks`);
 * ``demo``: the bundled ``models/hand.urdf`` + ``models/hand_demo.npz``, a 445-frame chunk.
 
 Each cell runs both once (they are checked to agree), then the two alternately ``--repeats``
@@ -43,8 +45,8 @@ import torch
 
 import kinid
 from kinid.identify.chain import TrackedChain
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.geometry_jacobian import (
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.refinement.geometry_jacobian import (
     autodiff_jacobians,
     residual_jacobian_chunks,
     residual_jacobians,

@@ -21,13 +21,13 @@ try:
     from kinid.errors import UnknownNameError as UnknownNameError
     from kinid.hookspecs import hookimpl as hookimpl
     from kinid.identify.config import IdentifyConfig as IdentifyConfig
-    from kinid.identify.encoder import Encoder as Encoder
-    from kinid.identify.encoder import EncoderContext as EncoderContext
-    from kinid.identify.encoder import Latent as Latent
-    from kinid.identify.regularizer import Regularizer as Regularizer
-    from kinid.identify.regularizer import RegularizerContext as RegularizerContext
+    from kinid.identify.learning.encoder import Encoder as Encoder
+    from kinid.identify.learning.encoder import EncoderContext as EncoderContext
+    from kinid.identify.learning.encoder import Latent as Latent
+    from kinid.identify.learning.regularizer import Regularizer as Regularizer
+    from kinid.identify.learning.regularizer import RegularizerContext as RegularizerContext
+    from kinid.identify.learning.training import TrainSettings as TrainSettings
     from kinid.identify.run import identify as identify
-    from kinid.identify.training import TrainSettings as TrainSettings
     from kinid.model.formats.base import ModelFormat as ModelFormat
     from kinid.model.joint_element import JointElement as JointElement
     from kinid.model.joint_type import JointLine as JointLine

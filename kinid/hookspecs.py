@@ -15,8 +15,8 @@ import pluggy
 if TYPE_CHECKING:
     import click
 
-    from kinid.identify.encoder import Encoder
-    from kinid.identify.regularizer import Regularizer
+    from kinid.identify.learning.encoder import Encoder
+    from kinid.identify.learning.regularizer import Regularizer
     from kinid.model.formats.base import ModelFormat
     from kinid.model.joint_type import JointType
     from kinid.recording.format import RecordingFormat

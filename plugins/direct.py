@@ -2,7 +2,8 @@
 
 A baseline with no approximation error from a network: every training frame owns its own q,
 learned with the geometry. Frames outside the training set (validation, export) are solved by
-per-frame inverse kinematics on the current geometry (:func:`kinid.identify.ik.solve_ik`), starting
+per-frame inverse kinematics on the current geometry
+(:func:`kinid.identify.refinement.ik.solve_ik`), starting
 from the training frame nearest in time. With a variational regularizer it also learns a per-frame
 log-variance. Options: ``ik_iterations`` (default 50).
 """
@@ -15,8 +16,8 @@ from torch import Tensor
 
 import kinid
 from kinid.identify.batch import Batch
-from kinid.identify.encoder import Encoder, EncoderContext, Latent
-from kinid.identify.ik import solve_ik
+from kinid.identify.learning.encoder import Encoder, EncoderContext, Latent
+from kinid.identify.refinement.ik import solve_ik
 from kinid.options import parse_options
 
 

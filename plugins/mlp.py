@@ -40,7 +40,7 @@ import kinid
 from kinid.errors import ConfigError
 from kinid.geometry import so3_log
 from kinid.identify.batch import Batch
-from kinid.identify.encoder import Encoder, EncoderContext, Latent
+from kinid.identify.learning.encoder import Encoder, EncoderContext, Latent
 from kinid.options import as_bool, as_int_tuple, parse_options
 
 ACTIVATIONS = {

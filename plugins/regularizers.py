@@ -20,8 +20,8 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.encoder import Latent
+from kinid.identify.learning.regularizer import Regularizer, RegularizerContext
 
 
 class AERegularizer(Regularizer):

@@ -1,7 +1,8 @@
 """The ``smooth`` regularizer: joint coordinates that change smoothly in time.
 
 The trainer batches the training frames as windows of ``L`` consecutive frames
-(``-R window=L``, default 16; :attr:`kinid.identify.regularizer.Regularizer.batching`). In each
+(``-R window=L``, default 16; :attr:`kinid.identify.learning.regularizer.Regularizer.batching`). In
+each
 window, with frames ``k`` at times ``t_k`` and encoded coordinates ``q_k``, the steps are
 ``h_k = t_{k+1} - t_k`` and the finite differences, exact on an uneven time grid, are
 
@@ -35,8 +36,8 @@ import torch
 from torch import Tensor
 
 import kinid
-from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.encoder import Latent
+from kinid.identify.learning.regularizer import Regularizer, RegularizerContext
 
 __all__ = ["SmoothRegularizer"]
 

@@ -7,7 +7,7 @@ import copy
 import pytest
 import torch
 
-from kinid.identify.adam import Adam
+from kinid.identify.learning.adam import Adam
 
 
 def _problem(seed: int, dtype=torch.float64):

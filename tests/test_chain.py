@@ -8,7 +8,7 @@ import torch
 
 import kinid
 from kinid.identify.chain import REGISTRATION, TrackedChain
-from kinid.identify.dataset import PoseDataset
+from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.metrics import pose_residual
 from kinid.tools.simulate import simulate
 

@@ -23,11 +23,11 @@ import kinid
 from kinid.atomic import WriteError, atomic_write
 from kinid.cli.main import cli
 from kinid.identify.config import IdentifyConfig
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.learning.regularizer import Regularizer
+from kinid.identify.learning.training import Trainer, TrainSettings
 from kinid.identify.run import DEFAULT_STAGES, identify
 from kinid.identify.stages.autoencoder import AutoencoderStage
 from kinid.identify.stages.initial_guess import InitialGuessStage
-from kinid.identify.training import Trainer, TrainSettings
 from kinid.runs.checkpoint import Checkpointer, CheckpointError
 from kinid.runs.layout import CHECKPOINT_FILE, INPUTS_FILE
 from kinid.runs.outputs import OUTPUT_FILES

@@ -9,7 +9,7 @@ import pytest
 
 import kinid
 from kinid.identify.config import IdentifyConfig
-from kinid.identify.training import TrainSettings
+from kinid.identify.learning.training import TrainSettings
 from kinid.tools.grid import make_grid
 
 from .conftest import REPO

@@ -7,7 +7,7 @@ import pytest
 
 import kinid
 from kinid.identify.chain import TrackedChain
-from kinid.identify.dataset import MIN_TRAIN_FRAMES, PoseDataset
+from kinid.identify.learning.dataset import MIN_TRAIN_FRAMES, PoseDataset
 from kinid.tools.simulate import simulate
 
 from .conftest import REPO

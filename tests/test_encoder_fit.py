@@ -9,10 +9,10 @@ import numpy as np
 import torch
 
 import kinid
-from kinid.identify.encoder_fit import fit_encoder_to_angles
-from kinid.identify.ik import solve_ik
+from kinid.identify.learning.encoder_fit import fit_encoder_to_angles
+from kinid.identify.learning.training import coordinate_scales, encode_frames
+from kinid.identify.refinement.ik import solve_ik
 from kinid.identify.run import DEFAULT_STAGES, IdentifyConfig, identify
-from kinid.identify.training import coordinate_scales, encode_frames
 from tests.conftest import KNEE
 
 RUN = {"epochs": 3, "warmup_epochs": 3, "refine_iterations": 20}

@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 import kinid
 from kinid.geometry import so3_exp, so3_log
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import IdentifyConfig, identify
 from kinid.identify.stages.prepare import PrepareStage
-from kinid.identify.training import TrainSettings
 from kinid.tools.evaluate import compare_joints, summary
 from kinid.tools.simulate import simulate
 

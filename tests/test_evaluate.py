@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 import kinid
 from kinid.cli.main import cli
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.evaluate import compare_joints, summary
 
 from .conftest import REPO

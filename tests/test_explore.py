@@ -1,4 +1,4 @@
-"""Exploring the optima of a tracked pair with several hinges (kinid.identify.explore).
+"""Exploring the optima of a tracked pair with several hinges (kinid.identify.start.explore).
 
 A 3-hinge knee (flexion, varus, rotation between femur and tibia) whose model file has the
 flexion and varus axes swapped: the functional start puts the data's flexion axis on the varus
@@ -17,9 +17,9 @@ import pytest
 from click.testing import CliRunner
 
 from kinid.cli.main import cli
-from kinid.identify.diagnostics import identifiability
-from kinid.identify.explore import _widen
-from kinid.identify.restarts import starts
+from kinid.identify.start.explore import _widen
+from kinid.identify.start.restarts import starts
+from kinid.identify.uncertainty.diagnostics import identifiability
 from kinid.tools.evaluate import compare_joints
 
 from .conftest import StopOnce
@@ -129,8 +129,8 @@ def test_a_run_stopped_before_the_exploration_resumes_to_the_same_result(swapped
     """The exploration restarts from ``start_state``, which the checkpoint keeps."""
     import kinid
     from kinid.identify.config import IdentifyConfig
+    from kinid.identify.learning.training import TrainSettings
     from kinid.identify.run import DEFAULT_STAGES, identify
-    from kinid.identify.training import TrainSettings
     from kinid.recording.io import read_recording
     from kinid.runs.checkpoint import Checkpointer
 

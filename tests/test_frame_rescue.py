@@ -8,11 +8,11 @@ import torch
 
 import kinid
 from kinid.identify.chain import REGISTRATION, TrackedChain
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.frame_rescue import rescue_frames
+from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.metrics import pose_residual
-from kinid.identify.refine import RefineSettings, refine
-from kinid.identify.residual_weights import robust_weights
+from kinid.identify.refinement.frame_rescue import rescue_frames
+from kinid.identify.refinement.refine import RefineSettings, refine
+from kinid.identify.refinement.residual_weights import robust_weights
 from kinid.model.kinematic_model import BODY_TRANSFORMS
 
 from .conftest import REPO

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix, np_rotvec_to_matrix
-from kinid.identify.functional import (
+from kinid.identify.start.functional import (
     hinge_axis,
     pivot_point,
     relative_poses,

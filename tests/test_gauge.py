@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
 from kinid.identify.chain import TrackedChain
-from kinid.identify.gauge import canonicalize, rotation_about_line, twist_angle
+from kinid.identify.gauges.canonical import canonicalize, rotation_about_line, twist_angle
 
 from .conftest import REPO
 

@@ -3,7 +3,7 @@
 Every case evaluates the refinement's weighted residual (``refine``'s ``weighted_on``) at a
 random geometry θ (random, non-unit tracker quaternions included) and random q, with random
 weights and some pairs masked out, and compares :func:`residual_jacobians` with
-:func:`kinid.identify.ik.forward_jacobian` on it, in float64.
+:func:`kinid.identify.refinement.ik.forward_jacobian` on it, in float64.
 """
 
 from __future__ import annotations
@@ -21,17 +21,21 @@ import kinid
 from kinid.geometry import quat_to_matrix
 from kinid.identify.batch import Batch
 from kinid.identify.chain import REGISTRATION, TrackedChain
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.geometry_jacobian import (
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.metrics import pose_residual
+from kinid.identify.refinement.geometry_jacobian import (
     entries_per_frame,
     residual_jacobian_blocks,
     residual_jacobian_chunks,
     residual_jacobians,
 )
-from kinid.identify.ik import forward_jacobian
-from kinid.identify.jacobian_blocks import ChunkJacobian
-from kinid.identify.local_jacobians import UnsupportedChain, chain_factors, quat_matrix_derivative
-from kinid.identify.metrics import pose_residual
+from kinid.identify.refinement.ik import forward_jacobian
+from kinid.identify.refinement.jacobian_blocks import ChunkJacobian
+from kinid.identify.refinement.local_jacobians import (
+    UnsupportedChain,
+    chain_factors,
+    quat_matrix_derivative,
+)
 from kinid.model.kinematic_model import TRACKER
 
 from . import universal_joint

@@ -10,9 +10,9 @@ import torch
 
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import DEFAULT_STAGES, IdentifyConfig, identify
-from kinid.identify.training import TrainSettings
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.simulate import simulate
 
 from .conftest import REPO
@@ -137,7 +137,7 @@ def test_registered_chain_learns_the_world_registration():
     joint = run.report["joints"]["knee_flexion"]
     assert joint["parent_frame"] == "world" and joint["child_frame"] == "tibia"
     # at the true geometry, the encoder-free check: IK reproduces the data exactly
-    from kinid.identify.ik import solve_ik
+    from kinid.identify.refinement.ik import solve_ik
 
     batch = run.dataset.batch(run.dataset.val_frames)
     q = solve_ik(run.chain, batch, run.model.qpos0())

@@ -7,8 +7,8 @@ import torch
 
 import kinid
 from kinid.identify.chain import TrackedChain
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.ik import solve_ik
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.refinement.ik import solve_ik
 from kinid.tools.simulate import simulate
 
 from .conftest import REPO

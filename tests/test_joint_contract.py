@@ -26,10 +26,10 @@ from kinid.geometry import (
     rodrigues,
 )
 from kinid.identify.chain import TrackedChain
-from kinid.identify.gauge import canonicalize
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.gauges.canonical import canonicalize
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import DEFAULT_STAGES, IdentifyConfig, identify
-from kinid.identify.training import TrainSettings
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.model.joint_element import JointElement
 from kinid.model.joint_type import AXES, POSITIONS, JointType
 from kinid.model.spec import JointSpec

@@ -75,7 +75,7 @@ def test_closed_forms_match_finite_differences(seed, type_name):
 @pytest.mark.parametrize("type_name", ["revolute", "prismatic"])
 def test_closed_forms_equal_the_forward_mode_path(type_name, monkeypatch):
     from kinid.identify.chain import TrackedChain
-    from kinid.identify.local_jacobians import chain_factors, joint_jacobian
+    from kinid.identify.refinement.local_jacobians import chain_factors, joint_jacobian
     from kinid.model.kinematic_model import KinematicModel
     from kinid.model.spec import FrameSpec, ModelSpec
 

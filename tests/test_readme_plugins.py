@@ -18,7 +18,7 @@ import kinid
 from kinid import hookspecs
 from kinid.cli.main import cli
 from kinid.identify.config import IdentifyConfig
-from kinid.identify.training import TrainSettings
+from kinid.identify.learning.training import TrainSettings
 from kinid.plugins.manager import encoders, joint_types, recording_formats, regularizers
 from kinid.tools.simulate import perturb
 

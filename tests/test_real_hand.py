@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import kinid
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.training import TrainSettings
 from kinid.tools.simulate import perturb, simulate
 
 from .conftest import REPO, SHARED_DATA

@@ -9,12 +9,12 @@ import pytest
 import torch
 
 import kinid
-from kinid.identify.arrow import Normal, newton_decrement
-from kinid.identify.diagnostics import identifiability
-from kinid.identify.joint_geometry import joint_geometry
-from kinid.identify.refine import refine
+from kinid.identify.learning.training import TrainSettings, encode_frames
+from kinid.identify.refinement.arrow import Normal, newton_decrement
+from kinid.identify.refinement.refine import refine
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.training import TrainSettings, encode_frames
+from kinid.identify.uncertainty.diagnostics import identifiability
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.evaluate import compare_joints, summary
 from kinid.tools.noise_floor import noise_floor
 from kinid.tools.simulate import perturb
@@ -136,7 +136,7 @@ def test_a_multi_line_joint_is_as_well_determined_as_its_worst_line_on_its_bette
 
 def test_the_refinement_in_small_frame_chunks_equals_one_chunk():
     """Memory is bounded by chunking the frames; the steps must not change with the chunk."""
-    from kinid.identify.refine import RefineSettings
+    from kinid.identify.refinement.refine import RefineSettings
 
     start, recording, _, _ = _start_and_data()
     config = IdentifyConfig(refine=False, warmup_epochs=3, train=TrainSettings(epochs=0))

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import pytest
 
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.training import TrainSettings
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.evaluate import compare_joints, summary
 
 from .conftest import tilted_knee

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 import kinid
-from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.encoder import Latent
+from kinid.identify.learning.regularizer import Regularizer, RegularizerContext
 from kinid.identify.run import IdentifyConfig, identify
 from kinid.plugins.manager import regularizers
 from kinid.tools.simulate import simulate

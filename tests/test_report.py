@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 import kinid
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.version import versions
 
 from .conftest import REPO

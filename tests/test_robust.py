@@ -9,8 +9,8 @@ import pytest
 
 import kinid
 from kinid.geometry import np_axis_angle_quat, np_quat_to_matrix
+from kinid.identify.learning.training import TrainSettings
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.training import TrainSettings
 from kinid.recording.recording import Recording
 from kinid.tools.evaluate import compare_joints, summary
 from kinid.tools.simulate import perturb

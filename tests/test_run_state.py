@@ -11,8 +11,8 @@ import torch
 
 import kinid
 from kinid.identify.config import IdentifyConfig
+from kinid.identify.learning.training import HistoryRow, TrainOutcome, TrainSettings
 from kinid.identify.run import CHECKPOINT, DEFAULT_STAGES, IdentifyRun, Saved, identify
-from kinid.identify.training import HistoryRow, TrainOutcome, TrainSettings
 from kinid.runs.state import load_run_state, pack, run_state, unpack
 from kinid.tools.simulate import simulate
 

@@ -11,12 +11,12 @@ import torch
 
 import kinid
 from kinid.identify.chain import TrackedChain
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.encoder import Latent
-from kinid.identify.joint_geometry import joint_geometry
-from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.learning.encoder import Latent
+from kinid.identify.learning.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.training import Trainer, TrainSettings, encode_frames
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.training import Trainer, TrainSettings, encode_frames
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.plugins.manager import regularizers
 from kinid.recording.recording import Recording
 from kinid.tools.simulate import simulate

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 import kinid
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.learning.regularizer import Regularizer
+from kinid.identify.learning.train_state import capped_epochs
+from kinid.identify.learning.training import Trainer, TrainSettings
 from kinid.identify.run import IdentifyConfig, identify
-from kinid.identify.train_state import capped_epochs
-from kinid.identify.training import Trainer, TrainSettings
 from kinid.tools.simulate import simulate
 
 from .conftest import REPO

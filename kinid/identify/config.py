@@ -18,8 +18,8 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import torch
 
 from kinid.errors import ConfigError
-from kinid.identify.encoder_fit import REFIT_EPOCHS
-from kinid.identify.training import (
+from kinid.identify.learning.encoder_fit import REFIT_EPOCHS
+from kinid.identify.learning.training import (
     DEFAULT_EPOCHS,
     PLATEAU_PATIENCE,
     REFINED_MAX_STEPS,
@@ -73,12 +73,13 @@ class IdentifyConfig:
     joint lines and tracker offsets make redundant)."""
     init: str = "auto"
     """Starting geometry: ``file`` (the model file's, trackers at the body frames), ``functional``
-    (:func:`kinid.identify.functional_start.functional_start`: hinges between tracked bodies on
+    (:func:`kinid.identify.start.functional_start.functional_start`: hinges between tracked bodies
+    on
     the data's functional axes and pivots, tracker offsets from a reference frame; needs a tracked
     root segment), or ``auto`` (``functional`` when the root segment is tracked, else ``file``)."""
     refine: bool = True
     """Refine geometry and the training frames' angles by Levenberg-Marquardt after the
-    autoencoder (:mod:`kinid.identify.refine`), then fit the encoder to the result."""
+    autoencoder (:mod:`kinid.identify.refinement.refine`), then fit the encoder to the result."""
     refine_frames: int = 5000
     """Most training frames (evenly spaced) the refinement uses."""
     robust: bool = True
@@ -89,14 +90,14 @@ class IdentifyConfig:
     """Most Levenberg-Marquardt iterations (it stops on convergence)."""
     explore: bool = True
     """After the refinement, restart it from the other functional starts of every tracked pair
-    with several hinges and keep the lowest cost (:mod:`kinid.identify.explore`)."""
+    with several hinges and keep the lowest cost (:mod:`kinid.identify.start.explore`)."""
     warmup_epochs: int | None = None
     """Epochs fitting only the encoder to the starting geometry (and, without a refinement, to
     a changed gauge it cannot follow exactly); None is :data:`REFINED_WARMUP_EPOCHS` before a
     refinement, :data:`WARMUP_EPOCHS` without one (:meth:`resolved`)."""
     refit_epochs: int = REFIT_EPOCHS
     """Epochs fitting only the encoder to the refined frames' coordinates after the refinement
-    (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`); 0 keeps the encoder as the
+    (:func:`kinid.identify.learning.encoder_fit.fit_encoder_to_angles`); 0 keeps the encoder as the
     autoencoder left it."""
     reading_scale: bool = False
     """With joint readings, learn a scale of each reading besides its offset
@@ -110,7 +111,8 @@ class IdentifyConfig:
 
         Args:
             options: Field names of :class:`IdentifyConfig` and of
-                :class:`kinid.identify.training.TrainSettings` (flat, as the command line and a
+                :class:`kinid.identify.learning.training.TrainSettings` (flat, as the command line
+                and a
                 grid give them) and ``train`` as a mapping (as :meth:`as_dict` writes it); the
                 flat ones win. Absent fields keep their defaults. Values are converted to the
                 field's type: numbers from numbers or strings, booleans from ``true``/``false``
@@ -191,14 +193,17 @@ class IdentifyConfig:
 
         The autoencoder's epochs default to :data:`REFINED_EPOCHS` when the refinement follows
         (it only has to bring the geometry into the refinement's reach and give the encoder a
-        start) and to :data:`kinid.identify.training.DEFAULT_EPOCHS` otherwise; it then also
+        start) and to :data:`kinid.identify.learning.training.DEFAULT_EPOCHS` otherwise; it then
+        also
         stops on a plateau of the validation loss
-        (:data:`kinid.identify.training.PLATEAU_PATIENCE` evaluations without a 1 % gain). The
+        (:data:`kinid.identify.learning.training.PLATEAU_PATIENCE` evaluations without a 1 % gain).
+        The
         warm-up is :data:`REFINED_WARMUP_EPOCHS` or :data:`WARMUP_EPOCHS` epochs the same way.
         Before a refinement the stages' epochs are also capped by a budget of Adam steps
-        (:data:`kinid.identify.training.REFINED_MAX_STEPS` for the autoencoder,
+        (:data:`kinid.identify.learning.training.REFINED_MAX_STEPS` for the autoencoder,
         :data:`REFINED_WARMUP_STEPS` for the warm-up, and
-        :data:`kinid.identify.encoder_fit.REFIT_STEPS` for the refit), so that a long recording
+        :data:`kinid.identify.learning.encoder_fit.REFIT_STEPS` for the refit), so that a long
+        recording
         (more steps per epoch) does not train longer than a short one needs.
         """
         train = self.train

@@ -6,16 +6,19 @@
 1. ``prepare``: trackers on the recorded bodies, the train/validation split, the encoder and the
    regularizer from their plugins, the geometry to learn.
 2. ``initial guess``: the starting geometry (the model file's, or the functional start of
-   :mod:`kinid.identify.functional_start`) and its errors, with the encoder fitted to it while the
+   :mod:`kinid.identify.start.functional_start`) and its errors, with the encoder fitted to it
+   while the
    geometry is frozen.
 3. ``autoencoder``: encoder and geometry trained together
-   (:class:`kinid.identify.training.Trainer`).
+   (:class:`kinid.identify.learning.training.Trainer`).
 4. ``refine`` (``refine=True``, the default): Levenberg-Marquardt on geometry and angles
-   (:mod:`kinid.identify.refine`) with robust weights, and the standard errors of the joints.
+   (:mod:`kinid.identify.refinement.refine`) with robust weights, and the standard errors of the
+   joints.
    ``explore`` (``explore=True``, the default): for tracked pairs with several hinges, the
    refinement restarted from the other functional starts, the lowest cost kept, optima that fit
-   as well reported (:mod:`kinid.identify.explore`).
-5. ``gauge``: the canonical gauge (:mod:`kinid.identify.gauge`: point, axis sense, angle offset);
+   as well reported (:mod:`kinid.identify.start.explore`).
+5. ``gauge``: the canonical gauge (:mod:`kinid.identify.gauges.canonical`: point, axis sense, angle
+offset);
    the encoder follows it, and is refitted to the refined geometry.
 6. ``report``: encoded angles of every frame, metrics, joint geometry in the measured frames,
    per-joint identifiability.
@@ -44,12 +47,13 @@ from kinid.atomic import WriteError
 from kinid.errors import KinidError
 from kinid.identify.chain import TrackedChain
 from kinid.identify.config import IdentifyConfig
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.encoder import Encoder
-from kinid.identify.encoder_fit import AngleFit
-from kinid.identify.gauge import GaugeFix
-from kinid.identify.refine import RefineOutcome
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.gauges.canonical import GaugeFix
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.learning.encoder import Encoder
+from kinid.identify.learning.encoder_fit import AngleFit
+from kinid.identify.learning.regularizer import Regularizer
+from kinid.identify.learning.training import HistoryRow, TrainOutcome
+from kinid.identify.refinement.refine import RefineOutcome
 from kinid.identify.stages.autoencoder import AutoencoderStage
 from kinid.identify.stages.base import Stage
 from kinid.identify.stages.explore import ExploreStage
@@ -58,7 +62,6 @@ from kinid.identify.stages.initial_guess import InitialGuessStage
 from kinid.identify.stages.prepare import PrepareStage
 from kinid.identify.stages.refine import RefineStage
 from kinid.identify.stages.report import ReportStage
-from kinid.identify.training import HistoryRow, TrainOutcome
 from kinid.model.kinematic_model import KinematicModel
 from kinid.recording.recording import Recording
 
@@ -159,7 +162,7 @@ class IdentifyRun:
     """The chain's state before the initial guess (file geometry, trackers at their first
     offsets): where the exploration's restarts begin."""
     exploration: dict | None = _saved(Saved.VALUE, default=None)
-    """What the explore stage found (:func:`kinid.identify.explore.explore`), if it ran."""
+    """What the explore stage found (:func:`kinid.identify.start.explore.explore`), if it ran."""
     refine_progress: Callable[[int, float], None] | None = None
     """Called with ``(iteration, cost)`` during the refinement."""
     checkpoint: Checkpointer | None = None

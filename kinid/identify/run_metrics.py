@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from kinid.identify.dataset import evenly_spaced
-from kinid.identify.ik import solve_ik
+from kinid.identify.learning.dataset import evenly_spaced
+from kinid.identify.learning.training import encode_frames
 from kinid.identify.metrics import pose_errors, reported_errors
-from kinid.identify.training import encode_frames
+from kinid.identify.refinement.ik import solve_ik
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun

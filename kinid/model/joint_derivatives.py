@@ -2,7 +2,7 @@
 
 The refinement needs, per joint, the derivatives of its motion by its parameters and its
 coordinates. Without help they come from forward-mode AD on the joint alone
-(:func:`kinid.identify.local_jacobians.joint_jacobian`); a type whose
+(:func:`kinid.identify.refinement.local_jacobians.joint_jacobian`); a type whose
 :meth:`~kinid.JointType.linear_terms` has simple derivatives gives them in closed form through
 :meth:`~kinid.JointType.linear_terms_derivatives`, which is faster and keeps torch's
 forward-mode machinery (and its start-up cost) out of a run.

@@ -12,8 +12,8 @@ import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from kinid.identify.encoder import Encoder
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.learning.encoder import Encoder
+from kinid.identify.learning.regularizer import Regularizer
 from kinid.model.formats.base import ModelFormat
 from kinid.model.joint_type import JointType
 from kinid.recording.format import RecordingFormat

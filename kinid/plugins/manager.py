@@ -35,8 +35,8 @@ from kinid.errors import (
     PluginsUnavailableError,
     UnknownNameError,
 )
-from kinid.identify.encoder import Encoder
-from kinid.identify.regularizer import Regularizer
+from kinid.identify.learning.encoder import Encoder
+from kinid.identify.learning.regularizer import Regularizer
 from kinid.model.formats.base import ModelFormat
 from kinid.model.joint_type import JointType
 from kinid.plugins.plugin_manager import KinidPluginManager, PluginSource

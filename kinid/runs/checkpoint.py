@@ -235,7 +235,10 @@ class Checkpointer:
         self._save(run, list(self.completed), None, f"after the {stage} stage")
 
     def training_hook(self, run: IdentifyRun, stage: str) -> Callable[[Callable[[], dict]], None]:
-        """A ``checkpoint`` callback of :meth:`kinid.identify.training.Trainer.run` in ``stage``."""
+        """A ``checkpoint`` callback of ``Trainer.run`` in ``stage``.
+
+        (:meth:`kinid.identify.learning.training.Trainer.run`.)
+        """
 
         def hook(state: Callable[[], dict]) -> None:
             if time.monotonic() - self._last < self.every:

@@ -28,6 +28,39 @@ _NDARRAY = "__kinid_ndarray__"
 _DATACLASS = "__kinid_dataclass__"
 _TRUSTED = ("kinid", "kinid_plugins")
 """Packages whose dataclasses a checkpoint may rebuild."""
+# modules that moved when kinid/identify/ was split by concept: a checkpoint written before
+# names its dataclasses by the old paths
+_MOVED_MODULES = {
+    "kinid.identify.functional": "kinid.identify.start.functional",
+    "kinid.identify.functional_start": "kinid.identify.start.functional_start",
+    "kinid.identify.calibration_start": "kinid.identify.start.calibration_start",
+    "kinid.identify.restarts": "kinid.identify.start.restarts",
+    "kinid.identify.explore": "kinid.identify.start.explore",
+    "kinid.identify.adam": "kinid.identify.learning.adam",
+    "kinid.identify.dataset": "kinid.identify.learning.dataset",
+    "kinid.identify.encoder": "kinid.identify.learning.encoder",
+    "kinid.identify.encoder_fit": "kinid.identify.learning.encoder_fit",
+    "kinid.identify.regularizer": "kinid.identify.learning.regularizer",
+    "kinid.identify.training": "kinid.identify.learning.training",
+    "kinid.identify.train_state": "kinid.identify.learning.train_state",
+    "kinid.identify.refine": "kinid.identify.refinement.refine",
+    "kinid.identify.refine_settings": "kinid.identify.refinement.refine_settings",
+    "kinid.identify.arrow": "kinid.identify.refinement.arrow",
+    "kinid.identify.anderson": "kinid.identify.refinement.anderson",
+    "kinid.identify.jacobian_blocks": "kinid.identify.refinement.jacobian_blocks",
+    "kinid.identify.geometry_jacobian": "kinid.identify.refinement.geometry_jacobian",
+    "kinid.identify.local_jacobians": "kinid.identify.refinement.local_jacobians",
+    "kinid.identify.forward_ad": "kinid.identify.refinement.forward_ad",
+    "kinid.identify.ik": "kinid.identify.refinement.ik",
+    "kinid.identify.frame_rescue": "kinid.identify.refinement.frame_rescue",
+    "kinid.identify.residual_weights": "kinid.identify.refinement.residual_weights",
+    "kinid.identify.uncertainty": "kinid.identify.uncertainty.standard_errors",
+    "kinid.identify.diagnostics": "kinid.identify.uncertainty.diagnostics",
+    "kinid.identify.joint_geometry": "kinid.identify.uncertainty.joint_geometry",
+    "kinid.identify.readings_report": "kinid.identify.uncertainty.readings_report",
+    "kinid.identify.gauge": "kinid.identify.gauges.canonical",
+    "kinid.identify.calibration_gauge": "kinid.identify.gauges.calibration",
+}
 
 
 def run_state(run: IdentifyRun) -> dict:
@@ -172,7 +205,7 @@ def _dataclass(path: str, fields: dict):
     module, _, name = path.partition(":")
     if module.split(".")[0] not in _TRUSTED:
         raise TypeError(f"refusing to rebuild {path} from a checkpoint")
-    cls = importlib.import_module(module)
+    cls = importlib.import_module(_MOVED_MODULES.get(module, module))
     for part in name.split("."):
         cls = getattr(cls, part)
     init = {f.name for f in dataclasses.fields(cls) if f.init}

@@ -22,7 +22,7 @@ import torch
 
 from kinid.errors import ConfigError
 from kinid.geometry import np_matrix_to_quat, np_rotvec_to_matrix
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.model.kinematic_model import KinematicModel
 from kinid.recording.recording import Recording
 from kinid.tools.simulate import random_rotation

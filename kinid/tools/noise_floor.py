@@ -16,10 +16,10 @@ import torch
 from kinid.geometry import np_matrix_to_quat
 from kinid.identify.chain import REGISTRATION, TrackedChain
 from kinid.identify.config import IdentifyConfig
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.joint_geometry import joint_geometry
-from kinid.identify.refine import RefineOutcome, RefineSettings, refine
-from kinid.identify.uncertainty import joint_std
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.standard_errors import joint_std
 from kinid.model.kinematic_model import BODY_TRANSFORMS, KinematicModel
 from kinid.recording.recording import Recording
 

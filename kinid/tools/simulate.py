@@ -25,7 +25,7 @@ from kinid.geometry import (
     np_rotvec_to_matrix,
     pose_matrix,
 )
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.model.joint_type import ROTATION, TRANSLATION
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.recording.recording import Recording

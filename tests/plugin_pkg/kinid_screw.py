@@ -28,8 +28,8 @@ from kinid.geometry import (
     rodrigues,
     translation,
 )
-from kinid.identify.encoder import Latent
-from kinid.identify.regularizer import Regularizer, RegularizerContext
+from kinid.identify.learning.encoder import Latent
+from kinid.identify.learning.regularizer import Regularizer, RegularizerContext
 from kinid.model.joint_element import JointElement
 from kinid.model.joint_type import AXES, POSITIONS, ROTATION, JointLine, JointType, UrdfStep
 from kinid.model.spec import JointSpec

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from kinid.identify.learning.training import Trainer, TrainOutcome
 from kinid.identify.stages.base import forward_progress
-from kinid.identify.training import Trainer, TrainOutcome
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -23,7 +23,7 @@ def every_coordinate_read(run: IdentifyRun) -> bool:
 
 
 class AutoencoderStage:
-    """Train encoder and geometry together (:class:`kinid.identify.training.Trainer`).
+    """Train encoder and geometry together (:class:`kinid.identify.learning.training.Trainer`).
 
     With a checkpoint the loop saves its state at epoch ends and a resumed run continues it at
     the saved epoch.

@@ -10,7 +10,7 @@ import numpy as np
 
 from kinid.identify.chain import TrackedChain
 from kinid.identify.config import REFINED_WARMUP_STEPS
-from kinid.identify.training import HistoryRow, Trainer, TrainOutcome
+from kinid.identify.learning.training import HistoryRow, Trainer, TrainOutcome
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from kinid.identify.explore import explore
+from kinid.identify.start.explore import explore
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -16,7 +16,7 @@ class ExploreStage:
     """Restarts of the refinement for tracked pairs with several hinges; the lowest cost wins.
 
     Runs after ``refine`` when the refinement ran and ``config.explore`` is on
-    (:func:`kinid.identify.explore.explore`); sets the run's ``exploration``.
+    (:func:`kinid.identify.start.explore.explore`); sets the run's ``exploration``.
     """
 
     name = "explore"

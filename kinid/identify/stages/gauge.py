@@ -7,12 +7,12 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from kinid.identify.calibration_gauge import fold_readings
-from kinid.identify.encoder_fit import REFIT_STEPS, fit_encoder_to_angles
-from kinid.identify.gauge import canonicalize
+from kinid.identify.gauges.calibration import fold_readings
+from kinid.identify.gauges.canonical import canonicalize
+from kinid.identify.learning.encoder_fit import REFIT_STEPS, fit_encoder_to_angles
+from kinid.identify.learning.train_state import capped_epochs
+from kinid.identify.learning.training import coordinate_scales
 from kinid.identify.stages.base import fit_encoder
-from kinid.identify.train_state import capped_epochs
-from kinid.identify.training import coordinate_scales
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -21,11 +21,11 @@ __all__ = ["GaugeStage"]
 
 
 class GaugeStage:
-    """Canonical gauges (:mod:`kinid.identify.gauge`).
+    """Canonical gauges (:mod:`kinid.identify.gauges.canonical`).
 
     The encoder follows the change of coordinates. After a refinement it is refitted to the
-    refined frames' coordinates (:func:`kinid.identify.encoder_fit.fit_encoder_to_angles`,
-    ``refit_epochs``, at most :data:`kinid.identify.encoder_fit.REFIT_STEPS` Adam steps);
+    refined frames' coordinates (:func:`kinid.identify.learning.encoder_fit.fit_encoder_to_angles`,
+    ``refit_epochs``, at most :data:`kinid.identify.learning.encoder_fit.REFIT_STEPS` Adam steps);
     without one, it is refitted on the reconstruction loss only when it cannot follow the change
     exactly.
     """

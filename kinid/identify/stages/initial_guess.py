@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from kinid.identify.calibration_start import calibration_start
-from kinid.identify.functional_start import functional_start
 from kinid.identify.run_metrics import run_metrics
 from kinid.identify.stages.autoencoder import every_coordinate_read
 from kinid.identify.stages.base import fit_encoder
+from kinid.identify.start.calibration_start import calibration_start
+from kinid.identify.start.functional_start import functional_start
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -23,9 +23,9 @@ class InitialGuessStage:
     """The starting geometry, the encoder fitted to it, and the starting errors.
 
     The geometry is the model file's or the functional start
-    (:func:`kinid.identify.functional_start.functional_start`), or, when joint readings give
+    (:func:`kinid.identify.start.functional_start.functional_start`), or, when joint readings give
     every coordinate, the calibration start
-    (:func:`kinid.identify.calibration_start.calibration_start`); the encoder is fitted to it
+    (:func:`kinid.identify.start.calibration_start.calibration_start`); the encoder is fitted to it
     while the geometry is frozen (not when every coordinate is read).
     """
 

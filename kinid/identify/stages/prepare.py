@@ -10,8 +10,8 @@ import torch
 from kinid.errors import ConfigError, DataError, UnknownNameError
 from kinid.geometry import np_nearest_rotation
 from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.encoder import EncoderContext
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.learning.encoder import EncoderContext
 from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES
 from kinid.model.kinematic_model import BODY_TRANSFORMS
 from kinid.plugins.manager import encoders, regularizers

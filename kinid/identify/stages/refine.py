@@ -8,11 +8,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.identify.dataset import evenly_spaced
-from kinid.identify.refine import RefineOutcome, RefineSettings, refine
+from kinid.identify.learning.dataset import evenly_spaced
+from kinid.identify.learning.training import encode_frames
+from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
-from kinid.identify.training import encode_frames
-from kinid.identify.uncertainty import joint_std
+from kinid.identify.uncertainty.standard_errors import joint_std
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -36,7 +36,7 @@ POLISH_ITERATIONS = 20
 class RefineStage:
     """Levenberg-Marquardt on geometry and the training frames' angles.
 
-    See :mod:`kinid.identify.refine`.
+    See :mod:`kinid.identify.refinement.refine`.
 
     At most :attr:`kinid.identify.config.IdentifyConfig.refine_frames` training frames (evenly
     spaced in time) take part; the standard errors of the reported joints are computed at the

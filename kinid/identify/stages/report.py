@@ -8,17 +8,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.identify.diagnostics import diagnose, identifiability
-from kinid.identify.joint_geometry import joint_geometry
-from kinid.identify.readings_report import readings_report
+from kinid.identify.learning.training import encode_frames
 from kinid.identify.run_metrics import ik_metrics, run_metrics
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.stages.refine import refinement_report
-from kinid.identify.training import encode_frames
+from kinid.identify.uncertainty.diagnostics import diagnose, identifiability
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.readings_report import readings_report
 from kinid.version import versions
 
 if TYPE_CHECKING:
-    from kinid.identify.encoder import Encoder
+    from kinid.identify.learning.encoder import Encoder
     from kinid.identify.run import IdentifyRun
     from kinid.model.kinematic_model import KinematicModel
 

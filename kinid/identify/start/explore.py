@@ -1,6 +1,7 @@
 """The local optima of tracked pairs with several hinges: restarts, the lowest cost, ambiguity.
 
-The functional start (:mod:`kinid.identify.functional_start`) puts the data's functional axis on
+The functional start (:mod:`kinid.identify.start.functional_start`) puts the data's functional axis
+on
 one hinge line of each tracked pair: the one closest to it in the model file. With several
 hinges between two tracked bodies (a knee's flexion, varus and rotation; a thumb's CMC and MCP)
 that choice, and the sense it gives the axis, pick the basin the refinement ends in: a file
@@ -9,7 +10,7 @@ as well. :func:`explore` restarts from the other choices — every hinge line of
 functional axis, in either sense — and keeps the lowest refinement cost:
 
 1. each start is the run's optimum with that pair placed afresh
-   (:func:`kinid.identify.restarts.restart`: its hinges and the trackers below set back to the
+   (:func:`kinid.identify.start.restarts.restart`: its hinges and the trackers below set back to the
    model file's, placed by the functional start with that choice), its frames' angles from the
    placed hinge's functional angle and IK;
 2. it is screened: dropped when its cost before any step is over :data:`START_FACTOR` times the
@@ -40,13 +41,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.identify.dataset import evenly_spaced
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.learning.dataset import evenly_spaced
 from kinid.identify.metrics import pose_residual
-from kinid.identify.refine import RefineOutcome, RefineSettings, refine
-from kinid.identify.restarts import angles_by_ik, restart, starts
+from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.stages.refine import refine_settings, refined_joint_std
+from kinid.identify.start.restarts import angles_by_ik, restart, starts
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.evaluate import compare_joints
 
 if TYPE_CHECKING:
@@ -138,7 +139,8 @@ def _differences(a: dict, b: dict, std: dict) -> dict[str, dict]:
     """Gauge-free joint entries on which two optima disagree by more than their std.
 
     Args:
-        a: One optimum's joint geometry (:func:`kinid.identify.joint_geometry.joint_geometry`).
+        a: One optimum's joint geometry
+        (:func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`).
         b: The other's.
         std: The standard errors (the kept optimum's).
 
@@ -188,7 +190,8 @@ def explore(run: IdentifyRun) -> dict | None:
     ``joint_std``) and widens ``joint_std`` where another optimum is as plausible.
 
     Returns:
-        ``report.json``'s ``exploration`` (see :mod:`kinid.identify.explore`), or None when the
+        ``report.json``'s ``exploration`` (see :mod:`kinid.identify.start.explore`), or None when
+        the
         run has no tracked pair with several hinges (or no refinement).
     """
     candidates = starts(run.initial_guess)

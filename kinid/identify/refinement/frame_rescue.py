@@ -1,7 +1,8 @@
 """Frames the refinement left out as outliers, restarted from their neighbours' angles.
 
 A (frame, body) pair whose residual is far above the typical one gets weight 0 in the
-refinement (:func:`kinid.identify.residual_weights.robust_weights`). That is right for a wrong
+refinement (:func:`kinid.identify.refinement.residual_weights.robust_weights`). That is right for a
+wrong
 pose (a swapped marker), but a pose can also be far off because the frame's *angles* started in
 the wrong place: the encoder's angles for a frame with a body missing are poor, the frame's
 Gauss-Newton steps then end in a wrong local minimum of its own, or the pair is rejected at once,
@@ -18,9 +19,9 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import chain_arguments
-from kinid.identify.ik import solve_ik
 from kinid.identify.metrics import pose_residual
+from kinid.identify.refinement.forward_ad import chain_arguments
+from kinid.identify.refinement.ik import solve_ik
 
 __all__ = ["RESCUE_IK_ITERATIONS", "rescue_frames"]
 

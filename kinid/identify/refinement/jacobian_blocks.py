@@ -36,7 +36,7 @@ class BodyBlock:
 
 @dataclass(frozen=True)
 class NormalTerms:
-    """One chunk's share of the normal equations (:class:`~kinid.identify.arrow.Normal`)."""
+    """One chunk's share of the normal equations (:class:`~.arrow.Normal`)."""
 
     u: Tensor  # (c, d, d)
     w: Tensor  # (c, p, d)

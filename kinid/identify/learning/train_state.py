@@ -4,7 +4,8 @@
 it reports.
 
 :class:`LoopState` is the training loop's state between epochs; :meth:`LoopState.as_dict` is what
-:meth:`kinid.identify.training.Trainer.run` hands to its ``checkpoint`` callback (plain tensors
+:meth:`kinid.identify.learning.training.Trainer.run` hands to its ``checkpoint`` callback (plain
+tensors
 and numbers, references rather than copies) and :meth:`LoopState.from_dict` reads it back.
 """
 

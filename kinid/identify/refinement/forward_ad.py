@@ -2,7 +2,7 @@
 
 Forward-mode AD keeps process-wide state, and torch imports its compiler stack (about a second)
 the first time it runs; the built-in joint types and chains avoid it
-(:mod:`kinid.identify.geometry_jacobian`), third-party ones and unusual chains come here.
+(:mod:`kinid.identify.refinement.geometry_jacobian`), third-party ones and unusual chains come here.
 """
 
 from __future__ import annotations
@@ -77,7 +77,8 @@ def autodiff_jacobians(
 ) -> tuple[Tensor, Tensor, Tensor]:
     """The weighted residual and its Jacobians by forward-mode AD through the whole chain.
 
-    What :func:`kinid.identify.geometry_jacobian.residual_jacobians` gives (the same arguments),
+    What :func:`kinid.identify.refinement.geometry_jacobian.residual_jacobians` gives (the same
+    arguments),
     for any chain.
     """
     lookup = {id(p): name for name, p in chain.named_parameters()}

@@ -3,7 +3,7 @@
 Given the geometry θ the frames are independent, so the normal matrix is an arrow: small
 ``(d, d)`` blocks per frame, one ``(p, p)`` block for θ and the couplings between them. The frame
 blocks are eliminated (Schur complement), the reduced system in θ is solved, and the frame steps
-follow by back-substitution (:mod:`kinid.identify.refine`).
+follow by back-substitution (:mod:`kinid.identify.refinement.refine`).
 """
 
 from __future__ import annotations
@@ -98,7 +98,8 @@ def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
     noise makes them. The free directions are ``H``'s eigenvectors with eigenvalues below
     :data:`NULL_RTOL` of the largest: gauges (which change no prediction) and, when the data
     cannot determine the geometry, physical directions too. ``H⁺`` gives both zero variance, so
-    :func:`kinid.identify.uncertainty.joint_std` checks which reported quantities move along them.
+    :func:`kinid.identify.uncertainty.standard_errors.joint_std` checks which reported quantities
+    move along them.
 
     Returns:
         ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.

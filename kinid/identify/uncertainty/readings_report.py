@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinid.identify.calibration_gauge import joint_of_column
-from kinid.identify.uncertainty import UNDETERMINED
+from kinid.identify.gauges.calibration import joint_of_column
+from kinid.identify.uncertainty.standard_errors import UNDETERMINED
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun

@@ -1,8 +1,10 @@
 """Standard errors of the reported joint geometry from a covariance of the parameters.
 
-The reported axes and points (:func:`kinid.identify.joint_geometry.joint_geometry`) are functions of
+The reported axes and points (:func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`) are
+functions of
 the geometry parameters θ; their Jacobian is taken by forward differences and the covariance of θ
-(from :func:`kinid.identify.refine.refine`) propagated through it. The axis error is the RMS angle
+(from :func:`kinid.identify.refinement.refine.refine`) propagated through it. The axis error is the
+RMS angle
 of the unit axis (degrees), the point error the RMS displacement of the line perpendicular to the
 axis (mm).
 """
@@ -15,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from kinid.identify.joint_geometry import joint_geometry
+from kinid.identify.uncertainty.joint_geometry import joint_geometry
 
 __all__ = ["joint_std"]
 
@@ -74,8 +76,9 @@ def joint_std(
         model: The model at the optimum.
         params: The parameters the covariance is over, in its order (restored afterwards).
         covariance: ``(p, p)`` covariance of the flattened ``params``.
-        tracked: As for :func:`kinid.identify.joint_geometry.joint_geometry`.
-        world_from_model: As for :func:`kinid.identify.joint_geometry.joint_geometry`, or a
+        tracked: As for :func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`.
+        world_from_model: As for :func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`,
+        or a
             function giving it from the current parameters (a learned registration is among
             ``params``: the joints in the data's world move with it).
         step: Forward-difference step on each parameter.
@@ -83,7 +86,8 @@ def joint_std(
             along one of them is not determined by the data: its std is ``inf`` (the
             covariance's pseudo-inverse would give it zero). Gauge directions move none.
         reference: Gives the coordinates the lines are expressed at
-            (:func:`kinid.identify.joint_geometry.joint_geometry`'s ``q``) from the current
+            (:func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`'s ``q``) from the
+            current
             parameters: with joint readings the raw zero moves with the offsets.
     """
 

@@ -35,7 +35,7 @@ from torch import Tensor
 
 from kinid.errors import PluginError
 from kinid.identify.batch import Batch
-from kinid.identify.encoder import Latent
+from kinid.identify.learning.encoder import Latent
 from kinid.options import parse_options
 
 __all__ = [

@@ -11,7 +11,7 @@ form, :func:`quat_matrix_derivative`) and :func:`joint_jacobian` (forward-mode A
 alone) evaluate them with the derivatives of their ``(3, 4)`` values by those. A joint is only
 ever called through :meth:`~kinid.JointType.linear_terms` / :meth:`~kinid.JointType.transform`,
 as the kernel calls it, so a third-party type needs nothing more.
-:mod:`kinid.identify.geometry_jacobian` propagates the derivatives along the tree.
+:mod:`kinid.identify.refinement.geometry_jacobian` propagates the derivatives along the tree.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from torch import Tensor
 
 from kinid.geometry import quat_to_matrix
 from kinid.identify.chain import TrackedChain
-from kinid.identify.forward_ad import FORWARD_AD
+from kinid.identify.refinement.forward_ad import FORWARD_AD
 from kinid.model import kernel
 from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.kinematic_model import KinematicModel

@@ -7,11 +7,13 @@ restores the last good state and halves the learning rate; after a few such back
 stops and keeps the best state, never writing NaN parameters.
 
 :meth:`Trainer.run` batches the training frames the way the regularizer asks
-(:attr:`kinid.identify.regularizer.Regularizer.batching`): shuffled frames, or shuffled windows of
+(:attr:`kinid.identify.learning.regularizer.Regularizer.batching`): shuffled frames, or shuffled
+windows of
 consecutive frames whose layout the regularizer finds in its
-:class:`~kinid.identify.regularizer.RegularizerContext`. Either way the order comes from the
+:class:`~kinid.identify.learning.regularizer.RegularizerContext`. Either way the order comes from
+the
 generator the caller seeded: one permutation of the frames per epoch, or a phase and one
-permutation of the windows (:meth:`kinid.identify.dataset.PoseDataset.train_windows`).
+permutation of the windows (:meth:`kinid.identify.learning.dataset.PoseDataset.train_windows`).
 
 :meth:`Trainer.run` hands its loop state to a ``checkpoint`` callback at every epoch end and
 continues from such a state (``resume``), bit for bit (:mod:`kinid.runs.checkpoint`).
@@ -30,21 +32,25 @@ import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError
-from kinid.identify.adam import Adam
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.encoder import Encoder
+from kinid.identify.learning.adam import Adam
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.learning.encoder import Encoder
+from kinid.identify.learning.regularizer import (
+    Regularizer,
+    RegularizerContext,
+    mean_squared_residual,
+)
+from kinid.identify.learning.train_state import DEFAULT_EPOCHS as DEFAULT_EPOCHS
+from kinid.identify.learning.train_state import PLATEAU_PATIENCE as PLATEAU_PATIENCE
+from kinid.identify.learning.train_state import REFINED_MAX_STEPS as REFINED_MAX_STEPS
+from kinid.identify.learning.train_state import HistoryRow as HistoryRow
+from kinid.identify.learning.train_state import LoopState, capped_epochs, cosine_factor
+from kinid.identify.learning.train_state import TrainOutcome as TrainOutcome
+from kinid.identify.learning.train_state import TrainSettings as TrainSettings
 from kinid.identify.metrics import (
     pose_residual,
     reported_errors,
 )
-from kinid.identify.regularizer import Regularizer, RegularizerContext, mean_squared_residual
-from kinid.identify.train_state import DEFAULT_EPOCHS as DEFAULT_EPOCHS
-from kinid.identify.train_state import PLATEAU_PATIENCE as PLATEAU_PATIENCE
-from kinid.identify.train_state import REFINED_MAX_STEPS as REFINED_MAX_STEPS
-from kinid.identify.train_state import HistoryRow as HistoryRow
-from kinid.identify.train_state import LoopState, capped_epochs, cosine_factor
-from kinid.identify.train_state import TrainOutcome as TrainOutcome
-from kinid.identify.train_state import TrainSettings as TrainSettings
 
 __all__ = [
     "DEFAULT_EPOCHS",

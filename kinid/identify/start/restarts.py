@@ -4,9 +4,10 @@
 the run did not take (each hinge line on the data's functional axis, in either sense);
 :func:`restart` puts one on the chain: the pair's hinges and the trackers of its child and the
 bodies below are set back to the model file's and placed by
-:func:`~kinid.identify.functional_start.functional_start` with that choice, while the rest of the
+:func:`~kinid.identify.start.functional_start.functional_start` with that choice, while the rest of
+the
 chain keeps the optimum it had; :func:`angles_by_ik` gives the frames' angles for it.
-:mod:`kinid.identify.explore` refines and compares them.
+:mod:`kinid.identify.start.explore` refines and compares them.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.identify.functional_start import functional_start
-from kinid.identify.ik import solve_ik
+from kinid.identify.refinement.ik import solve_ik
+from kinid.identify.start.functional_start import functional_start
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -131,7 +132,7 @@ def restart(run: IdentifyRun, kept: dict, start: Start) -> dict:
 
     Returns:
         ``{"pairs", "angles", "columns"}``: the functional start's pairs, the placed hinges'
-        per-frame angles (:func:`~kinid.identify.functional_start.functional_start`), and the
+        per-frame angles (:func:`~kinid.identify.start.functional_start.functional_start`), and the
         columns of q placed afresh.
     """
     run.chain.load_state_dict(kept)

@@ -2,7 +2,7 @@
 
 :func:`functional_start` is the ``initial guess`` stage's choice of the starting geometry
 (:class:`kinid.identify.config.IdentifyConfig` ``init``): hinges between tracked bodies are put on
-the functional axes and pivots of the data (:mod:`kinid.identify.functional`), tracker offsets
+the functional axes and pivots of the data (:mod:`kinid.identify.start.functional`), tracker offsets
 are set from a reference frame.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from kinid.errors import ConfigError, DataError
-from kinid.identify.functional import (
+from kinid.identify.start.functional import (
     hinge_axis,
     pivot_point,
     relative_poses,
@@ -47,7 +47,8 @@ def functional_start(
       universal joint: :meth:`kinid.JointType.lines`) and there is one such line, or one carries
       most of their relative rotation (planarity ≥ :data:`DOMINANT_PLANARITY`, a knee's
       flexion), that line is put on the functional axis and pivot of their relative motion
-      (:mod:`kinid.identify.functional`). Below the anchor this is done by choosing the anchor's
+      (:mod:`kinid.identify.start.functional`). Below the anchor this is done by choosing the
+      anchor's
       tracker offset (a gauge of the whole chain), further down by setting the line itself
       (:meth:`kinid.JointType.set_line`);
     - the body's tracker offset is set so that the model reproduces the data at a reference
@@ -65,7 +66,7 @@ def functional_start(
             put the functional axis on that line of the pair's list (``pairs[child]["hinges"]``
             of the result) even when it is not dominant, with the data's axis as found
             (``sense`` +1) or reversed (-1). The exploration stage
-            (:mod:`kinid.identify.explore`) starts from these.
+            (:mod:`kinid.identify.start.explore`) starts from these.
         angles: Filled, when given, with ``column → (frames, q)``: the placed hinge's angle in
             each usable training frame (the functional angle about its axis, in the joint's
             coordinate), a start for per-frame IK.

@@ -1,4 +1,4 @@
-"""The refinement's settings and what it reports back (:func:`kinid.identify.refine.refine`)."""
+"""The refinement's settings and what it reports back (:mod:`kinid.identify.refinement.refine`)."""
 
 from __future__ import annotations
 
@@ -26,14 +26,15 @@ class RefineSettings:
             many steps, then kept fixed until convergence.
         chi2_tolerance: Once the robust weights are fixed, stop when an undamped Gauss-Newton
             step would lower the cost by less than this many residual variances (cost / degrees
-            of freedom, :func:`kinid.identify.arrow.newton_decrement`): the estimate is then
+            of freedom, :func:`kinid.identify.refinement.arrow.newton_decrement`): the estimate is
+            then
             within ``sqrt(chi2_tolerance)`` standard errors of the local minimum, however small
             the damped steps that reached it.
         pos_scale: Position residual scale (metres).
         rot_scale: Rotation residual scale (radians).
         chunk_elements: Jacobian entries held at once (frames are processed in chunks of
             about this many entries of their body blocks,
-            :func:`kinid.identify.geometry_jacobian.entries_per_frame`, so memory stays
+            :func:`kinid.identify.refinement.geometry_jacobian.entries_per_frame`, so memory stays
             bounded; 8 M: 64 MB in float64).
         keep_elements: The normal equations keep every chunk's Jacobians for the geodesic
             acceleration's products when they have at most this many entries in all (60 M:
@@ -45,7 +46,8 @@ class RefineSettings:
             straight there, and the remaining steps go without it (it costs a quarter of an
             iteration).
         anderson: Once the robust weights are fixed, extrapolate the steps by Anderson
-            acceleration (:mod:`kinid.identify.anderson`), kept only where it lowers the cost
+            acceleration (:mod:`kinid.identify.refinement.anderson`), kept only where it lowers the
+            cost
             further than the plain step.
         per_body: Take the robust weights' median per tracked body instead of over all
             pairs: a calibration's static base fits to the noise from the start while the
@@ -93,12 +95,12 @@ class RefineOutcome:
     """Steps where the Anderson extrapolation was taken instead of the plain step."""
     rescued_frames: int = 0
     """Frames with a rejected pair whose angles were restarted from their neighbours'
-    (:func:`kinid.identify.frame_rescue.rescue_frames`) and then fitted better."""
+    (:func:`kinid.identify.refinement.frame_rescue.rescue_frames`) and then fitted better."""
     weights: Tensor | None = None
     """``(m, n)`` robust weight of each (frame, body) pair at the optimum (0 where missing)."""
     null_space: Tensor | None = None
     """``(p, k)`` directions of the geometry the data leave free (see
-    :func:`kinid.identify.arrow.uncertainty`)."""
+    :func:`kinid.identify.refinement.arrow.uncertainty`)."""
     covariance: Tensor | None = None
     """Sandwich covariance of the flattened geometry at the optimum (gauge directions are
     arbitrary; only gauge-free functions of it are meaningful)."""

@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from kinid.geometry import homogeneous
-from kinid.identify.functional import rotation_between, rotation_vectors
-from kinid.identify.gauge import rotation_about_line
+from kinid.identify.gauges.canonical import rotation_about_line
+from kinid.identify.start.functional import rotation_between, rotation_vectors
 from kinid.model.joint_type import ROTATION
 
 __all__ = ["fold_into_origin", "fold_readings", "joint_of_column"]

@@ -1,11 +1,12 @@
 """Jacobians of the refinement's weighted pose residual, propagated along the chain's tree.
 
-The Levenberg-Marquardt refinement (:mod:`kinid.identify.refine`) needs, per chunk of frames,
+The Levenberg-Marquardt refinement (:mod:`kinid.identify.refinement.refine`) needs, per chunk of
+frames,
 the Jacobians of the weighted, flattened pose residual by the geometry θ and by each frame's
 coordinates q. Pushing one tangent per column through the whole forward kinematics
-(:func:`kinid.identify.forward_ad.forward_jacobian`) repeats the same products for every
+(:func:`kinid.identify.refinement.forward_ad.forward_jacobian`) repeats the same products for every
 column. Here each column enters one local transform ``L`` of the product
-(:mod:`kinid.identify.local_jacobians`), whose derivative ``dL`` comes from ``L`` alone
+(:mod:`kinid.identify.refinement.local_jacobians`), whose derivative ``dL`` comes from ``L`` alone
 (a closed form for the built-in joints and the fixed transforms, forward-mode AD on one
 joint for third-party ones), and the pose of every tracked body ``b`` below it moves by
 
@@ -30,16 +31,16 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import autodiff_jacobians
-from kinid.identify.jacobian_blocks import BodyBlock, ChunkJacobian
-from kinid.identify.local_jacobians import (
+from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
+from kinid.identify.refinement.forward_ad import autodiff_jacobians
+from kinid.identify.refinement.jacobian_blocks import BodyBlock, ChunkJacobian
+from kinid.identify.refinement.local_jacobians import (
     ChainFactors,
     UnsupportedChain,
     chain_factors,
     joint_jacobian,
     rigid_jacobians,
 )
-from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
 from kinid.model import kernel
 
 __all__ = [
@@ -346,7 +347,8 @@ def residual_jacobian_blocks(
         rot_scale: As :func:`residual_jacobians`.
 
     Yields:
-        Each slice's :class:`~kinid.identify.jacobian_blocks.ChunkJacobian` (one block per
+        Each slice's :class:`~kinid.identify.refinement.jacobian_blocks.ChunkJacobian` (one block
+        per
         tracked body over the columns that move it; one dense block where the chain falls back
         to forward-mode AD).
     """

@@ -2,7 +2,8 @@
 
 Each frame's joint coordinates are independent given the geometry, so the normal equations are
 ``(b, n_dof, n_dof)`` blocks solved all at once. Jacobians by q are propagated along the chain's
-tree (:mod:`kinid.identify.geometry_jacobian`; forward-mode AD for chains it does not cover).
+tree (:mod:`kinid.identify.refinement.geometry_jacobian`; forward-mode AD for chains it does not
+cover).
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import chain_arguments, forward_jacobian
-from kinid.identify.geometry_jacobian import residual_jacobians
 from kinid.identify.metrics import DEFAULT_POS_SCALE, DEFAULT_ROT_SCALE, pose_residual
+from kinid.identify.refinement.forward_ad import chain_arguments, forward_jacobian
+from kinid.identify.refinement.geometry_jacobian import residual_jacobians
 
 __all__ = ["solve_ik", "forward_jacobian"]  # forward_jacobian: re-exported from forward_ad
 

@@ -17,10 +17,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from kinid.identify.adam import Adam
-from kinid.identify.dataset import PoseDataset
-from kinid.identify.encoder import Encoder
-from kinid.identify.train_state import cosine_factor
+from kinid.identify.learning.adam import Adam
+from kinid.identify.learning.dataset import PoseDataset
+from kinid.identify.learning.encoder import Encoder
+from kinid.identify.learning.train_state import cosine_factor
 
 __all__ = ["REFIT_EPOCHS", "REFIT_STEPS", "AngleFit", "fit_encoder_to_angles"]
 
@@ -28,7 +28,7 @@ REFIT_EPOCHS = 40
 """Default epochs of the supervised refit after the refinement."""
 REFIT_STEPS = 300
 """Adam steps the run's refit takes at most (rounded up to epochs; see
-:func:`kinid.identify.train_state.capped_epochs`)."""
+:func:`kinid.identify.learning.train_state.capped_epochs`)."""
 
 
 @dataclass
@@ -83,7 +83,7 @@ def fit_encoder_to_angles(
         frames: ``(m,)`` recording frame numbers.
         targets: ``(m, n_dof)`` coordinates of those frames.
         scales: ``(n_dof,)`` the residual scale of each coordinate
-            (:func:`kinid.identify.training.coordinate_scales`).
+            (:func:`kinid.identify.learning.training.coordinate_scales`).
         epochs: Passes over ``frames``.
         generator: Random generator of the batch order.
         batch_size: Frames per step.

@@ -38,7 +38,8 @@ def diagnose(model: KinematicModel, angles: np.ndarray | None, joints: dict) -> 
     Args:
         model: The identified model.
         angles: ``(m, n_dof)`` encoded angles of every frame (NaN where not encodable), or None.
-        joints: The report's joint entries (:func:`kinid.identify.joint_geometry.joint_geometry`),
+        joints: The report's joint entries
+        (:func:`kinid.identify.uncertainty.joint_geometry.joint_geometry`),
             updated in place with ``range_of_motion_deg`` and ``nearest_axis``.
     """
     for name, entry in joints.items():
@@ -89,7 +90,8 @@ def identifiability(std: dict, entry: dict | None = None, ambiguity: str | None 
         entry: Its report entry, with ``range_of_motion_deg`` and ``nearest_axis`` when known,
             which name the likely cause.
         ambiguity: Why another optimum that fits as well puts the joint elsewhere
-            (:mod:`kinid.identify.explore`); the joint is then poorly determined for that cause.
+            (:mod:`kinid.identify.start.explore`); the joint is then poorly determined for that
+            cause.
     """
     reasons = []
     axis, line = _best_side_per_line(std, "axis"), _best_side_per_line(std, "point")

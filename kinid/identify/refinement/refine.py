@@ -6,13 +6,15 @@ arrow structure: small ``(n_dof, n_dof)`` blocks per frame, one ``(p, p)`` block
 couplings between them. The frame blocks are eliminated (Schur complement), the reduced system in
 θ is solved, and the frame steps follow by back-substitution. The Jacobians follow the chain's
 tree: each parameter's local derivative, carried to the tracked bodies below it
-(:mod:`kinid.identify.geometry_jacobian`). Pairs whose residual
+(:mod:`kinid.identify.refinement.geometry_jacobian`). Pairs whose residual
 is far above the typical one are down-weighted (Huber weights, iteratively reweighted). The
 iteration stops on a convergence test, not a fixed count: once even an undamped step would gain
-less than a small fraction of the residual variance (:func:`kinid.identify.arrow.newton_decrement`).
+less than a small fraction of the residual variance
+(:func:`kinid.identify.refinement.arrow.newton_decrement`).
 At such a point the frames left out as outliers are restarted from their neighbours' angles
-(:mod:`kinid.identify.frame_rescue`) and the weights renewed; the iteration goes on if that
-changed the optimum. Settings and outcome: :mod:`kinid.identify.refine_settings`.
+(:mod:`kinid.identify.refinement.frame_rescue`) and the weights renewed; the iteration goes on if
+that
+changed the optimum. Settings and outcome: :mod:`kinid.identify.refinement.refine_settings`.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ import math
 import torch
 from torch import Tensor
 
-from kinid.identify.anderson import Anderson
-from kinid.identify.arrow import (
+from kinid.identify.batch import Batch
+from kinid.identify.metrics import pose_residual
+from kinid.identify.refinement.anderson import Anderson
+from kinid.identify.refinement.arrow import (
     Normal,
     coupling,
     newton_decrement,
@@ -31,13 +35,11 @@ from kinid.identify.arrow import (
     solve_arrow,
     uncertainty,
 )
-from kinid.identify.batch import Batch
-from kinid.identify.forward_ad import FORWARD_AD, chain_arguments
-from kinid.identify.frame_rescue import rescue_frames
-from kinid.identify.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
-from kinid.identify.metrics import pose_residual
-from kinid.identify.refine_settings import RefineOutcome, RefineSettings
-from kinid.identify.residual_weights import residual_dof, robust_weights
+from kinid.identify.refinement.forward_ad import FORWARD_AD, chain_arguments
+from kinid.identify.refinement.frame_rescue import rescue_frames
+from kinid.identify.refinement.geometry_jacobian import entries_per_frame, residual_jacobian_blocks
+from kinid.identify.refinement.refine_settings import RefineOutcome, RefineSettings
+from kinid.identify.refinement.residual_weights import residual_dof, robust_weights
 
 __all__ = ["RefineSettings", "RefineOutcome", "refine"]
 

@@ -28,7 +28,7 @@ report does not give as gauge-free; they are left where the run put them. The se
 joint's axis is left as it is (its coordinate is its leader's).
 
 A coordinate with joint readings has neither gauge: its sense and zero are the reading's. Its
-offset is folded into the joint's origin instead (:mod:`kinid.identify.calibration_gauge`).
+offset is folded into the joint's origin instead (:mod:`kinid.identify.gauges.calibration`).
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ class GaugeFix:
         flipped: Lines whose axis sense was restored (named the same way).
         angle_offset_deg: Per hinge directly above a tracked body, the offset taken out of its
             angle (deg).
-        readings: Per read coordinate, what :func:`kinid.identify.calibration_gauge.
+        readings: Per read coordinate, what :func:`kinid.identify.gauges.calibration.
             fold_readings` did with its offset.
     """
 

@@ -1,0 +1,1 @@
+"""The autoencoder: encoders, regularizers, training, its optimizer and its batches."""

@@ -1,0 +1,1 @@
+"""The second-order refinement: LM, arrow system, Jacobians, IK, weights, rescue."""

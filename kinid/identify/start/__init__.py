@@ -1,0 +1,1 @@
+"""The initial guess: functional lines, the calibration start, restarts, exploration."""

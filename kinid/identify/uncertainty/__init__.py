@@ -1,0 +1,1 @@
+"""What the data determine: standard errors, verdicts, the gauge-free joint geometry."""
