@@ -119,6 +119,29 @@ def test_urdf_element_errors_name_the_file_and_line(universal, tmp_path):
         kinid.load_robot(path)
 
 
+def test_a_mimic_on_the_two_dof_joint_is_refused_at_load_naming_both_joints(universal, tmp_path):
+    """A mimic follows one coordinate: a 2-DOF follower used to get one column and crash."""
+    path = tmp_path / "mimic.urdf"
+    path.write_text(
+        ARM_URDF.replace('<axis2 xyz="0 1 0"/>', '<axis2 xyz="0 1 0"/><mimic joint="elbow"/>')
+    )
+    with pytest.raises(
+        kinid.ModelStructureError, match=r"'wrist' \(universal, 2 DOF\) cannot follow 'elbow'"
+    ):
+        kinid.load_robot(path)
+    result = CliRunner().invoke(
+        cli, ["simulate", "--robot", str(path), "--out", str(tmp_path / "s.npz")]
+    )
+    assert (
+        result.exit_code != 0
+        and result.exception is None
+        or isinstance(result.exception, SystemExit)
+    )
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "'wrist'" in lines[0] and "'elbow'" in lines[0]
+    assert not (tmp_path / "s.npz").exists()
+
+
 def test_mjcf_hands_over_attributes_after_defaults_with_frame_and_angle_unit(universal, tmp_path):
     path = tmp_path / "wrist.xml"
     path.write_text(WRIST_MJCF)

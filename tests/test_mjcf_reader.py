@@ -362,7 +362,14 @@ BAD = {
             "</mujoco>", '<equality><joint joint1="j" joint2="k"/></equality></mujoco>'
         ),
         ModelStructureError,
-        ["bad.xml:8", '<joint joint1="j">', "one-DOF"],
+        ["bad.xml:8", '<joint joint1="j">', "'j' cannot follow 'k'", "one-DOF"],
+    ),
+    "equality_ball_follower": (
+        _BODY.format('<joint name="j"/>\n<joint name="k" type="ball"/>').replace(
+            "</mujoco>", '<equality><joint joint1="k" joint2="j"/></equality></mujoco>'
+        ),
+        ModelStructureError,
+        ["bad.xml:8", "'k' cannot follow 'j'", "ball", "one-DOF"],
     ),
     "world_joint": (
         '<mujoco>\n<worldbody>\n<joint name="j"/>\n</worldbody>\n</mujoco>',

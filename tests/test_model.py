@@ -217,6 +217,13 @@ def test_floating_root_follows_measured_pose():
             [FrameSpec("a", None, joints=[JointSpec("j", "revolute", mimic=MimicSpec("nope"))])],
             "follows 'nope', which is not a one-DOF joint",
         ),
+        (
+            [
+                FrameSpec("a", None, joints=[JointSpec("j", "revolute")]),
+                FrameSpec("b", "a", joints=[JointSpec("k", "ball", mimic=MimicSpec("j"))]),
+            ],
+            r"mimic joint 'k' \(ball, 3 DOF\) cannot follow 'j'",
+        ),
     ],
 )
 def test_bad_trees_raise_structure_errors(frames, match):

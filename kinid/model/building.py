@@ -159,6 +159,16 @@ def _resolve_mimics(tree: Tree, pending: list, source: str | None) -> None:
                 element=f"<joint name={joint.name!r}>",
             )
         slot = tree.frame_joints[frame_index][position]
+        follower = tree.joints[slot.module_index]
+        if follower.floating or follower.ndof != 1:
+            dof = "floating" if follower.floating else f"{follower.ndof} DOF"
+            raise ModelStructureError(
+                f"mimic joint {joint.name!r} ({follower.type_name}, {dof}) cannot follow "
+                f"{mimic.leader!r}: a mimic joint follows one coordinate of its leader, so it "
+                "must be a one-DOF joint; make it a free joint or another type",
+                path=source,
+                element=f"<joint name={joint.name!r}>",
+            )
         tree.frame_joints[frame_index][position] = JointSlot(
             slot.module_index, (), (leader_columns[0], mimic.multiplier, mimic.offset)
         )

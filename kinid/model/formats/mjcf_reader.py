@@ -346,8 +346,8 @@ class _Reader:
             for spec in (follower, leader):
                 if self.registry.get(spec.type).ndof != 1 or self.registry.get(spec.type).floating:
                     raise where.error(
-                        f"joint {spec.name!r} is a {spec.type} joint; a joint coupling needs "
-                        "one-DOF joints",
+                        f"joint {names[0]!r} cannot follow {names[1]!r}: {spec.name!r} is a "
+                        f"{spec.type} joint; a joint coupling needs one-DOF joints",
                         ModelStructureError,
                     )
             if follower.mimic is not None:
