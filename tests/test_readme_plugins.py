@@ -1,7 +1,8 @@
-"""The README's plugin examples work as written, and every hook is documented and tested.
+"""The plugin guide's examples work as written, and every hook is documented and tested.
 
-Each example is the ``python`` block after a ``<!-- readme-example: NAME -->`` line of README.md.
-It is executed as a module, registered as a throwaway plugin, and used the way a user would.
+Each example is the ``python`` block after a ``<!-- readme-example: NAME -->`` line of a page of
+the documentation site (``docs/**/*.md``; the plugin author's guide is ``docs/plugins/``). It is
+executed as a module, registered as a throwaway plugin, and used the way a user would.
 """
 
 from __future__ import annotations
@@ -24,9 +25,15 @@ from kinid.tools.simulate import perturb
 
 from .conftest import REPO
 
-README = (REPO / "README.md").read_text()
+PAGES = {
+    path.relative_to(REPO).as_posix(): path.read_text()
+    for path in sorted((REPO / "docs").rglob("*.md"))
+}
+HOOK_TABLE = PAGES["docs/plugins/index.md"]  # the plugin author's guide's first page
 EXAMPLE = re.compile(r"<!-- readme-example: ([\w-]+) -->\n```python\n(.*?)```", re.S)
-EXAMPLES = dict(EXAMPLE.findall(README))
+FOUND = [(name, page, code) for page, text in PAGES.items() for name, code in EXAMPLE.findall(text)]
+EXAMPLES = {name: code for name, _, code in FOUND}
+EXAMPLE_PAGES = {name: page for name, page, _ in FOUND}
 
 PIN_URDF = """<robot name="pinned">
   <link name="base"/>
@@ -42,12 +49,20 @@ PIN_URDF = """<robot name="pinned">
 
 def _example(name: str) -> types.ModuleType:
     module = types.ModuleType(f"readme_example_{name.replace('-', '_')}")
-    exec(compile(EXAMPLES[name], f"README.md example {name!r}", "exec"), module.__dict__)
+    code = compile(EXAMPLES[name], f"{EXAMPLE_PAGES[name]} example {name!r}", "exec")
+    exec(code, module.__dict__)
     return module
 
 
-def test_the_readme_has_the_four_examples():
+def test_the_plugin_docs_have_the_four_examples():
     assert set(EXAMPLES) == {"joint", "encoder", "regularizer", "recording-format"}
+    assert len(FOUND) == len(EXAMPLES), "an example name is used twice"
+    assert EXAMPLE_PAGES == {
+        "joint": "docs/plugins/joint-types.md",
+        "encoder": "docs/plugins/encoders.md",
+        "regularizer": "docs/plugins/regularizers.md",
+        "recording-format": "docs/plugins/recording-formats.md",
+    }
 
 
 @pytest.fixture
@@ -147,10 +162,10 @@ def test_the_recording_format_example_round_trips(register_plugin, tmp_path):
         kinid.read_recording(bad)
 
 
-def test_every_hook_is_documented_in_the_readme_and_used_in_the_tests():
+def test_every_hook_is_documented_in_the_plugin_docs_and_used_in_the_tests():
     hooks = [name for name in dir(hookspecs) if name.startswith("register_")]
     assert len(hooks) == 6
     tests = "\n".join(path.read_text() for path in (REPO / "tests").rglob("*.py"))
     for hook in hooks:
-        assert f"`{hook}(" in README, f"{hook} is not in the README's hook table"
+        assert f"`{hook}(" in HOOK_TABLE, f"{hook} is not in the plugin guide's hook table"
         assert f"def {hook}(" in tests or f"{hook}=" in tests, f"no test implements {hook}"
