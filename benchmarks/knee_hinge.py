@@ -50,7 +50,7 @@ def main() -> None:
                 "60",
                 "--epochs",
                 "300",
-                "--no-refine",  # the autoencoder alone, as the README's table was measured
+                "--no-refine",  # the autoencoder alone, as docs/results.md's table was
                 "--out",
                 str(target),
                 "-q",

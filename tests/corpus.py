@@ -1,10 +1,10 @@
 """Model files shipped by public pip packages, and what kinid does with each of them.
 
 Used by ``tests/test_corpus.py`` (the slow group) and ``benchmarks/bench_corpus.py`` (the table in
-the README). The corpus is every MJCF file of the installed ``dm-control`` package that MuJoCo
-compiles (its suite, locomotion walkers, props, test assets) and every URDF of the installed
-``example-robot-data`` package that yourdfpy reads; both are in the ``test`` extra. A file the
-reference (MuJoCo, yourdfpy) refuses is counted as such and not held against kinid.
+``docs/guide/models.md``). The corpus is every MJCF file of the installed ``dm-control`` package
+that MuJoCo compiles (its suite, locomotion walkers, props, test assets) and every URDF of the
+installed ``example-robot-data`` package that yourdfpy reads; both are in the ``test`` extra. A
+file the reference (MuJoCo, yourdfpy) refuses is counted as such and not held against kinid.
 
 Each file goes through :func:`check_file`: load in kinid, forward kinematics against the reference
 on random configurations, export to the same format, and the export's own checks: it compiles

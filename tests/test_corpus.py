@@ -22,7 +22,10 @@ MINIMUM = {"dm-control": 50, "example-robot-data": 60}
 
 
 def test_the_corpus_is_there() -> None:
-    """The packages are installed (the test extra) and ship the files counted in the README."""
+    """The packages are installed (the test extra) and ship the files the docs count.
+
+    The counts are the corpus table of ``docs/guide/models.md`` ("Third-party models").
+    """
     for package, count in MINIMUM.items():
         found = sum(p == package for p, _ in FILES)
         assert found >= count, f"{package}: {found} model files; is the test extra installed?"
