@@ -27,6 +27,8 @@ try:
     from kinid.identify.learning.regularizer import Regularizer as Regularizer
     from kinid.identify.learning.regularizer import RegularizerContext as RegularizerContext
     from kinid.identify.learning.training import TrainSettings as TrainSettings
+    from kinid.identify.model_view import JointView as JointView
+    from kinid.identify.model_view import ModelView as ModelView
     from kinid.identify.run import identify as identify
     from kinid.model.formats.base import ModelFormat as ModelFormat
     from kinid.model.joint_element import JointElement as JointElement

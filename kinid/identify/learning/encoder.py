@@ -17,6 +17,7 @@ import torch
 from torch import Tensor
 
 from kinid.identify.batch import Batch
+from kinid.identify.model_view import ModelView
 
 __all__ = ["Encoder", "EncoderContext", "Latent"]
 
@@ -54,6 +55,8 @@ class EncoderContext:
             parent the joint moves (``-1`` when not unique).
         refined: Whether a refinement follows the autoencoder; the encoder is then fitted to
             the refined angles at the end (an encoder may pick smaller defaults for that job).
+        model: The model's joints, q columns, per-DOF limits and read coordinates
+            (:class:`kinid.ModelView`); None only for a context a test builds by hand.
     """
 
     joint_names: list[str]
@@ -68,6 +71,7 @@ class EncoderContext:
     tracked_parents: list[int] = field(default_factory=list)
     dof_bodies: list[int] = field(default_factory=list)
     refined: bool = False
+    model: ModelView | None = None
 
     @property
     def n_dof(self) -> int:

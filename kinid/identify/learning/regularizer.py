@@ -10,8 +10,11 @@ plugin through ``register_regularizers`` and chosen with ``--reg``. The training
    + weight · regularizer.penalty(latent, context)``
 
 where ``context`` is a :class:`RegularizerContext`: the batch's mask, frame numbers, training
-set positions and time stamps, and for a regularizer with ``batching = "windows"`` the layout of
-its windows of consecutive frames. A regularizer's options (``-R key=value``) are declared in
+set positions and time stamps, the model (:class:`kinid.ModelView`: joints, q columns, per-DOF
+limits, read coordinates), and for a regularizer with ``batching = "windows"`` the layout of its
+windows of consecutive frames. Before training, :meth:`Regularizer.bind` is called once with the
+model, so a regularizer can resolve the names its options give (and refuse a wrong one) before
+anything is trained or written. A regularizer's options (``-R key=value``) are declared in
 :attr:`Regularizer.option_spec` and parsed by the base class, which refuses unknown ones.
 
 The regularizer may own learnable parameters (the VAE's log standard deviation); they are
@@ -36,6 +39,7 @@ from torch import Tensor
 from kinid.errors import PluginError
 from kinid.identify.batch import Batch
 from kinid.identify.learning.encoder import Latent
+from kinid.identify.model_view import ModelView
 from kinid.options import parse_options
 
 __all__ = [
@@ -80,6 +84,9 @@ class RegularizerContext:
         q_scale: ``(n_dof,)`` the residual scale of each coordinate (the rotation scale in
             radians for angles, the position scale in metres for lengths): a change of one
             ``q_scale`` counts like one unit of the scaled residual. None: no scale (1).
+        model: The model being trained (:class:`kinid.ModelView`): its joints' names, types,
+            q columns, per-DOF limits and which coordinates the joint readings give. None only
+            in a context a test builds by hand.
     """
 
     mask: Tensor
@@ -88,10 +95,15 @@ class RegularizerContext:
     time: Tensor | None = None
     windows: Tensor | None = None
     q_scale: Tensor | None = None
+    model: ModelView | None = None
 
     @classmethod
     def of_batch(
-        cls, batch: Batch, windows: Tensor | None = None, q_scale: Tensor | None = None
+        cls,
+        batch: Batch,
+        windows: Tensor | None = None,
+        q_scale: Tensor | None = None,
+        model: ModelView | None = None,
     ) -> RegularizerContext:
         """The context of ``batch`` (mask, frames, index, time) with a window layout."""
         return cls(
@@ -101,6 +113,7 @@ class RegularizerContext:
             time=batch.time,
             windows=windows,
             q_scale=q_scale,
+            model=model,
         )
 
     def windowed(self, values: Tensor) -> Tensor:
@@ -189,6 +202,15 @@ class Regularizer(torch.nn.Module):
         if cls.batching == "windows":
             spec.setdefault("window", (_window_length, DEFAULT_WINDOW))
         return spec
+
+    def bind(self, model: ModelView) -> None:
+        """Called once with the model before training (default: nothing).
+
+        The place to resolve what the options name (coordinates, bodies) into columns, and to
+        refuse a name the model does not have: raise a :class:`kinid.KinidError` (e.g. the
+        :class:`kinid.UnknownNameError` of :meth:`ModelView.column`); the run stops with its
+        message, prefixed by the regularizer's name and plugin, before anything is written.
+        """
 
     def sample(self, latent: Latent) -> Tensor:
         """Joint coordinates decoded during training (default: the mean)."""

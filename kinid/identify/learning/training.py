@@ -51,6 +51,7 @@ from kinid.identify.metrics import (
     pose_residual,
     reported_errors,
 )
+from kinid.identify.model_view import ModelView
 
 __all__ = [
     "DEFAULT_EPOCHS",
@@ -145,6 +146,7 @@ class Trainer:
         dtype = chain.model.dtype
         self._q_scale = coordinate_scales(chain.model, settings.pos_scale, settings.rot_scale)
         self._q_scale = self._q_scale.to(self.device, dtype)
+        self._model_view = ModelView.of_chain(chain)
         net = [p for p in regularizer.parameters() if p.requires_grad]
         enc = [p for p in encoder.parameters() if p.requires_grad]
         groups = []
@@ -322,7 +324,7 @@ class Trainer:
             windows = torch.arange(frames.size, device=self.device).view(frames.shape)
             frames = frames.reshape(-1)
         batch = self.dataset.batch(frames, self.device)
-        context = RegularizerContext.of_batch(batch, windows, self._q_scale)
+        context = RegularizerContext.of_batch(batch, windows, self._q_scale, self._model_view)
         latent = self.encoder(batch)
         q = self.regularizer.sample(latent)
         residual = self._scaled(self.chain(q, batch.anchor, batch.readings), batch)

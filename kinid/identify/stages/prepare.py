@@ -7,11 +7,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from kinid.errors import ConfigError, DataError, UnknownNameError
+from kinid.errors import ConfigError, DataError, KinidError, UnknownNameError
 from kinid.geometry import np_nearest_rotation
 from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
 from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.learning.encoder import EncoderContext
+from kinid.identify.model_view import ModelView
 from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES
 from kinid.model.kinematic_model import BODY_TRANSFORMS
 from kinid.plugins.manager import encoders, regularizers
@@ -101,6 +102,7 @@ class PrepareStage:
             groups = [g for g in run.model.parameter_groups() if g != BODY_TRANSFORMS]
             learn = (*groups, REGISTRATION, JOINT_OFFSETS, JOINT_SCALES)
         run.geometry = run.chain.geometry_parameters(learn)
+        view = ModelView.of_chain(run.chain)
         context = EncoderContext(
             joint_names=list(run.model.joint_names),
             q_center=run.model.qpos0(),
@@ -113,9 +115,20 @@ class PrepareStage:
             tracked_parents=run.chain.tracked_parents(),
             dof_bodies=run.chain.dof_bodies(),
             refined=config.refine and bool(run.geometry),
+            model=view,
         )
         run.encoder = enc_cls(context, **config.encoder_options).to(device)
         run.regularizer = reg_cls(config.reg_weight, **config.reg_options).to(device)
+        _bind(run.regularizer, view, config.reg)
+
+
+def _bind(regularizer, view: ModelView, name: str) -> None:
+    """Hand the regularizer the model; its refusal names it and the plugin that provides it."""
+    try:
+        regularizer.bind(view)
+    except KinidError as error:
+        origin = regularizers().origin(name)
+        raise ConfigError(f"--reg {name} (plugin {origin!r}): {error}") from error
 
 
 def check_units(run: IdentifyRun) -> None:
