@@ -95,3 +95,17 @@ def test_values_are_packed_to_plain_data_and_back():
     assert again["outcome"] == value["outcome"] and again["scalar"] == 1.5
     with pytest.raises(TypeError, match=r"value\['bad'\]: cannot checkpoint a object"):
         pack({"bad": object()}, "value")
+
+
+def test_a_checkpoint_written_before_identify_was_split_names_old_module_paths_and_loads():
+    """Checkpoints of kinid before the split (``kinid.identify.training:...``) still unpack."""
+    row = HistoryRow(1, 5, 0.1, 1e-3, 2.0, 2.5, 1e-4, 2e-4, 0.5, 0.2)
+    outcome = TrainOutcome(history=[row], best_epoch=1, stop_reason="epochs")
+    packed = _through_a_file({"v": pack(outcome, "value")})["v"]
+    old = dict(packed)
+    for value in (old, *old["fields"]["history"]):
+        if isinstance(value, dict) and "__kinid_dataclass__" in value:
+            module, _, name = value["__kinid_dataclass__"].partition(":")
+            assert module == "kinid.identify.learning.train_state"
+            value["__kinid_dataclass__"] = f"kinid.identify.train_state:{name}"
+    assert unpack(old, torch.device("cpu")) == outcome
