@@ -1,14 +1,17 @@
 """The real consumers of model files, run on them: MuJoCo compiles MJCF, yourdfpy reads URDF.
 
-Every export is checked this way before it replaces its target (:func:`check_mjcf_export`,
-:func:`check_urdf_export`), and the corpus tests use the same comparisons on files other people
-wrote (:func:`mujoco_fk_error`, :func:`urdf_fk_error`).
+Every export is checked before it replaces its target (:func:`check_mjcf_export`,
+:func:`check_urdf_export`): first kinid reads it back with its own reader and compares FK over
+random configurations of every DOF (:func:`kinid.model.export_checks.reread_fk_error`), then
+MuJoCo or yourdfpy does, as here. The corpus tests use the consumers' comparisons on files
+other people wrote (:func:`mujoco_fk_error`, :func:`urdf_fk_error`).
 
 Frames are matched by the name kinid gives them when it reads the file (so a site named like a
 body is ``site:<name>``, an unnamed body ``body_<id>``); joints by the same rule. The joint
 coordinates of hinge, slide, ball and mimic joints are given to MuJoCo as kinid reads them (a ball
 joint's rotation vector becomes MuJoCo's quaternion); free joints stay at the file's pose (kinid's
-FK without root poses); joints of plugin types stay at their ``qpos0`` on both sides.
+FK without root poses); joints of plugin types stay at their ``qpos0`` on both sides (kinid's
+own reading of the file, checked first, moves them too).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 import torch
 
 from kinid.errors import ExportError, KinidError
+from kinid.model.export_checks import configurations, reread_fk_error
 
 __all__ = [
     "mujoco_fk_error",
@@ -35,7 +39,6 @@ __all__ = [
 CHECK_TOL = 1e-9
 """Largest FK difference (metres, rotation-matrix entries) an export may show against kinid."""
 _MJ_TYPES = {"revolute", "prismatic", "ball", "free", "fixed"}
-_CHECK_CONFIGURATIONS = 4
 
 
 def compile_quietly(path: Path):
@@ -221,26 +224,28 @@ def urdf_fk_error(path: str | Path, model, q: torch.Tensor, base: str | None = N
     return worst
 
 
-def _configurations(model) -> torch.Tensor:
-    """``qpos0`` and a few random configurations inside the limits (±1 where unlimited)."""
-    rng = np.random.default_rng(0)
-    ranges = model.joint_ranges().numpy()
-    lo = np.where(np.isfinite(ranges[:, 0]), ranges[:, 0], -1.0)
-    hi = np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], 1.0)
-    rows = rng.uniform(lo, hi, size=(_CHECK_CONFIGURATIONS, model.n_dof))
-    qpos0 = model.qpos0().numpy()[None, :]
-    return torch.tensor(np.concatenate([qpos0, rows]), dtype=torch.float64)
-
-
-def _check(kind: str, path: Path, model, error) -> None:
-    if model.dtype != torch.float64:  # the file holds its numbers in full: compare in float64
-        model = copy.deepcopy(model).to(torch.float64)
+def _measured(kind: str, measure):
+    """``measure()``; a reader's error (kinid cannot read the file back) as an ExportError."""
     try:
-        worst = error(path, model, _configurations(model))
+        return measure()
     except ExportError:
         raise
     except KinidError as exc:
         raise ExportError(f"kinid cannot read back its {kind} export: {exc}") from None
+
+
+def _check(kind: str, path: Path, model, error, base: str | None = None) -> None:
+    if model.dtype != torch.float64:  # the file holds its numbers in full: compare in float64
+        model = copy.deepcopy(model).to(torch.float64)
+    q = configurations(model)
+    worst, frame = _measured(kind, lambda: reread_fk_error(path, model, kind, q, base=base))
+    if not worst <= CHECK_TOL:  # kinid's own reading first: it moves every DOF
+        raise ExportError(
+            f"kinid reads its {kind} export back with other forward kinematics: "
+            f"{model.frame_kind(frame)} {frame!r} is off by {worst:.3g} (the largest difference, "
+            f"over {q.shape[0]} configurations of every DOF; tolerance {CHECK_TOL:g})"
+        )
+    worst = _measured(kind, lambda: error(path, model, q))
     if not worst <= CHECK_TOL:
         raise ExportError(
             f"the {kind} export's forward kinematics differ from the model's by {worst:.3g} "
@@ -249,17 +254,19 @@ def _check(kind: str, path: Path, model, error) -> None:
 
 
 def check_mjcf_export(path: str | Path, model) -> None:
-    """Compile an exported MJCF with MuJoCo and compare its FK with ``model``'s.
+    """Read an exported MJCF with kinid, then compile it with MuJoCo; compare their FK.
 
     Raises:
-        ExportError: MuJoCo refuses the file (its message), or the FK differ by more than
-            :data:`CHECK_TOL` at ``qpos0`` or at a few configurations inside the limits.
+        ExportError: kinid reads it back otherwise (names the frame with the largest
+            difference and its size) or MuJoCo refuses the file (its message), or the FK differ
+            by more than :data:`CHECK_TOL` at ``qpos0`` or at a few configurations inside the
+            limits.
     """
     _check("MJCF", Path(path), model, mujoco_fk_error)
 
 
 def check_urdf_export(path: str | Path, model, base: str | None = None) -> None:
-    """Read an exported URDF with yourdfpy and compare its link poses with ``model``'s FK.
+    """Read an exported URDF with kinid, then yourdfpy; compare their poses with ``model``'s FK.
 
     Args:
         path: The URDF.
@@ -267,6 +274,8 @@ def check_urdf_export(path: str | Path, model, base: str | None = None) -> None:
         base: The model's frame that is the file's root link, when not the world.
 
     Raises:
-        ExportError: yourdfpy refuses the file, or the FK differ by more than :data:`CHECK_TOL`.
+        ExportError: kinid reads it back otherwise (names the frame with the largest
+            difference and its size), yourdfpy refuses the file, or the FK differ by more than
+            :data:`CHECK_TOL`.
     """
-    _check("URDF", Path(path), model, lambda p, m, q: urdf_fk_error(p, m, q, base=base))
+    _check("URDF", Path(path), model, lambda p, m, q: urdf_fk_error(p, m, q, base=base), base)

@@ -27,7 +27,7 @@ implements beyond that is used by every stage:
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -35,6 +35,7 @@ import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError
+from kinid.model.export_steps import MjcfJoint, UrdfStep
 from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.joint_element import JointElement
 from kinid.model.spec import JointSpec
@@ -112,34 +113,6 @@ def hinge_line(joint: JointType) -> JointLine | None:
     if line.axis is None or line.kind != ROTATION or line.dof != 0:
         return None
     return line
-
-
-@dataclass(frozen=True)
-class UrdfStep:
-    """One URDF joint of the chain that expresses a kinid joint in URDF.
-
-    A kinid joint ``J(q)`` is written as ``origin_1 · M_1(q) · origin_2 · M_2(q) ... · tail`` where
-    each ``M_k`` is the motion of a plain URDF joint (revolute, prismatic, fixed) about ``axis``.
-    """
-
-    origin: np.ndarray
-    """(4, 4) fixed transform before the motion (the URDF ``<origin>``)."""
-    type: str
-    """URDF joint type: ``revolute``, ``continuous``, ``prismatic``, ``fixed`` or ``floating``."""
-    axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
-    """Motion axis in the frame after ``origin``."""
-    limits: tuple[float, float] | None = None
-    """Lower/upper limit in URDF coordinates, or None."""
-    mimic: tuple[str, float, float] | None = None
-    """``(leader joint, multiplier, offset)`` when this step follows another joint."""
-
-
-@dataclass(frozen=True)
-class MjcfJoint:
-    """One MJCF ``<joint>`` element that expresses (part of) a kinid joint."""
-
-    attrs: dict[str, str]
-    """Attributes to write, already formatted (``type``, ``name``, ``pos``, ``axis``...)."""
 
 
 class JointType(torch.nn.Module, abc.ABC):
@@ -332,6 +305,10 @@ class JointType(torch.nn.Module, abc.ABC):
     def to_mjcf(self) -> list[MjcfJoint]:
         """MJCF ``<joint>`` elements reproducing this joint with the same coordinates.
 
+        Each ``hinge``/``slide`` element takes one of the joint's columns of q, a ``ball`` three,
+        in order (:mod:`kinid.model.export_steps`); every export is read back by kinid and its
+        FK compared over all of them.
+
         Raises:
             ExportError: The joint cannot be expressed in MJCF.
         """
@@ -339,6 +316,11 @@ class JointType(torch.nn.Module, abc.ABC):
     @abc.abstractmethod
     def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
         """URDF joints reproducing this joint, and the fixed tail transform after the last one.
+
+        Steps are of the kinds the writer writes (:data:`kinid.model.export_steps.URDF_KINDS`);
+        the moving steps without ``mimic`` take the joint's columns of q one each, in order
+        (:mod:`kinid.model.export_steps`); every export is read back by kinid and its FK
+        compared over all of them.
 
         Raises:
             ExportError: The joint cannot be expressed in URDF.

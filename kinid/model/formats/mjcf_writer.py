@@ -40,6 +40,7 @@ from kinid.atomic import atomic_write_xml
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import matrix_pos_quat, np_matrix_to_quat, pose_matrix
+from kinid.model.export_checks import mjcf_joints
 from kinid.model.formats.mjcf_reader import MJCF_BODY, MJCF_GEOMS, MJCF_INERTIAL, MJCF_NAME
 from kinid.model.formats.urdf_reader import URDF_ELEMENTS, rpy_to_matrix
 from kinid.model.spec import FrameSpec, ModelSpec
@@ -203,7 +204,7 @@ class _Writer:
     def joint(self, body, frame: FrameSpec, joint) -> None:
         module = self.model.joint(joint.name)
         try:
-            elements = module.to_mjcf()
+            elements = mjcf_joints(module)
         except ExportError as exc:
             raise ExportError(f"{self.spec.name}: body {frame.name!r}: {exc}") from exc
         for mj in elements:

@@ -35,6 +35,7 @@ from kinid.atomic import atomic_write_xml
 from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import pose_matrix
+from kinid.model.export_checks import urdf_steps
 from kinid.model.formats.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.model.joint_type import UrdfStep
 from kinid.model.spec import FrameSpec, ModelSpec
@@ -243,7 +244,7 @@ def frame_steps(model, model_name: str, frame: FrameSpec, above: np.ndarray) -> 
     steps: list[tuple[str, UrdfStep, dict, object]] = []
     for joint in frame.joints:
         try:
-            joint_steps, tail = model.joint(joint.name).to_urdf()
+            joint_steps, tail = urdf_steps(model.joint(joint.name))
         except ExportError as exc:
             raise ExportError(f"{model_name}: body {frame.name!r}: {exc}") from exc
         for k, step in enumerate(joint_steps):
