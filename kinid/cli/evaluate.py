@@ -59,13 +59,16 @@ def evaluate(report_path: Path, truth_path: Path, as_json: bool) -> None:
     click.echo(f"{'joint':<{width}}  side    frame            axis (deg)  line (mm)")
     for label, side, frame, axis_deg, line_mm in table:
         axis = "-" if axis_deg is None else f"{axis_deg:.4f}"
-        click.echo(f"{label:<{width}}  {side:<6}  {frame:<15}  {axis:>10}  {line_mm:>9.4f}")
+        line = "gauge" if line_mm is None else f"{line_mm:.4f}"  # a point free in the plane
+        click.echo(f"{label:<{width}}  {side:<6}  {frame:<15}  {axis:>10}  {line:>9}")
     axis_text = (
         ""
         if total["max_axis_deg"] is None
         else f"axis error max {total['max_axis_deg']:.4f}° mean {total['mean_axis_deg']:.4f}°, "
     )
-    click.echo(
-        f"{total['entries']} entries: {axis_text}line error max {total['max_line_mm']:.4f}"
-        f" mm mean {total['mean_line_mm']:.4f} mm"
+    line_text = (
+        "no line error (every point a gauge)"
+        if total["max_line_mm"] is None
+        else f"line error max {total['max_line_mm']:.4f} mm mean {total['mean_line_mm']:.4f} mm"
     )
+    click.echo(f"{total['entries']} entries: {axis_text}{line_text}")

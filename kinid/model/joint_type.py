@@ -27,7 +27,6 @@ implements beyond that is used by every stage:
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -38,6 +37,15 @@ from kinid.errors import ConfigError
 from kinid.model.export_steps import MjcfJoint, UrdfStep
 from kinid.model.joint_derivatives import LinearTermsDerivatives
 from kinid.model.joint_element import JointElement
+from kinid.model.joint_line import (
+    POINT_ALONG_AXIS,
+    POINT_FIXED,
+    POINT_GAUGES,
+    POINT_IN_PLANE,
+    ROTATION,
+    TRANSLATION,
+    JointLine,
+)
 from kinid.model.spec import JointSpec
 
 __all__ = [
@@ -49,6 +57,10 @@ __all__ = [
     "POSITIONS",
     "ROTATION",
     "TRANSLATION",
+    "POINT_FIXED",
+    "POINT_ALONG_AXIS",
+    "POINT_IN_PLANE",
+    "POINT_GAUGES",
     "axis_joint_mjcf",
     "hinge_line",
 ]
@@ -57,45 +69,6 @@ AXES = "axes"
 """Parameter group of joint axis directions."""
 POSITIONS = "positions"
 """Parameter group of joint positions (points on axes, rotation centres)."""
-ROTATION = "rotation"
-"""A DOF (or line) that turns: q is an angle (radians), the line is the axis it turns about."""
-TRANSLATION = "translation"
-"""A DOF (or line) that slides: q is a length (metres), the line's axis is its direction."""
-
-
-@dataclass(frozen=True, eq=False)
-class JointLine:
-    """A line a joint turns about or slides along, in the frame the joint acts in.
-
-    The frame the joint acts in is its body's frame after the fixed transform and the joints
-    listed before it (where ``JointSpec.axis``/``pos`` are expressed), with the joint itself at
-    its identity (:meth:`JointType.qpos0`). A multi-DOF joint lists one line per DOF that moves
-    about or along a line, in the order its motions apply (the first acts nearest the parent);
-    a centre without an axis (a ball's) is a line with ``axis=None``.
-    """
-
-    axis: np.ndarray | None
-    """``(3,)`` unit direction, or None for a centre without an axis (a ball joint)."""
-    point: np.ndarray
-    """``(3,)`` a point of the line (a rotation centre when ``axis`` is None). For a
-    translation the motion does not depend on it; it only places the line."""
-    kind: str = ROTATION
-    """:data:`ROTATION` (turns about the line) or :data:`TRANSLATION` (slides along it)."""
-    dof: int | None = None
-    """Which of the joint's DOF (``0 .. ndof-1``) moves about / along the line; None when none
-    does alone (a ball's centre)."""
-    pitch: float = 0.0
-    """Metres along the axis per radian about it (a screw joint); 0 for a plain rotation."""
-    slides: bool = False
-    """True when the point may move along the axis without changing the motion (a hinge's
-    line): the gauge stage then puts it at the line's point closest to the origin of the frame.
-    False when the motion fixes it (intersecting axes: their centre; a ball's centre)."""
-
-    def __post_init__(self) -> None:
-        # own float64 copies: a view of a parameter's memory would change with the parameter
-        if self.axis is not None:
-            object.__setattr__(self, "axis", np.array(self.axis, dtype=np.float64).reshape(3))
-        object.__setattr__(self, "point", np.array(self.point, dtype=np.float64).reshape(3))
 
 
 def hinge_line(joint: JointType) -> JointLine | None:

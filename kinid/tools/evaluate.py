@@ -1,19 +1,21 @@
 """Identified joints against a known truth (``kinid evaluate``).
 
-For each joint present in both files, each of its lines (``axes_in_<side>``/``points_in_<side>``
-of ``report.json``; a report without them counts its one ``axis_in_<side>``/``point_in_<side>``)
-and each side (parent, child) whose frame is the same in both and which no other motion
-separates from its frame, the **axis error** is the angle between the axes, sign-free (degrees),
-and the **line error** is the distance from the true point to the identified axis line (mm; the
-distance between the points for a line without an axis, a ball's centre). No other motion
-separates a line from a side when no joint lies between the joint and that side's frame
-(``joints_to_parent`` / ``joints_to_child`` is 0: the gauge-free entries) and, for the lines of
-a multi-DOF joint (listed from the parent outwards), no other line of the joint lies between:
-line ``k`` of ``n`` counts in the parent frame when ``k = 0`` and in the child frame when
-``k = n - 1``. In a calibration whose joint readings cover every coordinate (``report.json``'s
-``joint_readings``) no joint's angle is free, so the lines at the raw zero are gauge-free on
-every side: all of them count (the truth must then be given at the raw zero too, as
-:func:`kinid.tools.calibration_sim.simulate_calibration` gives it).
+For each joint present in both files, each of its lines (``axes_in_<side>``/``points_in_<side>`` of
+``report.json``; a report without them counts its one ``axis_in_<side>``/``point_in_<side>``) and
+each side (parent, child) whose frame is the same in both and which no other motion separates from
+its frame, the **axis error** is the angle between the axes, sign-free (degrees), and the **line
+error** is the distance from the true point to the identified axis line (mm; the distance between
+the points for a line without an axis, a ball's centre; None for a point that is a gauge in the
+plane, :attr:`kinid.JointLine.point_gauge`, whose report gives no point; neither for a line
+whose direction is a gauge, :attr:`kinid.JointLine.direction_gauge`). No other motion separates
+a line from a side when no joint lies between the joint and that side's frame (``joints_to_parent``
+/ ``joints_to_child`` is 0: the gauge-free entries) and, for the lines of a multi-DOF joint (listed
+from the parent outwards), no other line of the joint lies between: line ``k`` of ``n`` counts in
+the parent frame when ``k = 0`` and in the child frame when ``k = n - 1``. In a calibration whose
+joint readings cover every coordinate (``report.json``'s ``joint_readings``) no joint's angle is
+free, so the lines at the raw zero are gauge-free on every side: all of them count (the truth must
+then be given at the raw zero too, as :func:`kinid.tools.calibration_sim.simulate_calibration` gives
+it).
 """
 
 from __future__ import annotations
@@ -35,16 +37,25 @@ def _lines(entry: dict, side: str) -> list[tuple[list | None, list]]:
 
 
 def _line_error(axis_t, point_t, axis_f, point_f) -> dict:
+    if point_t is None or point_f is None:  # a point that is a gauge in the plane: axis only
+        return {"axis_deg": _axis_error(axis_t, axis_f), "line_mm": None}
     point = np.asarray(point_t, float)
     on_line = np.asarray(point_f, float)
     offset = point - on_line
     if axis_t is None or axis_f is None:
         return {"axis_deg": None, "line_mm": 1e3 * float(np.linalg.norm(offset))}
+    b = np.asarray(axis_f, float) / np.linalg.norm(axis_f)
+    line = 1e3 * float(np.linalg.norm(offset - (offset @ b) * b))
+    return {"axis_deg": _axis_error(axis_t, axis_f), "line_mm": line}
+
+
+def _axis_error(axis_t, axis_f) -> float | None:
+    """The sign-free angle between two axes in degrees, None when either is missing."""
+    if axis_t is None or axis_f is None:
+        return None
     a, b = np.asarray(axis_t, float), np.asarray(axis_f, float)
     a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    angle = math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
-    line = 1e3 * float(np.linalg.norm(offset - (offset @ b) * b))
-    return {"axis_deg": angle, "line_mm": line}
+    return math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
 
 
 def _side_error(truth: dict, found: dict, side: str, every_line: bool = False) -> dict | None:
@@ -65,7 +76,10 @@ def _side_error(truth: dict, found: dict, side: str, every_line: bool = False) -
     n = len(true_lines)
     k = 0 if side == "parent" else n - 1
     (axis_t, point_t), (axis_f, point_f) = true_lines[k], found_lines[k]
-    error = {"line": k, **_line_error(axis_t, point_t, axis_f, point_f)}
+    if (found.get("direction_gauges") or [False] * n)[k]:
+        error = {"line": k, "axis_deg": None, "line_mm": None}  # a gauge: nothing to compare
+    else:
+        error = {"line": k, **_line_error(axis_t, point_t, axis_f, point_f)}
     return {
         "frame": frame,
         "axis_deg": error["axis_deg"],
@@ -116,9 +130,9 @@ def summary(errors: dict[str, dict]) -> dict:
     """Largest and mean axis and line errors over the evaluated lines, and their count."""
     evaluated = [x for j in errors.values() for e in j.values() if e for x in e["lines"]]
     axes = [x["axis_deg"] for x in evaluated if x["axis_deg"] is not None]
-    lines = [x["line_mm"] for x in evaluated]
+    lines = [x["line_mm"] for x in evaluated if x["line_mm"] is not None]
     return {
-        "entries": len(lines),
+        "entries": len(evaluated),
         "max_axis_deg": max(axes) if axes else None,
         "mean_axis_deg": float(np.mean(axes)) if axes else None,
         "max_line_mm": max(lines) if lines else None,

@@ -22,7 +22,8 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
 
     Returns:
         Fit metrics, one line per joint (axis and point in each frame, with standard errors when
-        the refinement gave them, and a warning for a poorly identifiable joint), the
+        the refinement gave them, and a warning for a poorly identifiable joint; a joint with
+        several lines, a header and one line per line of it), the
         refinement's outcome, the seconds each stage took and the files written.
     """
     nan = float("nan")
@@ -39,7 +40,10 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
             f"  {m['val_ik_rot_rmse_deg']:.3f}°  (val_mse {m['val_ik_mse']:.3g})"
         )
     for name, joint in report["joints"].items():
-        lines.append("  " + "  |  ".join(_joint_parts(name, joint)))
+        if _line_count(joint) > 1:
+            lines += _multi_line_rows(name, joint)
+        else:
+            lines.append("  " + "  |  ".join(_joint_parts(name, joint)))
         verdict = joint.get("identifiability", "")
         if verdict.startswith(("poorly", "not determined")):
             lines.append(f"    warning: {name} is {verdict}")
@@ -135,3 +139,68 @@ def _joint_parts(name: str, joint: Mapping) -> list[str]:
             )
         parts.append(f"in {frame}: {axis_text}point ({point_text}) mm{error}")
     return parts
+
+
+def _line_count(joint: Mapping) -> int:
+    return max(len(joint.get(f"axes_in_{side}") or ()) for side in ("parent", "child"))
+
+
+def _at(entry: Mapping, key: str, k: int):
+    """Item ``k`` of the list ``entry[key]``, None when there is no such list or item."""
+    values = entry.get(key) or ()
+    return values[k] if k < len(values) else None
+
+
+def _vector(values) -> str:
+    return " ".join(f"{v:+.4f}" for v in values)
+
+
+def _line_text(joint: Mapping, side: str, k: int, n: int) -> str:
+    """Line ``k`` of ``n`` of a joint in its ``side`` frame, with its std and what it assumes."""
+    std = joint.get("std", {})
+    axis, point = _at(joint, f"axes_in_{side}", k), _at(joint, f"points_in_{side}", k)
+    axis_std, point_std = _at(std, f"axes_in_{side}_deg", k), _at(std, f"points_in_{side}_mm", k)
+    sliding = _at(joint, "line_kinds", k) == "translation"
+    text = f"in {joint[f'{side}_frame']}: "
+    if axis is not None:
+        text += ("direction " if sliding else "axis ") + _vector(axis)
+        if _at(joint, "direction_gauges", k):
+            text += " (a gauge)"
+        elif axis_std is not None:
+            text += f" ± {axis_std:.3f}°"
+    if sliding:
+        pass  # a slide's motion does not depend on where its line is
+    elif _at(joint, "point_gauges", k) == "plane" or point is None:
+        text += ", point: a gauge in the plane"
+    else:
+        text += f" point ({' '.join(f'{1e3 * v:+.2f}' for v in point)}) mm"
+        text += "" if point_std is None else f" ± {point_std:.3f} mm"
+    others = range(k) if side == "parent" else range(k + 1, n)
+    if len(others):
+        text += (
+            f" (lines {others[0]}-{others[-1]} at 0)"
+            if len(others) > 1
+            else (f" (line {others[0]} at 0)")
+        )
+    return text
+
+
+def _multi_line_rows(name: str, joint: Mapping) -> list[str]:
+    """A multi-DOF joint: a header, then each of its lines in each of its frames.
+
+    Line ``k`` of ``n`` is free of the joint's own other coordinates in the parent frame when
+    ``k = 0`` and in the child frame when ``k = n - 1``; elsewhere it is shown with the lines
+    between at their zero, as ``report.json`` gives it.
+    """
+    n = _line_count(joint)
+    out = [f"  {name} ({joint['type']}): {n} lines, from the parent outwards"]
+    for k in range(n):
+        parts = [
+            _line_text(joint, side, k, n)
+            for side in ("parent", "child")
+            if joint.get(f"{side}_frame") is not None and joint.get(f"axes_in_{side}")
+        ]
+        kind = _at(joint, "line_kinds", k)
+        label = f"    [{k}]" + (f" {kind}" if kind else "")
+        out.append(label + "  " + "  |  ".join(parts))
+    return out

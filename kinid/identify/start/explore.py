@@ -155,7 +155,7 @@ def _differences(a: dict, b: dict, std: dict) -> dict[str, dict]:
             spread = std.get(joint) or {}
             axis_std = spread.get(f"axis_in_{side}_deg", math.inf)
             line_std = spread.get(f"point_in_{side}_mm", math.inf)
-            axis, line = entry["axis_deg"] or 0.0, entry["line_mm"]
+            axis, line = entry["axis_deg"] or 0.0, entry["line_mm"] or 0.0
             if axis > axis_std or line > line_std:
                 out.setdefault(joint, {})[side] = {"axis_deg": axis, "line_mm": line}
     return out
@@ -172,14 +172,14 @@ def _widen(std: dict, differences: dict[str, dict]) -> None:
                 (f"axis_in_{side}_deg", "axis_deg"),
                 (f"point_in_{side}_mm", "line_mm"),
             ):
-                if key in entry and math.isfinite(entry[key]):
+                if entry.get(key) is not None and math.isfinite(entry[key]):
                     entry[key] = math.hypot(entry[key], diff[extra])
             for many, extra in (
                 (f"axes_in_{side}_deg", "axis_deg"),
                 (f"points_in_{side}_mm", "line_mm"),
             ):
                 values = entry.get(many)
-                if values and math.isfinite(values[0]):
+                if values and values[0] is not None and math.isfinite(values[0]):
                     values[0] = math.hypot(values[0], diff[extra])
 
 

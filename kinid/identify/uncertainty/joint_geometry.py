@@ -9,8 +9,12 @@ reported point of a line whose point may slide (a hinge's) or
 that only gives a direction (a slide's) is the point of the line closest to the child frame's
 origin (the parent frame's when there is no child), so it does not depend on where along the
 axis the parametrisation keeps its point; a point the motion fixes (the centre of intersecting
-axes, of a ball) is reported as it is. A joint without lines reports the origin of the frame it
-acts in.
+axes, of a ball) is reported as it is, and a point that is a gauge in the plane
+(:attr:`kinid.JointLine.point_gauge` ``"plane"``: a planar joint's rotation point) is None. A
+joint without lines reports the origin of the frame it acts in. ``line_kinds``,
+``point_gauges`` and ``direction_gauges`` give each line's kind (``rotation``, ``translation``,
+None for a centre), point gauge and whether its direction is a gauge
+(:attr:`kinid.JointLine.direction_gauge`; a translation's point is then None too).
 
 ``axes_in_<side>``/``points_in_<side>`` list every line, in the joint's order (the first acts
 nearest the parent); ``axis_in_<side>``/``point_in_<side>`` are the first line's, which is all a
@@ -22,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from kinid.model.joint_type import TRANSLATION
+from kinid.model.joint_type import POINT_ALONG_AXIS, POINT_FIXED, POINT_IN_PLANE, TRANSLATION
 from kinid.model.kinematic_model import KinematicModel
 from kinid.model.tree import tracked_above, tracked_below
 
@@ -65,18 +69,26 @@ def _moving_joints_between(
     return to_parent, to_child
 
 
-def _local_lines(module) -> list[tuple[np.ndarray | None, np.ndarray, bool]]:
-    """``(axis or None, point, point may move along the axis)`` per line, in the joint's frame.
+def _local_lines(module) -> list[tuple[np.ndarray | None, np.ndarray, str, str | None, bool]]:
+    """``(axis or None, point, point gauge, kind, direction gauge)`` per line, in its frame.
 
-    A joint without lines gives the origin of its frame.
+    The point gauge is :attr:`kinid.JointLine.point_gauge`, ``"line"`` for every translation
+    (its motion does not depend on the point) and ``"plane"`` for a translation whose direction
+    is a gauge (:attr:`kinid.JointLine.direction_gauge`). A joint without lines gives the origin
+    of its frame.
     """
     lines = module.lines()
     if not lines:
-        return [(None, np.zeros(3), False)]
+        return [(None, np.zeros(3), POINT_FIXED, None, False)]
     out = []
     for line in lines:
-        free = line.axis is not None and (line.slides or line.kind == TRANSLATION)
-        out.append((line.axis, line.point, free))
+        gauge = line.point_gauge
+        if line.axis is not None and line.kind == TRANSLATION:
+            if line.direction_gauge:
+                gauge = POINT_IN_PLANE
+            elif gauge == POINT_FIXED:
+                gauge = POINT_ALONG_AXIS
+        out.append((line.axis, line.point, gauge, line.kind, line.direction_gauge))
     return out
 
 
@@ -133,14 +145,18 @@ def joint_geometry(
                 reference = world[tracked[child]][:3, 3]
             elif parent is not None:
                 reference = world[tracked[parent]][:3, 3]
-            lines_w = []  # (axis, point) per line, in the model's world
-            for axis_local, point_local, free in _local_lines(module):
+            lines_w = []  # (axis, point or None) per line, in the model's world
+            local = _local_lines(module)
+            for axis_local, point_local, gauge, *_ in local:
                 axis_w = None if axis_local is None else pose[:3, :3] @ axis_local
                 point_w = pose[:3, :3] @ point_local + pose[:3, 3]
-                if free and reference is not None:
+                if gauge == POINT_ALONG_AXIS and reference is not None:
                     point_w = _line_point(axis_w, point_w, reference)
-                lines_w.append((axis_w, point_w))
+                lines_w.append((axis_w, None if gauge == POINT_IN_PLANE else point_w))
             entry: dict = {"type": module.type_name}
+            entry["line_kinds"] = [line[3] for line in local]
+            entry["point_gauges"] = [line[2] for line in local]
+            entry["direction_gauges"] = [line[4] for line in local]
             between = _moving_joints_between(model, body, name, parent, child)
             entry["joints_to_parent"], entry["joints_to_child"] = between
             for side in ("parent", "child"):
@@ -151,7 +167,10 @@ def joint_geometry(
                     continue
                 frame_name, inverse = frames[side]
                 axes = [None if a is None else (inverse[:3, :3] @ a).tolist() for a, _ in lines_w]
-                points = [(inverse[:3, :3] @ p + inverse[:3, 3]).tolist() for _, p in lines_w]
+                points = [
+                    None if p is None else (inverse[:3, :3] @ p + inverse[:3, 3]).tolist()
+                    for _, p in lines_w
+                ]
                 entry[f"{side}_frame"] = frame_name
                 entry[f"axis_in_{side}"], entry[f"point_in_{side}"] = axes[0], points[0]
                 entry[f"axes_in_{side}"], entry[f"points_in_{side}"] = axes, points

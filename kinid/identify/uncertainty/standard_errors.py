@@ -99,7 +99,8 @@ def joint_std(
 
     flat = torch.cat([p.detach().reshape(-1) for p in params])
     sizes = [p.numel() for p in params]
-    base, keys = _flatten(geometry())
+    reported = geometry()
+    base, keys = _flatten(reported)
     jacobian = np.zeros((base.size, flat.numel()))
 
     def assign(vector: torch.Tensor) -> None:
@@ -118,7 +119,7 @@ def joint_std(
         assign(flat)
     cov = jacobian @ covariance.detach().cpu().double().numpy() @ jacobian.T
     free = None if null_space is None else null_space.detach().cpu().double().numpy()
-    values: dict[tuple[str, str, str, int], float] = {}
+    values: dict[tuple[str, str, str, int], float | None] = {}
     for index, (name, side, kind, k) in enumerate(keys):
         block = cov[3 * index : 3 * index + 3, 3 * index : 3 * index + 3]
         rows = jacobian[3 * index : 3 * index + 3]
@@ -129,7 +130,9 @@ def joint_std(
             axis = base[3 * axis_index : 3 * axis_index + 3]
             perp = np.eye(3) - np.outer(axis, axis)
             rows = perp @ rows
-        if free is not None and free.shape[1] and _moves_along(rows, free):
+        if kind == "axis" and (reported[name].get("direction_gauges") or [False] * (k + 1))[k]:
+            values[(name, side, kind, k)] = None  # a gauge: the data do not choose it
+        elif free is not None and free.shape[1] and _moves_along(rows, free):
             values[(name, side, kind, k)] = math.inf
         elif kind == "axis":
             values[(name, side, kind, k)] = math.degrees(math.sqrt(max(np.trace(block), 0.0)))
@@ -143,6 +146,14 @@ def joint_std(
         entry = out.setdefault(name, {})
         if k == 0:
             entry[f"{kind}_in_{side}_{suffix}"] = value
-        many = f"{'axes' if kind == 'axis' else 'points'}_in_{side}_{suffix}"
-        entry.setdefault(many, []).append(value)
+        plural = "axes" if kind == "axis" else "points"
+        listed = entry.setdefault(f"{plural}_in_{side}_{suffix}", [])
+        listed.extend([None] * (k - len(listed)))  # a line without one (a gauge point) is None
+        listed.append(value)
+    for name, entry in out.items():  # None up to the joint's number of lines
+        for key, listed in entry.items():
+            if isinstance(listed, list):
+                plural, side = key.split("_in_")[0], key.split("_in_")[1].rsplit("_", 1)[0]
+                count = len(reported[name].get(f"{plural}_in_{side}") or ())
+                listed.extend([None] * (count - len(listed)))
     return out
