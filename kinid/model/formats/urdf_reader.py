@@ -6,7 +6,9 @@ the model (``FrameSpec(parent=None)`` at the identity); each joint places its ch
 (``Rz(yaw) · Ry(pitch) · Rx(roll)``) and a missing ``<axis>`` meaning ``(1, 0, 0)``. Links come out
 parents first. The file is parsed with lxml, so every error names the file, the element and its
 line; the tree is checked here (missing links, loops, several roots, a link with two parents)
-rather than left to a library that only logs warnings.
+rather than left to a library that only logs warnings. The helper link and fixed tail joint the
+URDF writer adds for a hinge whose pivot is off its origin are folded back into one frame
+(:func:`kinid.model.formats.urdf_helpers.fold_helpers`), so round trips do not grow the tree.
 
 What kinematics does not use is kept for writing back: each link's child elements (``<visual>``,
 ``<collision>``, ``<inertial>``...) as XML strings in ``FrameSpec.attrs["urdf_elements"]``, the
@@ -28,6 +30,7 @@ from lxml import etree
 
 from kinid.errors import ModelFileError, ModelStructureError
 from kinid.geometry import np_axis_angle_quat, np_matrix_to_quat, np_quat_to_matrix
+from kinid.model.formats.urdf_helpers import fold_helpers
 from kinid.model.joint_element import URDF, JointElement
 from kinid.model.spec import FrameSpec, JointSpec, MimicSpec, ModelSpec
 from kinid.plugins.manager import joint_types
@@ -118,7 +121,8 @@ def read_urdf(path: str | Path) -> ModelSpec:
         path: The ``.urdf`` file.
 
     Returns:
-        The model's tree; the root link is a ``link`` frame at the identity.
+        The model's tree; the root link is a ``link`` frame at the identity. The writer's hinge
+        helpers are folded back into their frames (:mod:`kinid.model.formats.urdf_helpers`).
 
     Raises:
         ModelFileError: Malformed XML (with its line), no ``<robot>``, a missing name or
@@ -168,6 +172,7 @@ def read_urdf(path: str | Path) -> ModelSpec:
             frames.append(FrameSpec(name=link_name, parent=None, kind="link", attrs=attrs))
             continue
         frames.append(_frame(reader, joint, children[joint][0], link_name, attrs, joint_names))
+    frames = fold_helpers(frames)
     root = frames[0]
     world = root.name if not root.attrs[URDF_ELEMENTS] else None
     return ModelSpec(

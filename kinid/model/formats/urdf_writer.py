@@ -11,7 +11,9 @@ the same q, every frame's name and pose, every joint's name and the meaning of q
   ``X`` that is not the last of the chain is the massless helper link ``F__X``. When the chain ends
   with a fixed transform that is not the identity (a hinge with ``pos`` ≠ 0), a fixed joint
   ``F__tail`` closes it; a frame without joints (sites, trackers, welded bodies) hangs off its
-  parent by the fixed joint ``F__fixed``.
+  parent by the fixed joint ``F__fixed``. The URDF reader folds a hinge's helper link and tail
+  back into one frame (:mod:`kinid.model.formats.urdf_helpers`), so a file written here and
+  read again is written with the same links.
 - The root link is the model's only parentless frame when it is a joint-free frame at the
   identity (a URDF root link); otherwise a new link named ``model.world_name`` (or ``"world"``
   when that is unset or taken; ``_`` appended while taken) carries every parentless frame (MJCF
@@ -20,6 +22,8 @@ the same q, every frame's name and pose, every joint's name and the meaning of q
   pose (the joint-free frames above it composed), as kinid requires floating joints on bodies
   fixed to the world.
 - Mimic joints become ``<mimic>``; links keep the XML kept by the URDF reader.
+- Links and joints are written depth first (:func:`tree_order`), the order the reader reads them
+  in, so trackers added by an identification are where the next export writes them.
 
 Raises :class:`kinid.errors.ExportError` when a joint type has no URDF form (ball joints).
 """
@@ -36,11 +40,20 @@ from kinid.errors import ExportError
 from kinid.formatting import fmt_float, fmt_vec
 from kinid.geometry import pose_matrix
 from kinid.model.export_checks import urdf_steps
+from kinid.model.formats.urdf_helpers import fixed_joint_name, helper_link_name, tail_joint_name
 from kinid.model.formats.urdf_reader import JOINT_EXTRA, URDF_ELEMENTS
 from kinid.model.joint_type import UrdfStep
 from kinid.model.spec import FrameSpec, ModelSpec
 
-__all__ = ["write_urdf", "urdf_tree", "matrix_to_rpy", "FLOATING_BASES", "frame_steps", "root_link"]
+__all__ = [
+    "write_urdf",
+    "urdf_tree",
+    "matrix_to_rpy",
+    "FLOATING_BASES",
+    "frame_steps",
+    "root_link",
+    "tree_order",
+]
 
 FLOATING_BASES = ("joint", "root")
 """How :func:`write_urdf` may write a floating body (see there)."""
@@ -151,7 +164,7 @@ class _Writer:
         link_above = parent
         for k, (name, step, attrs, mimic) in enumerate(steps):
             last = k == len(steps) - 1
-            child = frame.name if last else f"{frame.name}__{name}"
+            child = frame.name if last else helper_link_name(frame.name, name)
             if last:
                 self.link(child, frame)
             else:
@@ -196,7 +209,7 @@ class _Writer:
             root, root_frame = self.root_name()
             subtree = self.names
         self.link(root, root_frame)
-        for frame in self.spec.frames:
+        for frame in tree_order(self.spec.frames):
             if frame is root_frame or frame.name not in subtree:
                 continue
             if any(self.model.joint(j.name).floating for j in frame.joints):
@@ -209,6 +222,25 @@ class _Writer:
         for element in self.links + self.joints:
             self.robot.append(element)
         return self.robot
+
+
+def tree_order(frames: list[FrameSpec]) -> list[FrameSpec]:
+    """``frames`` depth first, each frame's children in their order: the URDF reader's order.
+
+    Links and joints written in this order are read back in it, so that a model whose frames
+    were added out of it (trackers) is written the same way the first time and the next.
+    """
+    below: dict[str | None, list[FrameSpec]] = {None: []}
+    for frame in frames:
+        below.setdefault(frame.name, [])
+        below.setdefault(frame.parent, []).append(frame)
+    out: list[FrameSpec] = []
+    stack = list(reversed(below[None]))
+    while stack:
+        frame = stack.pop()
+        out.append(frame)
+        stack.extend(reversed(below[frame.name]))
+    return out
 
 
 def root_link(spec: ModelSpec) -> tuple[str, FrameSpec | None]:
@@ -259,7 +291,7 @@ def frame_steps(model, model_name: str, frame: FrameSpec, above: np.ndarray) -> 
             pending = np.eye(4)
         pending = pending @ tail
     if not steps or not np.array_equal(pending, np.eye(4)):
-        name = f"{frame.name}__fixed" if not steps else f"{frame.name}__tail"
+        name = fixed_joint_name(frame.name) if not steps else tail_joint_name(frame.name)
         steps.append((name, UrdfStep(pending, "fixed"), {}, None))
     return steps
 
