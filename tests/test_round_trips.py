@@ -10,6 +10,7 @@ through ``kinid identify`` itself, chaining its output model three times.
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -252,14 +253,15 @@ def test_identified_urdf_converted_three_times_keeps_its_links(knee_data, tmp_pa
     assert all(names == links[0] for names in links)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="identify adds a tracker '<body>__tracker' to a model that already has the one the "
-    "previous export wrote: 'duplicate body name' (kinid/identify/chain.py, not the formats)",
-)
 def test_identify_three_times_from_its_own_output_keeps_the_links(knee_data, tmp_path):
-    robot, links = KNEE, []
+    """The trackers the first export wrote are the next runs' trackers, not a second set."""
+    robot, links, axes = KNEE, [], []
     for trip in range(TRIPS):
         robot = _identified(robot, knee_data, tmp_path / f"run{trip}")
         links.append(_file_names(robot, "urdf"))
+        report = json.loads((tmp_path / f"run{trip}" / "report.json").read_text())
+        axes.append(np.array(report["joints"]["knee_flexion"]["axis_in_parent"]))
+    assert "link:femur__tracker" in links[0] and "link:femur__tracker__tracker" not in links[2]
     assert links[1] == links[0] and links[2] == links[0]
+    for axis in axes[1:]:  # identified again from its own result: the same joint
+        assert np.degrees(np.arccos(min(1.0, abs(float(axis @ axes[0]))))) < 0.05

@@ -35,6 +35,7 @@ from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES, JointReadings
 from kinid.model import kernel
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.model.rigid import RigidTransform
+from kinid.model.trackers import adopt_written_tracker
 from kinid.model.tree import tracked_below
 
 __all__ = ["TrackedChain", "REGISTRATION", "find_anchor"]
@@ -128,7 +129,9 @@ class TrackedChain(torch.nn.Module):
                     "root segment; kinid cannot place it (track it, or weld it to the world)"
                 )
         self.trackers = [
-            name if model.frame_kind(name) == TRACKER else model.add_tracker(name)
+            name
+            if model.frame_kind(name) == TRACKER
+            else adopt_written_tracker(model, name) or model.add_tracker(name)
             for name in self.bodies
         ]
         if self.anchor is not None:
