@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from kinid.errors import ExportError
+from kinid.model.export_checks import urdf_steps
 from kinid.model.formats.urdf_writer import frame_steps, root_link
 from kinid.model.spec import FrameSpec
 
@@ -92,7 +93,7 @@ def to_pk_chain(model, dtype: torch.dtype | None = None, device: str | torch.dev
 def _steps(model, frame: FrameSpec) -> list[tuple]:
     """``(joint name, origin, pk type, axis, limits)`` of each pk joint of a kinid frame."""
     for joint in frame.joints:  # pk drives each of its joints from one coordinate
-        joint_steps, _tail = model.joint(joint.name).to_urdf()
+        joint_steps, _tail = urdf_steps(model.joint(joint.name))
         moving = [step for step in joint_steps if step.type != "fixed"]
         if len(moving) > 1 or any(step.mimic is not None for step in joint_steps):
             raise ExportError(
