@@ -42,9 +42,9 @@ class JointLine:
 
     The frame the joint acts in is its body's frame after the fixed transform and the joints
     listed before it (where ``JointSpec.axis``/``pos`` are expressed), with the joint itself at
-    its identity (:meth:`kinid.JointType.qpos0`). A multi-DOF joint lists one line per DOF that moves
-    about or along a line, in the order its motions apply (the first acts nearest the parent);
-    a centre without an axis (a ball's) is a line with ``axis=None``.
+    its identity (:meth:`kinid.JointType.qpos0`). A multi-DOF joint lists one line per DOF that
+    moves about or along a line, in the order its motions apply (the first acts nearest the
+    parent); a centre without an axis (a ball's) is a line with ``axis=None``.
     """
 
     axis: np.ndarray | None
