@@ -1,4 +1,4 @@
-"""The built-in recording formats: npz, npy, csv (kinid wide CSV), motive, testbench, c3d, rosbag.
+"""The built-in recording formats: npz, npy, csv, motive, testbench, c3d, c3d-markers, trc, rosbag.
 
 Each is a :class:`kinid.RecordingFormat` subclass registered through the
 ``register_recording_formats`` hook, exactly as a third-party plugin would; the readers and
@@ -13,13 +13,14 @@ from pathlib import Path
 
 import kinid
 from kinid.recording.format import RecordingFormat
-from kinid.recording.formats.c3d import read_c3d
+from kinid.recording.formats.c3d import read_c3d, read_c3d_markers
 from kinid.recording.formats.kinid_csv import read_kinid_csv, write_kinid_csv
 from kinid.recording.formats.motive import read_motive, sniff_motive
 from kinid.recording.formats.npy import read_npy
 from kinid.recording.formats.npz import read_npz, write_npz
 from kinid.recording.formats.rosbag import read_rosbag
 from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
+from kinid.recording.formats.trc import read_trc, sniff_trc, write_trc
 from kinid.recording.recording import Recording
 
 __all__ = [
@@ -29,6 +30,8 @@ __all__ = [
     "MotiveFormat",
     "TestbenchFormat",
     "C3dFormat",
+    "C3dMarkersFormat",
+    "TrcFormat",
     "RosbagFormat",
 ]
 
@@ -136,6 +139,48 @@ class C3dFormat(RecordingFormat):
         return read_c3d(path, units=units)
 
 
+class C3dMarkersFormat(RecordingFormat):
+    """C3D markers as point measurements, no rigid fit (:func:`...formats.c3d.read_c3d_markers`).
+
+    It shares ``.c3d`` with ``c3d`` (registered first, so the default); ``--format c3d-markers``
+    selects it.
+    """
+
+    name = "c3d-markers"
+    suffixes = (".c3d",)
+    description = (
+        "C3D marker file (needs ezc3d), every marker a point on its segment: SEGMENT:MARKER "
+        "labels, a <stem>.clusters.json sidecar or --map MARKER=SEGMENT"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.c3d.read_c3d_markers`."""
+        return read_c3d_markers(path, units=units)
+
+
+class TrcFormat(RecordingFormat):
+    """OpenSim marker files (:mod:`kinid.recording.formats.trc`)."""
+
+    name = "trc"
+    suffixes = (".trc",)
+    description = (
+        "OpenSim .trc marker file, every marker a point on its segment (SEGMENT:MARKER names, "
+        "a <stem>.clusters.json sidecar or --map MARKER=SEGMENT); written in mm"
+    )
+
+    def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
+        """Read with :func:`kinid.recording.formats.trc.read_trc`."""
+        return read_trc(path, units=units)
+
+    def write(self, recording: Recording, path: Path) -> None:
+        """Write with :func:`kinid.recording.formats.trc.write_trc`."""
+        write_trc(recording, path)
+
+    def sniff(self, path: Path) -> bool:
+        """Whether the file starts with ``PathFileType``."""
+        return sniff_trc(path)
+
+
 class RosbagFormat(RecordingFormat):
     """ROS 1 ``.bag`` and ROS 2 bags (sqlite3, MCAP) via rosbags (:mod:`...formats.rosbag`)."""
 
@@ -154,7 +199,7 @@ class RosbagFormat(RecordingFormat):
 
 @kinid.hookimpl
 def register_recording_formats(register):
-    """Register npz, npy, csv, motive, testbench, c3d and rosbag (suffix ties go to the first)."""
+    """Register the built-in formats (suffix ties go to the first: c3d before c3d-markers)."""
     formats = (NpzFormat, NpyFormat, KinidCsvFormat, MotiveFormat, TestbenchFormat, C3dFormat)
-    for fmt in (*formats, RosbagFormat):
+    for fmt in (*formats, C3dMarkersFormat, TrcFormat, RosbagFormat):
         register(fmt)

@@ -59,9 +59,11 @@ def fresh_plugins(monkeypatch):
 
 def test_builtin_formats_come_from_their_plugins():
     formats = recording_formats()
-    assert set(formats.names()) == {"npz", "npy", "csv", "motive", "testbench", "c3d", "rosbag"}
+    assert set(formats.names()) == {
+        *("npz", "npy", "csv", "motive", "testbench", "c3d", "c3d-markers", "trc", "rosbag")
+    }
     assert {formats.origin(name) for name in formats.names()} == {"kinid_plugins.recording_formats"}
-    assert {n for n in formats.names() if formats.get(n).can_write()} == {"npz", "csv"}
+    assert {n for n in formats.names() if formats.get(n).can_write()} == {"npz", "csv", "trc"}
     models = model_formats()
     assert models.names() == ["mjcf", "urdf"]
     assert {models.origin(name) for name in models.names()} == {"kinid_plugins.model_formats"}

@@ -629,8 +629,8 @@ def test_format_override(tmp_path: Path) -> None:
     npz = tmp_path / "take.dat"
     write_recording(recording, npz, format="npz")
     assert read_recording(npz, format="npz").meta["format"] == "npz"
-    with pytest.raises(DataError, match=r"unknown recording format 'trc'; valid formats: npz"):
-        read_recording(path, format="trc")
+    with pytest.raises(DataError, match=r"unknown recording format 'tsv'; valid formats: npz"):
+        read_recording(path, format="tsv")
 
 
 def test_write_errors(tmp_path: Path) -> None:

@@ -97,10 +97,11 @@ from kinid.recording.formats.c3d_clusters import (
     parse_definition,
 )
 from kinid.recording.formats.c3d_header import check_c3d_layout
+from kinid.recording.formats.c3d_markers import marker_recording
 from kinid.recording.recording import Recording
 from kinid.recording.units import UNIT_SCALES, resolve_unit
 
-__all__ = ["read_c3d"]
+__all__ = ["read_c3d", "read_c3d_markers"]
 
 
 def _value(parameters: Mapping[str, Any], name: str) -> Any:
@@ -279,3 +280,26 @@ def read_c3d(
         meta["untracked_bodies"] = untracked
     time = None if rate is None else np.arange(points.shape[0]) / rate
     return Recording.from_arrays(poses, time, source=path, units=unit, meta=meta)
+
+
+def read_c3d_markers(path: str | Path, units: str | None = None) -> Recording:
+    """Read a C3D file's markers as point measurements (format ``c3d-markers``), no rigid fit.
+
+    Each marker is a position-only body named ``SEGMENT:MARKER``
+    (:mod:`kinid.recording.formats.c3d_markers` says where the segment comes from); gaps are as
+    for :func:`read_c3d`. ``meta`` holds ``frame_rate``, ``marker_count``, ``marker_source`` and
+    ``unused_markers``.
+
+    Raises:
+        DataError: ezc3d is not installed, the file is missing, not C3D, damaged or truncated, its
+            unit is unknown, a label is held twice, or the sidecar is invalid or names a marker
+            the file lacks.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("no such file" if not path.exists() else "is not a file", path=path)
+    labels, points, rate, found_unit = _load_c3d(path)
+    unit = _file_units(found_unit, units, path)
+    meta = {"format": "c3d-markers", "frame_rate": rate, "marker_count": len(labels)}
+    time = None if rate is None else np.arange(points.shape[0]) / rate
+    return marker_recording(labels, points, time, unit, path, meta)
