@@ -105,7 +105,8 @@ class TrackedChain(torch.nn.Module):
             raise ConfigError("no tracked bodies to identify the model from")
         model_bodies = [n for n in model.frame_names if model.frame_kind(n) != TRACKER]
         for name in bodies:
-            if name not in model_bodies:
+            marker = name in points and name in model.frame_names  # a marker's tracker frame
+            if name not in model_bodies and not marker:
                 raise UnknownNameError(
                     "body",
                     name,

@@ -12,6 +12,7 @@ from kinid.geometry import np_nearest_rotation
 from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
 from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.learning.encoder import EncoderContext
+from kinid.identify.markers import bind_markers
 from kinid.identify.model_view import ModelView
 from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES
 from kinid.model.kinematic_model import BODY_TRANSFORMS
@@ -76,8 +77,8 @@ class PrepareStage:
                 f"model {run.model.source or run.model.name} has no joint coordinates (q columns) "
                 "to identify: every joint is fixed, floating or a mimic"
             )
-        run.recording = _frame_names(run.model, run.recording)
-        if not run.recording.poses and not run.recording.joints:
+        run.recording = bind_markers(run.model, _frame_names(run.model, run.recording))
+        if not (run.recording.poses or run.recording.joints or run.recording.meta.get("markers")):
             raise DataError(
                 "every body is measured by position only ("
                 + ", ".join(run.recording.points)

@@ -1,0 +1,114 @@
+"""Skin markers as points on their segments: the C3D marker reader, the binding, identify."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import kinid
+from kinid.cli.main import cli
+from kinid.errors import DataError, UnknownNameError
+from kinid.identify.config import IdentifyConfig
+from kinid.identify.markers import bind_markers, marker_layout
+from kinid.recording.formats.c3d import read_c3d_markers
+
+REPO = Path(__file__).resolve().parents[1]
+KNEE = REPO / "models" / "knee_1dof.urdf"
+sys.path.insert(0, str(REPO / "benchmarks"))
+bench = importlib.import_module("bench_markers")
+identify = importlib.import_module("kinid.identify.run").identify
+
+
+@pytest.fixture(scope="module")
+def knee_markers():
+    pytest.importorskip("ezc3d")
+    return bench.simulate_markers(kinid.load_robot(KNEE), ["femur", "tibia"], 800, seed=2)
+
+
+def test_the_c3d_marker_reader_keeps_frames_with_one_or_two_visible_markers(knee_markers, tmp_path):
+    recording, _ = knee_markers
+    path = tmp_path / "walk.c3d"
+    bench.write_c3d(recording, path)
+    back = read_c3d_markers(path)
+    assert back.meta["format"] == "c3d-markers" and not back.poses
+    assert list(back.points) == list(recording.points)
+    for name, track in recording.points.items():
+        np.testing.assert_allclose(back.points[name], track, atol=1e-6, equal_nan=True)
+    tibia = np.stack([back.points[f"tibia:M{k}"] for k in range(1, 5)], axis=1)
+    visible = np.isfinite(tibia[..., 0]).sum(axis=1)
+    assert ((visible == 1) | (visible == 2)).any()  # frames a cluster fit would lose
+    assert kinid.read_recording(path, format="c3d-markers").points.keys() == back.points.keys()
+
+
+def test_a_marker_on_a_segment_the_model_lacks_is_refused_in_one_line(tmp_path):
+    track = np.random.default_rng(0).normal(size=(30, 3))
+    recording = kinid.Recording.from_arrays({}, points={"shin:T1": track}, source="w.trc")
+    with pytest.raises(UnknownNameError, match=r"marker 'shin:T1'.*available: femur, tibia"):
+        bind_markers(kinid.load_robot(KNEE), recording)
+
+
+def test_markers_alone_need_three_non_collinear_per_segment(knee_markers):
+    recording, _ = knee_markers
+    two = {n: p for n, p in recording.points.items() if n not in ("tibia:M3", "tibia:M4")}
+    with pytest.raises(DataError, match=r"segment 'tibia' has 2 marker\(s\) \(tibia:M1, tibia:M2"):
+        bind_markers(kinid.load_robot(KNEE), kinid.Recording.from_arrays({}, points=two))
+    line = {f"tibia:L{k}": np.tile([0.0, 0.0, 0.01 * k], (40, 1)) for k in range(3)}
+    line.update({n: p[:40] for n, p in recording.points.items() if n.startswith("femur")})
+    with pytest.raises(DataError, match="segment 'tibia' has no 3 non-collinear markers"):
+        bind_markers(kinid.load_robot(KNEE), kinid.Recording.from_arrays({}, points=line))
+
+
+def test_the_layout_fit_recovers_the_markers_up_to_a_rigid_motion(knee_markers):
+    recording, truth = knee_markers
+    track = np.stack([recording.points[f"femur:M{k}"] for k in range(1, 5)], axis=1)
+    layout, poses = marker_layout(track)
+    fit = bench._kabsch(layout, truth["markers"]["femur"])
+    moved = layout @ fit[:3, :3].T + fit[:3, 3]
+    assert np.abs(moved - truth["markers"]["femur"]).max() < 2e-4  # 0.2 mm from 0.5 mm noise
+    assert np.isfinite(poses[:, 0, 0]).mean() > 0.7
+
+
+@pytest.fixture(scope="module")
+def marker_run(knee_markers):
+    recording, _ = knee_markers
+    return identify(kinid.load_robot(KNEE), recording, IdentifyConfig(seed=0))
+
+
+def test_a_marker_only_knee_runs_end_to_end_anchored_by_the_femur_markers(marker_run):
+    anchor = marker_run.recording.meta["marker_anchor"]
+    assert anchor["segment"] == "femur" and len(anchor["markers"]) == 4
+    tibia = [b for b in marker_run.chain.bodies if b.startswith("tibia__")]
+    assert tibia == [f"tibia__M{k}" for k in range(1, 5)]
+    assert marker_run.chain.anchor_name == "femur"
+
+
+@pytest.mark.xfail(reason="no marker start yet: the marker points start at the segment origins")
+def test_a_marker_only_knee_finds_the_axis(marker_run, knee_markers):
+    _, truth = knee_markers
+    layouts = {"femur": np.asarray(marker_run.recording.meta["marker_anchor"]["layout"])}
+    errors = bench.line_errors(marker_run, kinid.load_robot(KNEE), truth, layouts)
+    axis_deg, line_mm = errors["knee_flexion"]
+    assert axis_deg < 3.0 and line_mm < 5.0
+
+
+def test_points_refused_on_the_command_line_write_nothing(knee_markers, tmp_path):
+    recording, _ = knee_markers
+    one = {
+        "tibia:M1": recording.points["tibia:M1"],
+        **{n: p for n, p in recording.points.items() if n.startswith("femur")},
+    }
+    data = tmp_path / "few.trc"
+    kinid.write_recording(kinid.Recording.from_arrays({}, recording.time, points=one), data)
+    out = tmp_path / "run"
+    result = CliRunner().invoke(
+        cli, ["identify", "--robot", str(KNEE), "--data", str(data), "--out", str(out)]
+    )
+    assert result.exit_code != 0 and "segment 'tibia' has 1 marker(s)" in result.output
+    lines = result.output.strip().splitlines()  # the data summary, then the one-line error
+    assert "segment 'tibia'" in lines[-1] and "Traceback" not in result.output
+    assert not out.exists()
