@@ -24,7 +24,7 @@ def identify(**opts) -> None:
     """
     from kinid.identify.run import identify as run_identify
     from kinid.runs.checkpoint import Checkpointer
-    from kinid.runs.inputs import file_digest, read_inputs
+    from kinid.runs.inputs import input_digest, read_inputs
     from kinid.runs.layout import check_output_dir, resume_command
     from kinid.runs.outputs import next_run_dir, write_run
     from kinid.threads import configure_threads
@@ -67,7 +67,7 @@ def identify(**opts) -> None:
             "options": stored_options(opts),
         }
         model, recording = read_inputs(inputs, check=False)
-        inputs["digests"] = {key: file_digest(inputs[f"{key}_abs"]) for key in ("robot", "data")}
+        inputs["digests"] = {key: input_digest(inputs[f"{key}_abs"]) for key in ("robot", "data")}
         checkpoint = Checkpointer(
             out, inputs=inputs, every=opts["checkpoint_every"], force=opts["force"]
         )

@@ -142,13 +142,21 @@ def read_recording(
         if not path.exists():
             raise DataError("no such file", path=path)
         if path.is_dir() and (path / "metadata.yaml").is_file():
-            format = format or "rosbag"  # a ROS 2 bag is a directory
+            format = format or "rosbag"  # a ROS 2 bag is a directory, whatever its name
         elif path.is_dir():
-            raise DataError("is a directory, expected a recording file", path=path)
+            raise DataError(
+                "is a directory, expected a recording file or a ROS 2 bag directory (one with "
+                "a metadata.yaml)",
+                path=path,
+            )
         fmt = resolve_recording_format(path, format)
-        if (
-            fmt.name != "rosbag" and not path.is_dir()
-        ):  # a bag is streamed: its size does not matter
+        if path.is_dir() and fmt.name != "rosbag":
+            raise DataError(
+                f"is a ROS 2 bag directory; format {fmt.name!r} reads files: read it as "
+                "format 'rosbag' (or without a format)",
+                path=path,
+            )
+        if fmt.name != "rosbag":  # a bag is streamed: its size does not matter
             check_input_file(path)
         recording = fmt().read(path, allow_pickle=allow_pickle, units=units)
     except OSError as exc:

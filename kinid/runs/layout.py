@@ -71,7 +71,7 @@ def check_output_dir(path: str | Path, force: bool, inputs: Iterable[str | Path]
     Args:
         path: The output directory.
         force: Whether an existing non-empty directory may be replaced.
-        inputs: The run's input files: ``force`` never replaces a directory holding one.
+        inputs: The run's inputs: ``force`` never replaces one, nor a directory holding one.
 
     Raises:
         OutputExistsError: The path is unusable (an interrupted run in it: the message says how
@@ -84,7 +84,9 @@ def check_output_dir(path: str | Path, force: bool, inputs: Iterable[str | Path]
             raise OutputExistsError(f"--out {path}: {where}")
     if force and path.is_dir():
         target = path.resolve()
-        inside = [str(p) for p in inputs if p and target in Path(p).resolve().parents]
+        resolved = {str(p): Path(p).resolve() for p in inputs if p}
+        # an input below --out, or --out itself (a ROS 2 bag is a directory)
+        inside = [p for p, r in resolved.items() if target == r or target in r.parents]
         if inside:
             raise OutputExistsError(
                 f"--out {path} --force would delete the run's own input(s) "

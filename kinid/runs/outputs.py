@@ -47,9 +47,13 @@ OUTPUT_FILES = (
 
 
 def next_run_dir(data_path: str | Path, root: str | Path = "kinid-runs") -> Path:
-    """``<root>/<data stem>-NNN`` with the first free number (the default ``--out``)."""
+    """``<root>/<data stem>-NNN`` with the first free number (the default ``--out``).
+
+    The stem of a ROS 2 bag directory is its name without a suffix (``cal.bag/`` → ``cal``; for
+    ``.``, the current directory's).
+    """
     root = Path(root)
-    stem = Path(data_path).stem
+    stem = Path(data_path).stem or Path(data_path).resolve().stem
     for number in range(1, 10000):
         candidate = root / f"{stem}-{number:03d}"
         if not candidate.exists():

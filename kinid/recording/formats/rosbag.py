@@ -90,6 +90,18 @@ def bag_location(path: Path) -> Path | None:
     return None
 
 
+def _as_ros2_if_a_directory(reader, bag: Path):
+    """``reader`` (rosbags' AnyReader of ``bag``) reading a directory as ROS 2, whatever its name.
+
+    AnyReader takes a directory ``cal.bag`` for a ROS 1 file; its readers open when it is entered.
+    """
+    if bag.is_dir() and not reader.is2:
+        from rosbags.rosbag2 import Reader
+
+        reader.is2, reader.readers = True, [Reader(bag)]
+    return reader
+
+
 def _stamp(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
@@ -128,7 +140,8 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
     streams: dict[str, _Stream] = {}
     topics: list[dict] = []
     try:
-        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        opened = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        with _as_ros2_if_a_directory(opened, bag) as reader:
             for connection in reader.connections:
                 topics.append(
                     {
