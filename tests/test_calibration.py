@@ -15,7 +15,8 @@ from click.testing import CliRunner
 
 import kinid
 from kinid.cli.main import cli
-from kinid.errors import DataError, UnknownNameError
+from kinid.errors import DataError
+from kinid.identify.chain import TrackedChain
 from kinid.identify.config import IdentifyConfig
 from kinid.identify.readings import JointReadings
 from kinid.recording.io import write_recording
@@ -253,11 +254,12 @@ def test_bad_points_and_readings_are_refused_naming_them(kwargs, message) -> Non
         kinid.Recording.from_arrays({"a": np.tile(np.eye(4), (4, 1, 1))}, **kwargs)
 
 
-def test_a_reading_of_a_coordinate_the_model_lacks_lists_the_coordinates() -> None:
+def test_a_reading_of_a_coordinate_the_model_lacks_is_left_out_naming_it() -> None:
     recording, _ = simulate_calibration(_arm(), "flange", 40, seed=0)
     renamed = recording.rename({"joint3": "elbow"})
-    with pytest.raises(UnknownNameError, match="elbow.*joint1"):
-        identify(_arm(), renamed, IdentifyConfig(**FAST))
+    chain = TrackedChain(_arm(), renamed.bodies, readings=list(renamed.joints))
+    assert chain.readings.names == ["joint1", "joint2", "joint4", "joint5", "joint6"]
+    assert chain.readings_left_out == {"elbow": "not in the model"}
 
 
 def test_identify_on_the_command_line_reports_the_readings(tmp_path) -> None:

@@ -38,7 +38,7 @@ from kinid.model.rigid import RigidTransform
 from kinid.model.trackers import adopt_written_tracker
 from kinid.model.tree import tracked_below
 
-__all__ = ["TrackedChain", "REGISTRATION", "find_anchor"]
+__all__ = ["TrackedChain", "REGISTRATION", "find_anchor", "read_coordinates"]
 
 REGISTRATION = "registration"
 """Parameter group of the world registration of a chain without an anchor."""
@@ -69,6 +69,35 @@ def find_anchor(
     return best
 
 
+def read_coordinates(
+    model: KinematicModel, names: Sequence[str]
+) -> tuple[list[str], dict[str, str]]:
+    """The readings that are coordinates of the model, and the others with why they are not.
+
+    A robot's ``JointState`` carries every joint it drives: mimic followers, grippers, wheels,
+    a second arm. Only a coordinate of the model (:attr:`KinematicModel.joint_names`) is a
+    reading to calibrate; each other name is left out with its reason: ``not in the model``,
+    ``a mimic follower of <leader>``, ``a fixed joint`` (``a free joint``...: a joint without
+    coordinates) or ``a joint of coordinates <names>`` (a multi-DOF joint read by its name).
+    """
+    coordinates, joints = set(model.joint_names), model.joints()
+    read: list[str] = []
+    left_out: dict[str, str] = {}
+    for name in names:
+        if name in coordinates:
+            read.append(name)
+        elif name not in joints:
+            left_out[name] = "not in the model"
+        elif (mimic := model.mimic_of(name)) is not None:
+            left_out[name] = f"a mimic follower of {mimic[0]}"
+        elif not model.joint_columns(name):
+            left_out[name] = f"a {joints[name].type_name} joint"
+        else:
+            listed = ", ".join(model.joint_names[c] for c in model.joint_columns(name))
+            left_out[name] = f"a joint of coordinates {listed}"
+    return read, left_out
+
+
 class TrackedChain(torch.nn.Module):
     """A model with trackers on the recorded bodies; predicts their measured poses from q.
 
@@ -76,8 +105,9 @@ class TrackedChain(torch.nn.Module):
         model: The model to identify; trackers are added to it.
         bodies: Names of the tracked bodies (model body/link names), in the data's order.
         points: The bodies of ``bodies`` measured by position only.
-        readings: Names of the coordinates (:attr:`kinid.KinematicModel.joint_names`) the data
-            give readings of.
+        readings: Names of the joints the data give readings of; those that are not
+            coordinates (:attr:`kinid.KinematicModel.joint_names`) are left out
+            (:attr:`readings_left_out`, :func:`read_coordinates`).
         learn_scale: Learn a scale of each reading, not only its offset.
         static_root: The tracked root segment does not move (a robot's base): instead of
             anchoring the chain, whose predictions would then carry the root's measurement
@@ -85,8 +115,7 @@ class TrackedChain(torch.nn.Module):
             readings, the registration and the root's tracker offset are both determined).
 
     Raises:
-        UnknownNameError: A body the model does not have (lists the model's bodies), or a
-            reading of a coordinate it does not have (lists its coordinates).
+        UnknownNameError: A body the model does not have (lists the model's bodies).
         ConfigError: A floating (free-joint) body that is not the anchor, or no body given.
     """
 
@@ -113,6 +142,9 @@ class TrackedChain(torch.nn.Module):
                     model_bodies,
                     context=f"data body not in model {model.source or model.name}",
                 )
+        readings, left_out = read_coordinates(model, readings)
+        self.readings_left_out = left_out
+        """Joint readings that are not coordinates of the model → why; left out of the fit."""
         self.model = model
         self.bodies = list(bodies)
         self.points = [name for name in self.bodies if name in set(points)]
@@ -121,7 +153,7 @@ class TrackedChain(torch.nn.Module):
         """Index into :attr:`bodies` of the anchoring body, or None (registered)."""
         self.static_root: str | None = None
         """The tracked root segment measured as a body of a registered chain, or None."""
-        if static_root and self.anchor is not None:
+        if static_root and readings and self.anchor is not None:
             self.static_root, self.anchor = self.bodies[self.anchor], None
         for body in model.floating_bodies():
             if self.anchor is None or body != self.bodies[self.anchor]:
@@ -155,14 +187,6 @@ class TrackedChain(torch.nn.Module):
         """The measured coordinates' offsets (and scales), or None without readings."""
         if readings:
             names = list(model.joint_names)
-            for name in readings:
-                if name not in names:
-                    raise UnknownNameError(
-                        "joint coordinate",
-                        name,
-                        names,
-                        context=f"joint reading not in model {model.source or model.name}",
-                    )
             columns = sorted(names.index(name) for name in readings)
             self.readings = JointReadings(
                 columns, [names[c] for c in columns], model.n_dof, learn_scale, model.dtype

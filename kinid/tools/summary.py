@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -47,6 +48,7 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
         verdict = joint.get("identifiability", "")
         if verdict.startswith(("poorly", "not determined")):
             lines.append(f"    warning: {name} is {verdict}")
+    lines += _left_out_lines(report.get("data") or {})
     lines += _readings_lines(report.get("joint_readings"))
     refinement = report.get("refinement")
     if refinement:
@@ -72,8 +74,37 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
     return lines
 
 
+def _left_out_lines(data: Mapping) -> list[str]:
+    """One line each for the joint readings and the tf frames the run left out, naming them."""
+    lines = []
+    readings = data.get("readings_left_out") or {}
+    if readings:
+        lines.append(
+            "joint readings left out (not coordinates of the model): "
+            + ", ".join(f"{name} ({why})" for name, why in readings.items())
+        )
+    frames = data.get("tf_frames_left_out") or {}
+    if frames:
+        lines.append(
+            "tf frames left out (posed outside the instrument's frame): "
+            + ", ".join(f"{name} (in {parent})" for name, parent in frames.items())
+        )
+    return lines
+
+
+def _std_text(entry: Mapping, key: str) -> str:
+    """`` ± std`` of ``entry[key]``: ``± inf`` where it is infinite (``null`` in a report file)."""
+    if key not in entry:
+        return ""
+    std = entry[key]
+    return " ± inf" if std is None or math.isinf(std) else f" ± {std:.2g}"
+
+
 def _readings_lines(readings: Mapping | None) -> list[str]:
-    """Each joint reading's offset with its std, whether the data fix it, where it went."""
+    """Each joint reading's offset with its std, whether the data fix it, where it went.
+
+    Then each read mimic follower's RMS disagreement with its leader's reading.
+    """
     if not readings:
         return []
     lines = [
@@ -84,12 +115,13 @@ def _readings_lines(readings: Mapping | None) -> list[str]:
     for name, entry in readings["coordinates"].items():
         unit = "deg" if "offset_deg" in entry else "mm"
         text = f"  {name}: offset {entry[f'offset_{unit}']:+.4f}"
-        std = entry.get(f"offset_std_{unit}")
-        if std is not None:
-            text += f" ± {std:.2g}"
-        text += f" {unit}"
-        if entry.get("scale_std") is not None:
-            text += f", scale {entry['scale']:.6f} ± {entry['scale_std']:.2g}"
+        text += _std_text(entry, f"offset_std_{unit}") + f" {unit}"
+        if "scale_std" in entry:
+            text += f", scale {entry['scale']:.6f}" + _std_text(entry, "scale_std")
+        if entry.get("constant"):
+            text += "; reading constant over the recording"
+        if entry.get("offset_not_determined"):
+            text += f"; not determined: {entry['offset_not_determined']}"
         if entry.get("offset_gauge_dependent"):
             text += "; gauge-dependent, trades with " + (
                 ", ".join(entry.get("offset_trades_with", [])) or "other parameters"
@@ -102,6 +134,18 @@ def _readings_lines(readings: Mapping | None) -> list[str]:
         elif entry.get("reason"):
             text += f"; not folded: {entry['reason']}"
         lines.append(text)
+    for name, check in (readings.get("mimic_checks") or {}).items():
+        unit = "deg" if "rms_deg" in check else "mm"
+        rms = check[f"rms_{unit}"]
+        agreement = (
+            "no frame with both read"
+            if rms is None
+            else f"RMS {rms:.4g} {unit} over {check['frames']} frames"
+        )
+        lines.append(
+            f"  mimic check: {name} reading vs {check['multiplier']:g} * {check['leader']} "
+            f"reading + {check['offset']:g}: {agreement}"
+        )
     return lines
 
 

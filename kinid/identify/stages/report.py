@@ -109,8 +109,14 @@ def _joints(run: IdentifyRun, tracked: dict[str, str], registration: np.ndarray 
 
 
 def _data(run: IdentifyRun) -> dict:
-    """``data``: the recording and its split."""
+    """``data``: the recording and its split, and what of it was left out.
+
+    ``readings_left_out``: joint readings that are not coordinates of the model, each with why
+    (:func:`kinid.identify.chain.read_coordinates`); ``tf_frames_left_out``: a ROS bag's tf
+    frames posed outside the instrument's frame, each with its parent (the bag reader's).
+    """
     rec, dataset = run.recording, run.dataset
+    left_out, frames = run.chain.readings_left_out, rec.meta.get("tf_frames_left_out")
     return {
         "source": rec.source,
         "source_abs": str(Path(rec.source).resolve()) if rec.source else None,
@@ -123,6 +129,8 @@ def _data(run: IdentifyRun) -> dict:
         "val_frames": int(len(dataset.val_frames)),
         "unusable_frames": int((~dataset.usable).sum()),
         **({"alignment": rec.meta["alignment"]} if "alignment" in rec.meta else {}),
+        **({"readings_left_out": dict(left_out)} if left_out else {}),
+        **({"tf_frames_left_out": frames} if frames else {}),
     }
 
 

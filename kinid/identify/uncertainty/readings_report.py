@@ -9,6 +9,15 @@ way). The run reports the model in the gauge closest to the start model
 standard error in that gauge; where an offset moves along a free direction of the fit, the
 entry says ``gauge_dependent`` and which parameters it trades with. The joints' lines in the
 measured frames at the raw zero (``joints``), and the predictions, are gauge-free.
+
+An offset the data do not determine in any gauge has an infinite std (``null`` in
+``report.json``) and says why (``offset_not_determined``): no measured body moves with its joint
+(the offset alone is a free direction; the covariance's pseudo-inverse would give it ``± 0``),
+or its joint's line is not determined (a joint that never moves: its reading is ``constant``,
+and its offset is a fixed turn that the lines below it and the trackers take up). Readings of
+mimic followers (left out of the fit, :func:`kinid.identify.chain.read_coordinates`) check the
+leader's: ``mimic_checks`` gives the RMS of ``follower - (multiplier · leader + offset)`` over the
+frames where both are read, in the follower's unit.
 """
 
 from __future__ import annotations
@@ -19,15 +28,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinid.identify.gauges.calibration import joint_of_column
+from kinid.identify.uncertainty.diagnostics import identifiability
 from kinid.identify.uncertainty.standard_errors import UNDETERMINED
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
 
-__all__ = ["TRADE_SHARE", "parameter_labels", "readings_report"]
+__all__ = ["CONSTANT_READING", "TRADE_SHARE", "mimic_checks", "parameter_labels", "readings_report"]
 
 TRADE_SHARE = 0.1
 """Share of an offset's free part a parameter group must carry to be named as traded with."""
+CONSTANT_READING = 1e-6
+"""A reading whose values span less than this (rad or m) over the recording is constant."""
 
 
 def parameter_labels(run: IdentifyRun) -> list[str]:
@@ -89,7 +101,8 @@ def readings_report(run: IdentifyRun) -> dict | None:
     read = ~run.dataset.readings.isnan().cpu().numpy()
     entries: dict[str, dict] = {}
     for k, (column, name) in enumerate(zip(readings.columns, readings.names, strict=True)):
-        angular = bool(run.model.joint(joint_of_column(run.model, column)).angular)
+        joint = joint_of_column(run.model, column)
+        angular = bool(run.model.joint(joint).angular)
         unit, factor = ("deg", math.degrees(1.0)) if angular else ("mm", 1e3)
         entry = dict(folded.get(name, {}))
         entry.pop(f"offset_{unit}", None)
@@ -102,19 +115,31 @@ def readings_report(run: IdentifyRun) -> dict | None:
             "frames_read": float(read[:, column].mean()),
             **entry,
         }
+        values = np.asarray(run.recording.joints[name], dtype=np.float64)
+        values = values[np.isfinite(values)]
+        if values.size and float(np.ptp(values)) < CONSTANT_READING:
+            entry["constant"] = True
+        joint_free = _joint_not_determined(run, joint)
         for kind, label in (("offset", f"offset {name}"), ("scale", f"scale {name}")):
             if covariance is None or label not in labels:
                 continue
             index = labels.index(label)
             std = math.sqrt(max(covariance[index, index], 0.0))
+            share = (
+                float(np.linalg.norm(free[index])) if free is not None and free.shape[1] else 0.0
+            )
+            alone = share**2 > 1.0 - UNDETERMINED  # the parameter on its own moves no prediction
+            if alone or joint_free:
+                std = math.inf
+                entry[f"{kind}_not_determined"] = (
+                    f"no measured body moves with joint {joint}" if alone else joint_free
+                )
             entry[f"{kind}_std" + (f"_{unit}" if kind == "offset" else "")] = std * (
                 factor if kind == "offset" else 1.0
             )
-            if free is not None and free.shape[1]:
-                share = float(np.linalg.norm(free[index]))
-                if share > math.sqrt(UNDETERMINED):
-                    entry[f"{kind}_gauge_dependent"] = True
-                    entry[f"{kind}_trades_with"] = _trades(free, index, labels)
+            if share > math.sqrt(UNDETERMINED) and not alone:  # alone, it trades with nothing
+                entry[f"{kind}_gauge_dependent"] = True
+                entry[f"{kind}_trades_with"] = _trades(free, index, labels)
         entries[name] = entry
     return {
         "model": "q = scale * reading + offset (scale 1 unless --reading-scale)",
@@ -124,4 +149,45 @@ def readings_report(run: IdentifyRun) -> dict | None:
         "parameters": len(labels),
         "base_parameters": len(labels) - (0 if free is None else int(free.shape[1])),
         "coordinates": entries,
+        **({"mimic_checks": checks} if (checks := mimic_checks(run)) else {}),
     }
+
+
+def _joint_not_determined(run: IdentifyRun, joint: str) -> str | None:
+    """Why the data do not determine ``joint``'s line (None when they do, or are not known)."""
+    std = (run.joint_std or {}).get(joint)
+    if std is None or not identifiability(std).startswith("not determined"):
+        return None
+    return f"the data do not determine joint {joint}'s line"
+
+
+def mimic_checks(run: IdentifyRun) -> dict[str, dict]:
+    """Each read mimic follower against its leader's reading: ``report.json``'s ``mimic_checks``.
+
+    The follower is no coordinate of the model (its reading is left out of the fit); where the
+    leader is read too, the follower's reading should be ``multiplier · leader + offset``. Per
+    follower: ``leader``, ``multiplier``, ``offset``, the ``frames`` where both are read and the
+    RMS of the difference there (``rms_deg`` or ``rms_mm``, the follower's unit; None without
+    such frames).
+    """
+    model, joints = run.model, run.recording.joints
+    out: dict[str, dict] = {}
+    for name in run.chain.readings_left_out:
+        mimic = model.mimic_of(name) if name in model.joints() else None
+        if mimic is None:
+            continue
+        leader, gain, offset = mimic
+        coordinate = model.joint_names[model.joint_columns(leader)[0]]
+        unit, factor = ("deg", math.degrees(1.0)) if model.joint(name).angular else ("mm", 1e3)
+        follower = np.asarray(joints[name], dtype=np.float64)
+        lead = np.asarray(joints.get(coordinate, np.full_like(follower, np.nan)), np.float64)
+        both = np.isfinite(follower) & np.isfinite(lead)
+        gap = follower[both] - (gain * lead[both] + offset)
+        out[name] = {
+            "leader": coordinate,
+            "multiplier": gain,
+            "offset": offset,
+            "frames": int(both.sum()),
+            f"rms_{unit}": float(factor * np.sqrt(np.mean(gap**2))) if gap.size else None,
+        }
+    return out
