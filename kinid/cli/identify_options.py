@@ -191,6 +191,14 @@ _OPTIONS = (
         "(q = scale * reading + offset); the scale cannot be folded into a URDF/MJCF.",
     ),
     click.option(
+        "--time-offset",
+        type=click.Choice(["auto", "on", "off"]),
+        default="auto",
+        show_default=True,
+        help="Estimate the time offset of each stream of joint readings to the instrument "
+        "(auto: when the readings move smoothly while the instrument records).",
+    ),
+    click.option(
         "--learn",
         default=None,
         metavar="GROUPS",

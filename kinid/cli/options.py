@@ -44,6 +44,7 @@ _CONFIG_OPTIONS = (
     "refit_epochs",
     "refine_frames",
     "reading_scale",
+    "time_offset",
     "epochs",
     "plateau_patience",
     "time_budget",

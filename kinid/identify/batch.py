@@ -25,6 +25,8 @@ class Batch:
             recording has none.
         readings: ``(b, n_dof)`` raw joint readings, NaN where a coordinate is not measured, or
             None when the recording has none.
+        reading_rates: ``(b, n_dof)`` the readings' rates of change per second, when the run
+            estimates their time offsets (else None).
     """
 
     world: Tensor
@@ -35,6 +37,7 @@ class Batch:
     frames: Tensor
     time: Tensor | None = None
     readings: Tensor | None = None
+    reading_rates: Tensor | None = None
 
     def __len__(self) -> int:
         return self.world.shape[0]
@@ -50,4 +53,5 @@ class Batch:
             frames=self.frames[rows],
             time=None if self.time is None else self.time[rows],
             readings=None if self.readings is None else self.readings[rows],
+            reading_rates=None if self.reading_rates is None else self.reading_rates[rows],
         )

@@ -25,13 +25,13 @@ Two kinds of measurement besides full poses (robot calibration):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from torch import Tensor
 
 from kinid.errors import ConfigError, UnknownNameError
-from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES, JointReadings
+from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES, TIME_OFFSETS, JointReadings
 from kinid.model import kernel
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.model.rigid import RigidTransform
@@ -113,6 +113,9 @@ class TrackedChain(torch.nn.Module):
             anchoring the chain, whose predictions would then carry the root's measurement
             noise to every body, it is one more measured body of a registered chain (with the
             readings, the registration and the root's tracker offset are both determined).
+        time_streams: Read coordinate → the stream its readings came in, to estimate each
+            stream's time offset to the frames (:data:`kinid.identify.readings.TIME_OFFSETS`);
+            None: no time offsets.
 
     Raises:
         UnknownNameError: A body the model does not have (lists the model's bodies).
@@ -128,6 +131,7 @@ class TrackedChain(torch.nn.Module):
         readings: Sequence[str] = (),
         learn_scale: bool = False,
         static_root: bool = False,
+        time_streams: Mapping[str, str] | None = None,
     ) -> None:
         super().__init__()
         if not bodies:
@@ -188,8 +192,10 @@ class TrackedChain(torch.nn.Module):
         if readings:
             names = list(model.joint_names)
             columns = sorted(names.index(name) for name in readings)
+            read = [names[c] for c in columns]
+            streams = None if time_streams is None else [time_streams[n] for n in read]
             self.readings = JointReadings(
-                columns, [names[c] for c in columns], model.n_dof, learn_scale, model.dtype
+                columns, read, model.n_dof, learn_scale, model.dtype, streams=streams
             )
 
     def tracked_parents(self) -> list[int]:
@@ -245,6 +251,8 @@ class TrackedChain(torch.nn.Module):
         own = {REGISTRATION: [] if self.registration is None else [*self.registration.parameters()]}
         own[JOINT_OFFSETS] = [] if self.readings is None else [self.readings.offset]
         own[JOINT_SCALES] = [] if self.readings is None else [self.readings.scale]
+        timed = self.readings is not None and self.readings.streams
+        own[TIME_OFFSETS] = [self.readings.time_offset] if timed else []
         params: list[torch.nn.Parameter] = []
         for group in groups:
             if group in own:
@@ -258,8 +266,14 @@ class TrackedChain(torch.nn.Module):
         seen: set[int] = set()
         return [p for p in params if not (id(p) in seen or seen.add(id(p)))]
 
-    def joint_values(self, q: Tensor, readings: Tensor | None) -> Tensor:
+    def joint_values(
+        self, q: Tensor, readings: Tensor | None, rates: Tensor | None = None
+    ) -> Tensor:
         """The model's coordinates: ``q`` with the joint readings (and their offsets) applied.
+
+        ``rates`` (the readings' rates of change) apply the readings' time offsets
+        (:class:`kinid.identify.readings.JointReadings`); without them the readings are taken as
+        sampled.
 
         Raises:
             ValueError: The chain has readings and ``readings`` is None.
@@ -268,10 +282,14 @@ class TrackedChain(torch.nn.Module):
             return q
         if readings is None:
             raise ValueError("a chain with joint readings needs the batch's readings")
-        return self.readings(q, readings.to(q.dtype))
+        return self.readings(q, readings.to(q.dtype), None if rates is None else rates.to(q.dtype))
 
     def forward(
-        self, q: Tensor, anchor_pose: Tensor | None = None, readings: Tensor | None = None
+        self,
+        q: Tensor,
+        anchor_pose: Tensor | None = None,
+        readings: Tensor | None = None,
+        reading_rates: Tensor | None = None,
     ) -> Tensor:
         """Predicted measured poses of every tracked body.
 
@@ -281,12 +299,13 @@ class TrackedChain(torch.nn.Module):
             anchor_pose: ``(b, 3, 4)`` measured pose of the anchor (anchored chains only).
             readings: ``(b, n_dof)`` raw joint readings, NaN where not measured (chains with
                 readings only).
+            reading_rates: ``(b, n_dof)`` their rates of change, to apply the time offsets.
 
         Returns:
             ``(b, n_bodies, 3, 4)`` affine poses ``[R | t]`` in the data's world frame (the
             identity rotation for point-tracked bodies).
         """
-        q = self.joint_values(q, readings)
+        q = self.joint_values(q, readings, reading_rates)
         # a floating anchor stays at its file pose: the relative prediction cancels it
         world = self.model.forward_affine(q, frames=self.trackers)
         poses = torch.stack([world[name] for name in self.trackers], dim=1)  # (b, n, 3, 4)

@@ -25,6 +25,7 @@ from kinid.identify.learning.training import (
     REFINED_MAX_STEPS,
     TrainSettings,
 )
+from kinid.identify.time_offsets import TIME_OFFSET_MODES
 from kinid.options import as_bool, parse_key_values
 
 __all__ = [
@@ -102,6 +103,10 @@ class IdentifyConfig:
     reading_scale: bool = False
     """With joint readings, learn a scale of each reading besides its offset
     (``q = s · reading + o``, :mod:`kinid.identify.readings`); False keeps ``s = 1``."""
+    time_offset: str = "auto"
+    """Estimate each stream of joint readings' time offset to the instrument
+    (:mod:`kinid.identify.time_offsets`): ``auto`` when the readings move smoothly while the
+    instrument records, ``on``, or ``off`` (one of :data:`TIME_OFFSET_MODES`)."""
     train: TrainSettings = field(default_factory=TrainSettings)
     """Settings of the autoencoder stage."""
 
@@ -177,6 +182,10 @@ class IdentifyConfig:
                 self.reg_weight is None
                 or (self.reg_weight >= 0 and math.isfinite(self.reg_weight)),
                 "--reg-weight must be a number >= 0",
+            ),
+            (
+                self.time_offset in TIME_OFFSET_MODES,
+                f"--time-offset must be one of {', '.join(TIME_OFFSET_MODES)}",
             ),
         ]
         for ok, message in checks:

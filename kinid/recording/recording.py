@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from kinid.errors import DataError
+from kinid.recording.streams import JointStream
 from kinid.recording.units import UNIT_SCALES, check_unit
 from kinid.recording.validation import (
     ORTHONORMAL_TOLERANCE,
@@ -103,6 +104,9 @@ class Recording:
     """Body name → ``(m, 3)`` float64 measured position in metres (position-only bodies)."""
     joints: dict[str, np.ndarray] = field(default_factory=dict)
     """Coordinate name → ``(m,)`` float64 joint reading (radians or metres), NaN where missing."""
+    joint_streams: dict[str, JointStream] = field(default_factory=dict)
+    """Coordinate name → its readings as streamed, at their own stamps (a ROS bag's; empty for
+    readings given at the frames): :mod:`kinid.recording.streams`."""
 
     @classmethod
     def from_arrays(
@@ -115,6 +119,7 @@ class Recording:
         meta: dict | None = None,
         points: Mapping[str, np.ndarray] | None = None,
         joints: Mapping[str, np.ndarray] | None = None,
+        joint_streams: Mapping[str, JointStream] | None = None,
     ) -> Recording:
         """Validate raw pose arrays and build a recording in metres.
 
@@ -131,6 +136,8 @@ class Recording:
                 rows where missing); a body is either here or in ``poses``.
             joints: Coordinate name → ``(m,)`` joint readings (radians or metres, not scaled
                 by ``units``), NaN where missing.
+            joint_streams: Coordinate name → the readings as streamed (kept as given; the
+                names must be readings of ``joints``).
 
         Raises:
             DataError: No bodies, an unknown unit, a wrong shape, frame counts that differ,
@@ -213,6 +220,7 @@ class Recording:
             meta=kept,
             points=extra_points,
             joints=extra_joints,
+            joint_streams={k: v for k, v in (joint_streams or {}).items() if k in extra_joints},
         )
 
     @property
@@ -301,8 +309,14 @@ class Recording:
                     f"two joint readings are mapped onto {target!r}", path=self.source, joint=name
                 )
             joints[target] = values
+        streams = {mapping.get(n, n): stream for n, stream in self.joint_streams.items()}
         return replace(
-            self, poses=renamed, points=renamed_points, joints=joints, meta=dict(self.meta)
+            self,
+            poses=renamed,
+            points=renamed_points,
+            joints=joints,
+            meta=dict(self.meta),
+            joint_streams=streams,
         )
 
     def select(self, frames: np.ndarray) -> Recording:
@@ -315,6 +329,7 @@ class Recording:
             dict(self.meta),
             {name: p[frames] for name, p in self.points.items()},
             {name: r[frames] for name, r in self.joints.items()},
+            dict(self.joint_streams),
         )
 
     def summary(self) -> str:

@@ -50,6 +50,7 @@ def summary_lines(report: Mapping, seconds: float, out: Path, files: Iterable[st
             lines.append(f"    warning: {name} is {verdict}")
     lines += _left_out_lines(report.get("data") or {})
     lines += _readings_lines(report.get("joint_readings"))
+    lines += _time_offset_lines(report.get("time_offsets"))
     refinement = report.get("refinement")
     if refinement:
         outliers = refinement.get("outlier_frames", {}).get("count", 0)
@@ -248,3 +249,18 @@ def _multi_line_rows(name: str, joint: Mapping) -> list[str]:
         label = f"    [{k}]" + (f" {kind}" if kind else "")
         out.append(label + "  " + "  |  ".join(parts))
     return out
+
+
+def _time_offset_lines(offsets: Mapping | None) -> list[str]:
+    """Each stream of joint readings' estimated time offset to the instrument, with its std."""
+    if not offsets:
+        return []
+    parts = []
+    for stream, entry in offsets.items():
+        std = entry.get("std_ms")
+        text = f"{stream} {entry['offset_ms']:+.2f}"
+        text += "" if std is None else f" ± {std:.2g}"
+        parts.append(text + " ms")
+    return [
+        "time offset of the joint readings (reading at frame time + offset): " + ", ".join(parts)
+    ]

@@ -127,6 +127,13 @@ class PoseDataset:
             for column, name in zip(chain.readings.columns, chain.readings.names, strict=True):
                 readings[:, column] = recording.joints[name]
             self.readings = torch.tensor(readings, dtype=dtype)
+        self.reading_rates: Tensor | None = None
+        """``(m, n_dof)`` the readings' rates of change per second, when their time offsets are
+        estimated (the readings are then sampled at the frame times plus each stream's offset:
+        :meth:`resample_readings`)."""
+        self._dtype = dtype
+        if chain.readings is not None and chain.readings.streams:
+            self.resample_readings(chain)
         if self.anchor is not None:
             inverse = kernel.invert(self.world[:, self.anchor]).unsqueeze(1)  # (m, 1, 3, 4)
             self.relative = kernel.compose(inverse, self.world) * self.mask[..., None, None]
@@ -144,6 +151,7 @@ class PoseDataset:
         """The frames ``frames`` (recording frame numbers) as a :class:`Batch` on ``device``."""
         frames = torch.as_tensor(np.asarray(frames), dtype=torch.long)
         anchor = None if self.anchor is None else self.world[frames, self.anchor].to(device)
+        rates = self.reading_rates
         return Batch(
             world=self.world[frames].to(device),
             relative=self.relative[frames].to(device),
@@ -153,7 +161,16 @@ class PoseDataset:
             frames=frames.to(device),
             time=None if self.time is None else self.time[frames].to(device),
             readings=None if self.readings is None else self.readings[frames].to(device),
+            reading_rates=None if rates is None else rates[frames].to(device),
         )
+
+    def resample_readings(self, chain: TrackedChain) -> None:
+        """Sample the readings (and their rates) again at the chain's time offsets."""
+        from kinid.identify.time_offsets import resample
+
+        values, rates = resample(self.recording, chain.readings, chain.model.n_dof)
+        self.readings = torch.tensor(values, dtype=self._dtype)
+        self.reading_rates = torch.tensor(rates, dtype=self._dtype)
 
     def train_batches(self, batch_size: int, generator: torch.Generator) -> list[np.ndarray]:
         """One epoch of shuffled training frame numbers, in chunks of ``batch_size``."""

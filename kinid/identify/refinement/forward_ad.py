@@ -26,11 +26,15 @@ pool) take turns."""
 def chain_arguments(q: Tensor, batch: Batch) -> tuple:
     """The chain's arguments for ``batch``: ``(q, anchor)``, and the readings when it has them.
 
+    With time offsets (``batch.reading_rates``) the readings' rates follow the readings.
+
     A third-party chain that takes no readings is still called as before.
     """
     if batch.readings is None:
         return (q, batch.anchor)
-    return (q, batch.anchor, batch.readings)
+    if batch.reading_rates is None:
+        return (q, batch.anchor, batch.readings)
+    return (q, batch.anchor, batch.readings, batch.reading_rates)
 
 
 def forward_jacobian(fn, x: Tensor, chunk: int | None = None) -> Tensor:

@@ -14,7 +14,8 @@ from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.learning.encoder import EncoderContext
 from kinid.identify.markers import bind_markers
 from kinid.identify.model_view import ModelView
-from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES
+from kinid.identify.readings import JOINT_OFFSETS, JOINT_SCALES, TIME_OFFSETS
+from kinid.identify.time_offsets import time_streams
 from kinid.model.kinematic_model import BODY_TRANSFORMS
 from kinid.plugins.manager import encoders, regularizers
 
@@ -94,6 +95,9 @@ class PrepareStage:
             readings=list(run.recording.joints),
             learn_scale=config.reading_scale,
             static_root=_static_root(run.model, run.recording),
+            time_streams=time_streams(
+                run.recording, config.time_offset, list(run.recording.joints)
+            ),
         )
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
         check_units(run)
@@ -101,7 +105,7 @@ class PrepareStage:
         learn = config.learn
         if learn is None:
             groups = [g for g in run.model.parameter_groups() if g != BODY_TRANSFORMS]
-            learn = (*groups, REGISTRATION, JOINT_OFFSETS, JOINT_SCALES)
+            learn = (*groups, REGISTRATION, JOINT_OFFSETS, JOINT_SCALES, TIME_OFFSETS)
         run.geometry = run.chain.geometry_parameters(learn)
         view = ModelView.of_chain(run.chain)
         context = EncoderContext(

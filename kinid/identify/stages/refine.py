@@ -12,6 +12,7 @@ from kinid.identify.learning.dataset import evenly_spaced
 from kinid.identify.learning.training import encode_frames
 from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
+from kinid.identify.time_offsets import CONVERGED_S, MAX_PASSES, fold_step
 from kinid.identify.uncertainty.standard_errors import joint_std
 
 if TYPE_CHECKING:
@@ -60,6 +61,8 @@ class RefineStage:
         angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
         if chain.readings is not None:
             angles = _closest_to_start(run, batch, angles, before, settings)
+        if chain.readings is not None and chain.readings.streams:
+            angles, batch = _fold_time_offsets(run, frames, angles, settings)
         run.refinement.frames = frames
         with torch.no_grad():  # the measured columns: their readings at the refined offsets
             run.refinement.angles = chain.joint_values(angles, batch.readings)
@@ -118,6 +121,32 @@ def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torc
         run.refinement.history = first.history + run.refinement.history
         first = run.refinement
     return angles
+
+
+def _fold_time_offsets(run: IdentifyRun, frames, angles, settings):
+    """Sample the readings again at the estimated time offsets and polish, until they settle.
+
+    The refinement estimates each stream's offset linearised about the offset the readings
+    were sampled at (:mod:`kinid.identify.time_offsets`); each pass moves the estimate into the
+    sampling and polishes the fit, at most :data:`kinid.identify.time_offsets.MAX_PASSES` times
+    or until a step is below :data:`kinid.identify.time_offsets.CONVERGED_S`. The last step is
+    folded in without a polish: it is below the offsets' resolution.
+    """
+    polish = replace(settings, max_iterations=POLISH_ITERATIONS)
+    first = run.refinement
+    for _ in range(MAX_PASSES):
+        if fold_step(run) < CONVERGED_S:
+            break
+        batch = run.dataset.batch(frames, run.model.device)
+        angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
+        run.refinement.iterations += first.iterations
+        run.refinement.rescued_frames += first.rescued_frames
+        run.refinement.cost_start = first.cost_start
+        run.refinement.history = first.history + run.refinement.history
+        first = run.refinement
+    else:
+        fold_step(run)
+    return angles, run.dataset.batch(frames, run.model.device)
 
 
 def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:

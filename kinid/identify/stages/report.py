@@ -12,6 +12,7 @@ from kinid.identify.learning.training import encode_frames
 from kinid.identify.run_metrics import ik_metrics, run_metrics
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.stages.refine import refinement_report
+from kinid.identify.time_offsets import time_offsets_report
 from kinid.identify.uncertainty.diagnostics import diagnose, identifiability
 from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.identify.uncertainty.readings_report import readings_report
@@ -61,6 +62,7 @@ class ReportStage:
             "refinement": refinement_report(run),
             "exploration": run.exploration,
             "joint_readings": readings_report(run),
+            "time_offsets": time_offsets_report(run),
             "gauge": None if run.gauge is None else run.gauge.as_dict(),
             "training_loss": VARIATIONAL_LOSS if run.regularizer.variational else TRAINING_LOSS,
             "loss_scales": {

@@ -30,7 +30,9 @@ Alignment: the pose body with the most messages is the reference (a point body w
 no pose); its stamps are the recording's frames. Every other body and joint is interpolated
 there (positions and joint readings linearly, rotations by slerp), never across a gap longer
 than :data:`GAP_PERIODS` of its own median message period, nor outside its first and last
-message (those frames are missing); a ``/tf_static`` frame holds at every frame.
+message (those frames are missing); a ``/tf_static`` frame holds at every frame. The joint
+readings are also kept as streamed (:attr:`Recording.joint_streams`, one stream per
+``JointState`` topic), so a calibration can estimate their time offset to the reference.
 ``meta["alignment"]`` gives, per body, its messages, rate, and the frames it was aligned to, left
 missing in a gap, and left missing outside its time span. A body whose messages do not overlap the
 reference's in time is an error naming its topic, as are a bag without any pose topic (listing
@@ -47,6 +49,7 @@ import numpy as np
 from kinid.errors import DataError
 from kinid.geometry import np_quat_to_matrix
 from kinid.recording.recording import Recording
+from kinid.recording.streams import JointStream
 
 __all__ = ["read_rosbag", "bag_location", "GAP_PERIODS", "POSE_TYPES"]
 
@@ -301,6 +304,7 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
     poses: dict[str, np.ndarray] = {}
     points: dict[str, np.ndarray] = {}
     joints: dict[str, np.ndarray] = {}
+    streams_of: dict[str, JointStream] = {}
     alignment: dict[str, dict] = {}
     for name, (stamps, values) in data.items():
         stream = streams[name]
@@ -348,6 +352,8 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
         else:
             name = name.removeprefix("joint ")
             joints[name] = rows[:, 0]
+            seconds = (stamps - grid[0]) / 1e9
+            streams_of[name] = JointStream(seconds, values[:, 0], stream.topic)
         alignment[name if stream.kind != JOINT else f"joint:{name}"] = stats
     time = (grid - grid[0]) / 1e9
     meta = {
@@ -357,7 +363,14 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
         "alignment": alignment,
     }
     return Recording.from_arrays(
-        poses, time, source=path, units="m", meta=meta, points=points, joints=joints
+        poses,
+        time,
+        source=path,
+        units="m",
+        meta=meta,
+        points=points,
+        joints=joints,
+        joint_streams=streams_of,
     )
 
 
