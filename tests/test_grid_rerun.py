@@ -122,3 +122,17 @@ def test_grid_progress_plain_lines_and_a_bar_on_a_terminal():
     quiet = io.StringIO()
     GridProgress(1, quiet=True, stream=quiet)(_record(0))
     assert quiet.getvalue() == ""
+
+
+def test_compare_force_never_deletes_a_recording_inside_its_out(tmp_path):
+    """``--out`` holding the grid's own recording: ``--force`` refuses instead of deleting it."""
+    out = tmp_path / "grid"
+    out.mkdir()
+    recording, _, _ = kinid.simulate(kinid.load_robot(KNEE), 50, seed=0)
+    data = out / "take.npz"
+    kinid.write_recording(recording, data)
+    (out / "notes.txt").write_text("a folder of the user's")
+    argv = ["compare", "--robot", str(KNEE), "--data", str(data), "--reg", "ae", "--seeds", "1"]
+    result = CliRunner().invoke(cli, [*argv, "--out", str(out), "--force", "-q"])
+    assert result.exit_code != 0 and "would delete the run's own input(s)" in result.output
+    assert data.exists() and (out / "notes.txt").exists()

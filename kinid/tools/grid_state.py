@@ -146,13 +146,15 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
     holds these very tasks is finished (the tasks without a finished run directory are pending).
 
     Raises:
-        OutputExistsError: ``out`` is a file, unwritable, or not empty without a ``grid.json``.
+        OutputExistsError: ``out`` is a file, unwritable, or not empty without a ``grid.json``,
+            or ``force`` would delete a task's model or recording (one inside ``out``).
         GridMismatchError: ``out`` holds another grid, or an unreadable ``grid.json``.
     """
     out = Path(out)
     grid_file = out / GRID_FILE
     if force or not out.is_dir() or not any(out.iterdir()) or not grid_file.exists():
-        check_output_dir(out, force)  # refuses a file, or a foreign non-empty directory
+        inputs = {path for t in tasks for path in (t.robot, t.data)}  # --force never deletes them
+        check_output_dir(out, force, sorted(inputs))  # refuses a file, a foreign directory
         return GridPlan(fresh=True, pending=list(tasks), finished=[])
     old = _read_json(grid_file)
     if not isinstance(old, list):
