@@ -120,3 +120,11 @@ def test_recording_statistics_and_kinid_data_json_agree(tmp_path):
     assert shown == {"file": str(path), **json.loads(json.dumps(stats, default=str))}
     text = CliRunner().invoke(cli, ["data", str(path)])
     assert "  b: 40.0 % missing, moves over 27.8 mm" in text.output
+
+
+def test_the_summary_of_a_report_read_back_prints_an_infinite_std_as_inf():
+    """report.json writes an infinite std as null; the summary must not fail on it."""
+    report = json.loads(json.dumps(_report(True)))
+    report["joints"]["j1"]["std"] = {"axis_in_parent_deg": None, "point_in_parent_mm": None}
+    line = summary_lines(report, 1.0, Path("run"), [])[1]
+    assert line.endswith("point (+10.00 -2.00 +0.00) mm ± inf° / inf mm"), line

@@ -177,13 +177,18 @@ def _joint_parts(name: str, joint: Mapping) -> list[str]:
         point_text = " ".join(f"{1e3 * v:+.2f}" for v in point)
         std = joint.get("std", {})
         error = ""
-        if f"point_in_{side}_mm" in std:
-            axis_std = std.get(f"axis_in_{side}_deg")
-            error = (f" ± {axis_std:.3f}° / " if axis_std is not None else " ± ") + (
-                f"{std[f'point_in_{side}_mm']:.3f} mm"
+        if f"point_in_{side}_mm" in std:  # report.json writes an infinite std as null
+            axis_std = std.get(f"axis_in_{side}_deg", math.inf)
+            error = (" ± " if axis is None else f" ± {_std(axis_std, '°')} / ") + _std(
+                std[f"point_in_{side}_mm"], " mm"
             )
         parts.append(f"in {frame}: {axis_text}point ({point_text}) mm{error}")
     return parts
+
+
+def _std(value: float | None, unit: str) -> str:
+    """A standard error as the summary prints it; ``inf`` for an infinite one (JSON's null)."""
+    return "inf" + unit if value is None or math.isinf(value) else f"{value:.3f}{unit}"
 
 
 def _line_count(joint: Mapping) -> int:
