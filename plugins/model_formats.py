@@ -1,4 +1,4 @@
-"""The built-in model file formats: ``urdf`` and ``mjcf`` (MuJoCo XML), read and write.
+"""The built-in model file formats: ``urdf``, ``mjcf`` (MuJoCo XML) and ``xacro`` (read only).
 
 Each is a :class:`kinid.ModelFormat` subclass registered through the ``register_model_formats``
 hook, exactly as a third-party plugin would; the readers and writers they wrap are the public
@@ -17,10 +17,11 @@ from kinid.model.formats.mjcf_reader import read_mjcf
 from kinid.model.formats.mjcf_writer import write_mjcf
 from kinid.model.formats.urdf_reader import read_urdf
 from kinid.model.formats.urdf_writer import write_urdf
+from kinid.model.formats.xacro_reader import XACRO_SUFFIXES, read_xacro
 from kinid.model.kinematic_model import KinematicModel
 from kinid.model.spec import ModelSpec
 
-__all__ = ["UrdfFormat", "MjcfFormat"]
+__all__ = ["UrdfFormat", "MjcfFormat", "XacroFormat"]
 
 
 class UrdfFormat(ModelFormat):
@@ -55,8 +56,24 @@ class MjcfFormat(ModelFormat):
         write_mjcf(model, path)
 
 
+class XacroFormat(ModelFormat):
+    """xacro, expanded by ROS's ``xacro`` and read as URDF (``kinid.model.formats.xacro_reader``).
+
+    Read only: a model read from a xacro is written as the URDF it expands to, with its changes.
+    """
+
+    name = "xacro"
+    suffixes = XACRO_SUFFIXES
+    description = "xacro robot description, expanded (--xacro-arg, --package) and read as URDF"
+
+    def read(self, path: Path) -> ModelSpec:
+        """Read with :func:`kinid.model.formats.xacro_reader.read_xacro`."""
+        return read_xacro(path)
+
+
 @kinid.hookimpl
 def register_model_formats(register):
-    """Register urdf and mjcf."""
+    """Register urdf, mjcf and xacro."""
     register(UrdfFormat)
     register(MjcfFormat)
+    register(XacroFormat)

@@ -1,8 +1,9 @@
 """Reading and writing model files through the registered model formats.
 
 A model format is a :class:`kinid.model.formats.base.ModelFormat` subclass that a plugin
-registers through the ``register_model_formats`` hook; the built-in ``urdf`` (``.urdf``) and
-``mjcf`` (``.xml``, ``.mjcf``) come from the plugin ``kinid_plugins.model_formats`` exactly as a
+registers through the ``register_model_formats`` hook; the built-in ``urdf`` (``.urdf``),
+``mjcf`` (``.xml``, ``.mjcf``) and ``xacro`` (``.urdf.xacro``, ``.xacro``; read only) come from
+the plugin ``kinid_plugins.model_formats`` exactly as a
 third party's would. :func:`read_spec` and :func:`load_robot` pick the format by name or by the
 file's suffix (the longest suffix that ends the name; ties go to the format registered first), and
 :func:`write_model` likewise among the formats that can write.
@@ -92,12 +93,22 @@ def model_format_for(
     return best[1]
 
 
-def read_spec(path: str | Path, format: str | None = None) -> ModelSpec:
-    """Parse a model file (URDF ``.urdf``, MJCF ``.xml`` / ``.mjcf``, ...) into a spec.
+def read_spec(
+    path: str | Path,
+    format: str | None = None,
+    *,
+    xacro_args: dict[str, str] | None = None,
+    packages: dict[str, str] | None = None,
+) -> ModelSpec:
+    """Parse a model file (URDF ``.urdf``, MJCF ``.xml`` / ``.mjcf``, xacro, ...) into a spec.
 
     Args:
         path: The file.
         format: A registered model format's name; by default chosen by the file's suffix.
+        xacro_args: A xacro file's arguments (``NAME:=VALUE`` of ``xacro``'s command line);
+            None: those in force (:func:`kinid.model.formats.xacro_reader.xacro_options`).
+        packages: ROS package folders (NAME → DIR) looked in first for ``$(find)`` and
+            ``package://``; None: those in force.
 
     Raises:
         ModelFileError: The file is missing, unreadable, malformed, or of an unknown extension.
@@ -107,22 +118,38 @@ def read_spec(path: str | Path, format: str | None = None) -> ModelSpec:
     fmt = model_format_for(path, format)
     if not path.is_file():
         raise ModelFileError("no such file" if not path.exists() else "not a file", path=path)
-    return fmt().read(path)
+    if xacro_args is None and packages is None:
+        return fmt().read(path)
+    from kinid.model.formats.xacro_reader import current_xacro_options, xacro_options
+
+    in_force = current_xacro_options()
+    args = in_force[0] if xacro_args is None else xacro_args
+    with xacro_options(args, in_force[1] if packages is None else packages):
+        return fmt().read(path)
 
 
-def load_robot(path: str | Path, format: str | None = None) -> KinematicModel:
+def load_robot(
+    path: str | Path,
+    format: str | None = None,
+    *,
+    xacro_args: dict[str, str] | None = None,
+    packages: dict[str, str] | None = None,
+) -> KinematicModel:
     """Load a model file as a learnable :class:`KinematicModel` (float64 parameters).
 
     Args:
-        path: A ``.urdf``, ``.xml`` or ``.mjcf`` file (or one of a plugin's model formats).
+        path: A ``.urdf``, ``.xml``, ``.mjcf``, ``.urdf.xacro`` or ``.xacro`` file (or one of a
+            plugin's model formats).
         format: A registered model format's name; by default chosen by the file's suffix.
+        xacro_args: A xacro file's arguments (NAME → VALUE), as for :func:`read_spec`.
+        packages: ROS package folders (NAME → DIR), as for :func:`read_spec`.
 
     Raises:
         ModelFileError: Bad file (missing, malformed XML with its line, unknown construct).
         ModelStructureError: Bad tree (missing parent/child, loop, two roots).
         UnknownNameError: A joint type no plugin provides (lists the known ones).
     """
-    return KinematicModel(read_spec(path, format))
+    return KinematicModel(read_spec(path, format, xacro_args=xacro_args, packages=packages))
 
 
 def write_model(model: KinematicModel, path: str | Path, format: str | None = None) -> None:
