@@ -22,6 +22,7 @@ nav:
       - Robot calibration: guide/calibration.md
       - Grids (kinid compare): guide/grids.md
       - Models, use and export: guide/models.md
+      - xacro models (ROS descriptions): guide/xacro.md
       - pytorch-kinematics: guide/pytorch-kinematics.md
       - Command line: guide/cli.md
   - Plugin author's guide:

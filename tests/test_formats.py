@@ -65,7 +65,7 @@ def test_builtin_formats_come_from_their_plugins():
     assert {formats.origin(name) for name in formats.names()} == {"kinid_plugins.recording_formats"}
     assert {n for n in formats.names() if formats.get(n).can_write()} == {"npz", "csv", "trc"}
     models = model_formats()
-    assert models.names() == ["mjcf", "urdf"]
+    assert models.names() == ["mjcf", "urdf", "xacro"]
     assert {models.origin(name) for name in models.names()} == {"kinid_plugins.model_formats"}
     assert model_format_for("a.xml").name == model_format_for("b.MJCF").name == "mjcf"
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from kinid.cli.model_options import model_file_options
 from kinid.cli.options import parse_map
 
 __all__ = ["compare"]
@@ -19,8 +20,10 @@ __all__ = ["compare"]
     required=True,
     multiple=True,
     type=click.Path(path_type=Path),
-    help="Starting model (repeatable: one grid row per model).",
+    help="Starting model (repeatable: one grid row per model; a xacro expands with --xacro-arg "
+    "and --package, in every run).",
 )
+@model_file_options()
 @click.option(
     "--data",
     "data",

@@ -22,9 +22,10 @@ def identify(**opts) -> None:
     The run checkpoints into its output directory after every stage and every 30 s of training;
     a killed or interrupted run continues with --resume DIR and ends as it would have.
     """
+    from kinid.cli.model_options import parse_packages, parse_xacro_args
     from kinid.identify.run import identify as run_identify
     from kinid.runs.checkpoint import Checkpointer
-    from kinid.runs.inputs import input_digest, read_inputs
+    from kinid.runs.inputs import input_digest, model_digest, read_inputs
     from kinid.runs.layout import check_output_dir, resume_command
     from kinid.runs.outputs import next_run_dir, write_run
     from kinid.threads import configure_threads
@@ -64,10 +65,15 @@ def identify(**opts) -> None:
             "allow_pickle": opts["allow_pickle"],
             "units": opts["units"],
             "mapping": parse_map(opts["mapping"]),
+            "xacro_args": parse_xacro_args(opts["xacro_args"]),
+            "packages": parse_packages(opts["packages"]),
             "options": stored_options(opts),
         }
         model, recording = read_inputs(inputs, check=False)
-        inputs["digests"] = {key: input_digest(inputs[f"{key}_abs"]) for key in ("robot", "data")}
+        inputs["digests"] = {
+            "robot": model_digest(model, inputs["robot_abs"]),
+            "data": input_digest(inputs["data_abs"]),
+        }
         checkpoint = Checkpointer(
             out, inputs=inputs, every=opts["checkpoint_every"], force=opts["force"]
         )

@@ -14,7 +14,8 @@ _OPTIONS = (
         "--robot",
         "robot",
         type=click.Path(path_type=Path),
-        help="Starting model: URDF (.urdf) or MJCF (.xml, .mjcf).  [required]",
+        help="Starting model: URDF (.urdf), MJCF (.xml, .mjcf) or xacro (.urdf.xacro, .xacro, with "
+        "--xacro-arg, --package).  [required]",
     ),
     click.option(
         "--data",
@@ -253,6 +254,8 @@ _OPTIONS = (
 
 def identify_options(command: Callable) -> Callable:
     """Add the ``identify`` command's options to ``command`` (in the order ``--help`` lists)."""
-    for option in reversed(_OPTIONS):
+    from kinid.cli.model_options import model_file_options
+
+    for option in reversed(_OPTIONS[1:]):
         command = option(command)
-    return command
+    return _OPTIONS[0](model_file_options(keep=True)(command))

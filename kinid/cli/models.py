@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from kinid.cli.model_options import model_file_options
+
 __all__ = ["show", "convert"]
 
 
@@ -20,6 +22,7 @@ __all__ = ["show", "convert"]
     help="Print how MODEL differs from START (a calibration's changes of the joint origins "
     "and lines) [default for a run directory: the model it started from].",
 )
+@model_file_options()
 def show(model_path: Path, start_path: Path | None) -> None:
     """Print a model's frames and joints (q's columns, types, axes, points, limits).
 
@@ -28,12 +31,13 @@ def show(model_path: Path, start_path: Path | None) -> None:
     """
     from kinid.model.load import load_robot
 
-    report = None
+    report, start_options = None, {}
     if model_path.is_dir():
         model_path, report = _run_model(model_path)
         source = report["model"].get("source_abs") or report["model"].get("source")
         if start_path is None and source:  # a run on a model built in code has no file
             start_path = Path(source)
+            start_options = run_model_options(report["model"])
     model = load_robot(model_path)
     click.echo(
         f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
@@ -66,7 +70,18 @@ def show(model_path: Path, start_path: Path | None) -> None:
     if report is not None:
         _echo_readings(report)
     if start_path is not None:
-        _echo_differences(model, load_robot(start_path), start_path)
+        _echo_differences(model, load_robot(start_path, **start_options), start_path)
+
+
+def run_model_options(section: dict) -> dict:
+    """:func:`kinid.load_robot`'s keywords that read a run's model again as the run read it.
+
+    A xacro is expanded with the arguments and the package folders ``report.json`` recorded.
+    """
+    record = section.get("xacro")
+    if not isinstance(record, dict):
+        return {}
+    return {"xacro_args": record.get("args") or {}, "packages": record.get("packages") or {}}
 
 
 def _run_model(run_dir: Path) -> tuple[Path, dict]:
@@ -141,6 +156,7 @@ def _echo_differences(model, start, start_path: Path) -> None:
 @click.argument("model_path", metavar="MODEL", type=click.Path(path_type=Path))
 @click.argument("out_path", metavar="OUT", type=click.Path(path_type=Path))
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+@model_file_options()
 @click.option(
     "--floating-base",
     type=click.Choice(["joint", "root"]),

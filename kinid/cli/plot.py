@@ -43,7 +43,10 @@ def plot(directory: Path) -> None:
     identified = directory / "identified.urdf"
     if not identified.is_file():
         raise DataError("no identified.urdf next to report.json", path=directory)
-    plot_axes_3d(load_robot(source), load_robot(identified), directory / "axes.png")
+    from kinid.cli.models import run_model_options
+
+    start = load_robot(source, **run_model_options(model))
+    plot_axes_3d(start, load_robot(identified), directory / "axes.png")
     click.echo(f"wrote {directory / 'axes.png'}")
 
 

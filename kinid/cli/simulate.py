@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from kinid.cli.model_options import model_file_options
+
 __all__ = ["simulate"]
 
 
@@ -16,8 +18,9 @@ __all__ = ["simulate"]
     "robot",
     required=True,
     type=click.Path(path_type=Path),
-    help="The true model (URDF or MJCF).",
+    help="The true model (URDF, MJCF or xacro).",
 )
+@model_file_options()
 @click.option(
     "--out",
     "out",

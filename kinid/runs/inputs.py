@@ -7,7 +7,9 @@ reads the same inputs again to resume, refusing those that changed since.
 An input is a file or a directory: a ROS 2 bag is its directory (``metadata.yaml`` and the
 storage files it lists), and its ``.db3`` / ``.mcap`` file stands for the whole bag, since the
 reader reads the directory. A directory's digest covers the files it consists of, by name and
-content (:func:`directory_digest`).
+content (:func:`directory_digest`). A xacro model's digest covers the xacro and every file it
+included (:func:`model_digest`), and it is read again with the arguments and package folders
+the run was started with (``xacro_args``, ``packages``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ __all__ = [
     "directory_digest",
     "file_digest",
     "input_digest",
+    "model_digest",
     "read_inputs",
 ]
 
@@ -104,12 +107,26 @@ def input_digest(path: str | Path) -> str:
     return directory_digest(bag) if bag is not None else file_digest(path)
 
 
+def model_digest(model: KinematicModel, path: str | Path) -> str:
+    """The digest of the model file ``model`` was read from (at ``path``), as hex.
+
+    A xacro's is that of the xacro and every file it included
+    (:func:`kinid.model.formats.xacro_reader.xacro_digest`); any other file's its
+    :func:`input_digest`.
+    """
+    from kinid.model.formats.xacro_reader import xacro_record
+
+    record = xacro_record(model)
+    return record["digest"] if record is not None else input_digest(path)
+
+
 def read_inputs(inputs: dict, *, check: bool = True) -> tuple[KinematicModel, Recording]:
     """Load the model and read the recording that ``inputs`` (``run.json``'s) name.
 
     Args:
         inputs: ``robot``, ``data`` (paths as given and ``*_abs``), ``format``,
-            ``allow_pickle``, ``units``, ``mapping`` and, with ``check``, ``digests``.
+            ``allow_pickle``, ``units``, ``mapping``, a xacro's ``xacro_args`` and ``packages``
+            and, with ``check``, ``digests``.
         check: Refuse inputs whose :func:`input_digest` differs from ``inputs["digests"]``.
 
     Raises:
@@ -121,7 +138,11 @@ def read_inputs(inputs: dict, *, check: bool = True) -> tuple[KinematicModel, Re
         given = Path(inputs[key])
         absolute = Path(inputs.get(f"{key}_abs", given))
         paths[key] = given if given.resolve() == absolute else absolute
-    model = load_robot(paths["robot"])
+    model = load_robot(
+        paths["robot"],
+        xacro_args=inputs.get("xacro_args") or {},
+        packages=inputs.get("packages") or {},
+    )
     recording = read_recording(
         paths["data"],
         format=inputs.get("format"),
@@ -132,8 +153,11 @@ def read_inputs(inputs: dict, *, check: bool = True) -> tuple[KinematicModel, Re
     if check:
         for key, path in paths.items():
             expected = inputs.get("digests", {}).get(key)
-            if expected is not None and input_digest(path) != expected:
+            found = model_digest(model, path) if key == "robot" else input_digest(path)
+            if expected is not None and found != expected:
                 what, why = _changed(path, "model" if key == "robot" else "data")
+                if key == "robot" and found != input_digest(path):  # a xacro's digest
+                    why = "the SHA-256 of the xacro or a file it includes differs"
                 raise CheckpointError(
                     f"the {what} changed since the run started ({why}); a resumed run would not "
                     "match. Start a new run",

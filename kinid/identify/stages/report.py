@@ -137,14 +137,20 @@ def _data(run: IdentifyRun) -> dict:
 
 
 def _model(model: KinematicModel) -> dict:
-    """``model``: what was identified."""
-    return {
+    """``model``: what was identified (a xacro's file, arguments and packages under ``xacro``)."""
+    from kinid.model.formats.xacro_reader import xacro_record
+
+    section = {
         "name": model.name,
         "source": model.source,
         "source_abs": str(Path(model.source).resolve()) if model.source else None,
         "dof": model.n_dof,
         "joint_names": list(model.joint_names),
     }
+    record = xacro_record(model)
+    if record is not None:
+        section["xacro"] = record
+    return section
 
 
 def _tracker_offsets(model: KinematicModel, tracked: dict[str, str]) -> dict:
