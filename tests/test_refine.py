@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -245,3 +246,25 @@ def test_the_3_hinge_knee_reaches_its_floor_where_small_damped_steps_had_stopped
     for name, side in (("knee_flexion", "parent"), ("knee_rotation", "child")):
         for error in ("axis_deg", "line_mm"):
             assert found[name][side][error] < 1.5 * best[name][side][error], (name, side, error)
+
+
+def test_the_convergence_test_survives_a_frame_block_singular_at_working_precision():
+    """A frame block of rank one at a scale where an absolute 1e-12 ridge is lost in rounding."""
+    from kinid.identify.refinement.arrow import Normal, newton_decrement
+
+    d, p, m = 3, 2, 2
+    u = torch.zeros(m, d, d, dtype=torch.float64)
+    u[0] = torch.eye(d, dtype=torch.float64)
+    seen = torch.tensor([2.0**20, 2.0**8, 0.0], dtype=torch.float64)
+    u[1] = torch.outer(seen, seen)  # rank one; 1e-12 is lost beside its 2^16, an exact 0 pivot
+    normal = Normal(
+        u=u,
+        w=torch.ones(m, p, d, dtype=torch.float64),
+        v=10.0 * torch.eye(p, dtype=torch.float64),
+        g_q=torch.ones(m, d, dtype=torch.float64),
+        g_t=torch.ones(p, dtype=torch.float64),
+        scores=torch.zeros(m, p, dtype=torch.float64),
+    )
+    eye_q = 1e-12 * torch.eye(d, dtype=torch.float64)
+    eye_t = 1e-9 * torch.eye(p, dtype=torch.float64)
+    assert math.isfinite(newton_decrement(normal, eye_q, eye_t))

@@ -40,6 +40,11 @@ class Normal:
     jacobians: list | None = None  # per chunk its ChunkJacobian (jacobian_blocks), when kept
 
 
+RELATIVE_RIDGE = 1e-12
+"""Regularisation of each frame block in :func:`newton_decrement`, relative to its largest
+diagonal entry (the convergence test only; the steps are damped anyway)."""
+
+
 def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
     """Solve the damped arrow system for the gradients ``(g_θ, g_q)`` by its Schur complement.
 
@@ -77,6 +82,12 @@ def newton_decrement(normal: Normal, eye_q: Tensor, eye_t: Tensor) -> float:
         The predicted decrease of the cost (non-negative up to rounding).
     """
     u_d, v_d = normal.u + eye_q, normal.v + eye_t
+    # a frame block singular to working precision (a frame whose weights all but vanished, or
+    # whose angles the readings fix): regularised relative to its own scale, not absolutely
+    scale = normal.u.diagonal(dim1=-2, dim2=-1).abs().amax(-1).clamp(min=1.0)
+    u_d = u_d + (RELATIVE_RIDGE * scale)[:, None, None] * torch.eye(
+        u_d.shape[-1], dtype=u_d.dtype, device=u_d.device
+    )
     u_inv_wt = torch.linalg.solve(u_d, normal.w.transpose(1, 2))
     system = (u_d, normal.w, u_inv_wt, v_d - coupling(normal.w, u_inv_wt))
     step_t, step_q = solve_arrow(system, normal.g_t, normal.g_q)
