@@ -20,6 +20,7 @@ nav:
       - Identifying a model: guide/identify.md
       - Recordings: guide/recordings.md
       - Robot calibration: guide/calibration.md
+      - Moving robots, clock offsets: guide/time-offsets.md
       - Grids (kinid compare): guide/grids.md
       - Models, use and export: guide/models.md
       - xacro models (ROS descriptions): guide/xacro.md
