@@ -544,3 +544,33 @@ def test_no_limit_with_an_infinite_setting(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("KINID_MAX_INPUT_MB", "inf")
     assert max_input_bytes() == sys.maxsize
     assert kinid.read_recording(REPO / "models" / "hand_demo.npz").n_frames == 1500
+
+
+SWAPPED_LIMITS = REPO / "tests" / "data" / "bad" / "limits_swapped.urdf"
+
+
+@pytest.mark.parametrize("command", ["show", "simulate", "identify"])
+def test_a_joint_whose_lower_limit_is_above_its_upper_is_one_line(tmp_path: Path, command) -> None:
+    """lower above upper: show and simulate used to end in ValueError: high - low < 0."""
+    out = tmp_path / "out"
+    args = {
+        "show": ["show", str(SWAPPED_LIMITS)],
+        "simulate": ["simulate", "--robot", str(SWAPPED_LIMITS), "--out", str(out)],
+        "identify": [
+            "identify",
+            "--robot",
+            str(SWAPPED_LIMITS),
+            "--data",
+            str(_static_recording(tmp_path)),
+            "--out",
+            str(out),
+        ],
+    }[command]
+    line = one_error_line(CliRunner().invoke(cli, args))
+    for fragment in (
+        "limits_swapped.urdf",
+        "'elbow'",
+        "lower limit 1.5 above its upper limit -1.5",
+    ):
+        assert fragment in line, line
+    assert not out.exists()

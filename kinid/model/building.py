@@ -132,6 +132,7 @@ def _add_frame(
                 path=source,
                 element=where,
             )
+        _check_limits(module, source)
         module_index = len(tree.joints)
         tree.joints.append(module)
         tree.joint_index[joint.name] = module_index
@@ -144,6 +145,19 @@ def _add_frame(
         tree.dof_names.extend(names)
         tree.joint_columns[joint.name] = columns
         slots.append(JointSlot(module_index, columns, None))
+
+
+def _check_limits(module: JointType, source: str | None) -> None:
+    """Refuse limits no configuration satisfies (``lower > upper``), whatever the file format."""
+    for k, limits in enumerate(module.dof_limits() if module.ndof else ()):
+        if limits is not None and not limits[0] <= limits[1]:
+            dof = f" (DOF {k})" if module.ndof > 1 else ""
+            raise ModelStructureError(
+                f"joint {module.name!r}{dof} has lower limit {limits[0]:g} above its upper limit "
+                f"{limits[1]:g}: no configuration satisfies it; swap them in the file",
+                path=source,
+                element=f"<joint name={module.name!r}>",
+            )
 
 
 def _resolve_mimics(tree: Tree, pending: list, source: str | None) -> None:
