@@ -268,3 +268,20 @@ def test_the_convergence_test_survives_a_frame_block_singular_at_working_precisi
     eye_q = 1e-12 * torch.eye(d, dtype=torch.float64)
     eye_t = 1e-9 * torch.eye(p, dtype=torch.float64)
     assert math.isfinite(newton_decrement(normal, eye_q, eye_t))
+
+
+def test_the_covariance_survives_a_frame_block_singular_at_working_precision():
+    from kinid.identify.refinement.arrow import Normal, uncertainty
+
+    seen = torch.tensor([2.0**20, 2.0**8, 0.0], dtype=torch.float64)
+    u = torch.stack([torch.eye(3, dtype=torch.float64), torch.outer(seen, seen)])
+    normal = Normal(
+        u=u,
+        w=torch.ones(2, 2, 3, dtype=torch.float64),
+        v=10.0 * torch.eye(2, dtype=torch.float64),
+        g_q=torch.ones(2, 3, dtype=torch.float64),
+        g_t=torch.ones(2, dtype=torch.float64),
+        scores=torch.ones(2, 2, dtype=torch.float64),
+    )
+    covariance, _ = uncertainty(normal)
+    assert torch.isfinite(covariance).all()

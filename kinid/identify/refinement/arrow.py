@@ -41,8 +41,20 @@ class Normal:
 
 
 RELATIVE_RIDGE = 1e-12
-"""Regularisation of each frame block in :func:`newton_decrement`, relative to its largest
-diagonal entry (the convergence test only; the steps are damped anyway)."""
+"""Regularisation of each frame block in :func:`newton_decrement` and :func:`uncertainty`,
+relative to its largest diagonal entry (:func:`ridged`; the steps are damped anyway)."""
+
+
+def ridged(u: Tensor) -> Tensor:
+    """The frame blocks ``(m, d, d)`` plus a ridge of :data:`RELATIVE_RIDGE` of each one's scale.
+
+    A frame block singular to working precision (a frame whose weights all but vanished on a
+    badly fitting calibration) stays invertible: an absolute ridge is lost in rounding beside
+    large entries, one relative to the block's largest diagonal entry (at least 1) is not.
+    """
+    scale = u.diagonal(dim1=-2, dim2=-1).abs().amax(-1).clamp(min=1.0)
+    eye = torch.eye(u.shape[-1], dtype=u.dtype, device=u.device)
+    return u + (RELATIVE_RIDGE * scale)[:, None, None] * eye
 
 
 def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
@@ -81,13 +93,7 @@ def newton_decrement(normal: Normal, eye_q: Tensor, eye_t: Tensor) -> float:
     Returns:
         The predicted decrease of the cost (non-negative up to rounding).
     """
-    u_d, v_d = normal.u + eye_q, normal.v + eye_t
-    # a frame block singular to working precision (a frame whose weights all but vanished, or
-    # whose angles the readings fix): regularised relative to its own scale, not absolutely
-    scale = normal.u.diagonal(dim1=-2, dim2=-1).abs().amax(-1).clamp(min=1.0)
-    u_d = u_d + (RELATIVE_RIDGE * scale)[:, None, None] * torch.eye(
-        u_d.shape[-1], dtype=u_d.dtype, device=u_d.device
-    )
+    u_d, v_d = ridged(normal.u) + eye_q, normal.v + eye_t
     u_inv_wt = torch.linalg.solve(u_d, normal.w.transpose(1, 2))
     system = (u_d, normal.w, u_inv_wt, v_d - coupling(normal.w, u_inv_wt))
     step_t, step_q = solve_arrow(system, normal.g_t, normal.g_q)
@@ -115,8 +121,7 @@ def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
     Returns:
         ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
     """
-    n_dof = normal.u.shape[-1]
-    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u = ridged(normal.u)
     u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
     hessian = normal.v - coupling(normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
