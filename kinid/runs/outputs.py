@@ -7,7 +7,8 @@ the files are built in a hidden staging directory inside it, renamed in one by o
 ``report.json`` last, and the checkpoint is removed; until ``report.json`` is there, the
 directory is a resumable interrupted run.
 Files: ``report.json``, ``identified.urdf``, ``identified.xml``, ``angles.csv``, ``history.csv``,
-``training.png`` and ``axes.png`` (the joint axes drawn on the bodies, initial vs identified).
+``training.png``, ``axes.png`` (the joint axes drawn on the bodies, initial vs identified) and
+``report.html`` (all of it in one page with the 3D scene, :mod:`kinid.view.report`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ OUTPUT_FILES = (
     "history.csv",
     "training.png",
     "axes.png",
+    "report.html",
 )
 """The files :func:`write_run` writes."""
 
@@ -154,6 +156,7 @@ def write_run(
         atomic_write_text(staging / "history.csv", history_csv(run))
         if figures is not None:
             figures.finish()
+        warnings.extend(_report_html(run, staging, report))
         text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
         atomic_write_text(staging / REPORT_FILE, text + "\n")
 
@@ -163,6 +166,17 @@ def write_run(
     else:
         replace_dir_atomically(out_dir, write)
     return warnings
+
+
+def _report_html(run: IdentifyRun, staging: Path, report: dict) -> list[str]:
+    """Write ``report.html`` (:mod:`kinid.view.report`); a failure is a warning, not a lost run."""
+    from kinid.view.report import write_run_html
+
+    try:
+        write_run_html(run, staging, report)
+    except Exception as exc:  # noqa: BLE001 - the run's other files are what matters
+        return [f"report.html not written: {type(exc).__name__}: {exc}"]
+    return []
 
 
 def _finish_in_place(out_dir: Path, fill) -> None:
