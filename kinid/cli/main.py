@@ -18,6 +18,7 @@ from kinid.cli.models import convert, show
 from kinid.cli.plot import plot
 from kinid.cli.plugins import plugins
 from kinid.cli.simulate import simulate
+from kinid.cli.view import report_command, view
 from kinid.errors import KinidError
 from kinid.version import __version__
 
@@ -83,5 +84,17 @@ def cli() -> None:
     """Identify kinematic models (joint axes, positions, tracker offsets) from motion data."""
 
 
-for _command in (plugins, show, convert, identify, simulate, compare, plot, data_command, evaluate):
+for _command in (
+    plugins,
+    show,
+    convert,
+    identify,
+    simulate,
+    compare,
+    plot,
+    data_command,
+    evaluate,
+    report_command,
+    view,
+):
     cli.add_command(_command)

@@ -27,6 +27,7 @@ __all__ = [
     "PLOT_POINTS",
     "angles_block",
     "load_run_dir",
+    "model_page",
     "run_page",
     "write_dir_html",
     "write_run_html",
@@ -215,3 +216,21 @@ def write_dir_html(directory: str | Path, out: str | Path | None = None) -> Path
     path = Path(out) if out else directory / REPORT_FILE_HTML
     atomic_write_text(path, page)
     return path
+
+
+def model_page(model_path: str | Path, data_path: str | Path | None = None, **model_options) -> str:
+    """The page of a model without a run (``kinid view MODEL [--data RECORDING]``).
+
+    The model stands at zero; with a recording, its bodies' measured positions play back beside
+    it (no prediction: nothing was identified).
+    """
+    from kinid.model.load import load_robot
+    from kinid.recording.io import read_recording
+
+    model = load_robot(model_path, **model_options)
+    recording = read_recording(data_path) if data_path is not None else None
+    angles = None
+    if recording is not None:
+        angles = np.zeros((recording.n_frames, model.n_dof))
+    report = {"model": {"source": str(model_path)}, "data": {"source": str(data_path or "")}}
+    return run_page(model, model, angles, recording, report, model_path=model_path)

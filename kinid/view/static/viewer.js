@@ -1,5 +1,5 @@
 // kinid's scene viewer: a small WebGL renderer for report.html and `kinid view`.
-// It reads the scene from <script id="kinid-scene" type="application/json"> and never builds
+// It reads the scene from the JSON script element "kinid-scene" and never builds
 // markup from names: every name goes in through textContent.
 (function () {
   "use strict";
