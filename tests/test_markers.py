@@ -15,6 +15,8 @@ from kinid.cli.main import cli
 from kinid.errors import DataError, UnknownNameError
 from kinid.identify.config import IdentifyConfig
 from kinid.identify.markers import bind_markers, marker_layout
+from kinid.identify.stages.initial_guess import InitialGuessStage
+from kinid.identify.stages.prepare import PrepareStage
 from kinid.recording.formats.c3d import read_c3d_markers
 
 REPO = Path(__file__).resolve().parents[1]
@@ -87,7 +89,25 @@ def test_a_marker_only_knee_runs_end_to_end_anchored_by_the_femur_markers(marker
     assert marker_run.chain.anchor_name == "femur"
 
 
-@pytest.mark.xfail(reason="no marker start yet: the marker points start at the segment origins")
+def test_the_marker_start_puts_the_knee_axis_on_the_markers_functional_axis(knee_markers):
+    recording, truth = knee_markers
+    stages = (PrepareStage(), InitialGuessStage())
+    run = identify(kinid.load_robot(KNEE), recording, IdentifyConfig(seed=0), stages=stages)
+    assert run.initial_guess["pairs"]["tibia"]["joint"] == "knee_flexion"
+    layouts = {"femur": np.asarray(run.recording.meta["marker_anchor"]["layout"])}
+    errors = bench.line_errors(run, kinid.load_robot(KNEE), truth, layouts)
+    axis_deg, line_mm = errors["knee_flexion"]
+    assert axis_deg < 3.0 and line_mm < 5.0  # the points were at the tibia's origin: 49° off
+    model = run.model
+    places = [model.frame_transforms[model.frame_names.index(f"tibia__M{k}")] for k in (1, 2)]
+    assert all(np.linalg.norm(p.matrix()[:3, 3]) > 0.005 for p in places)  # off the origin
+
+
+@pytest.mark.xfail(
+    reason="the root segment's rigid fit is taken as exact: its rotation noise (femur markers "
+    "at the hip, 0.43 m from the knee) is ~6 mm at the tibia markers, and the refinement, from "
+    "the start or from the truth alike, ends ~15° off"
+)
 def test_a_marker_only_knee_finds_the_axis(marker_run, knee_markers):
     _, truth = knee_markers
     layouts = {"femur": np.asarray(marker_run.recording.meta["marker_anchor"]["layout"])}

@@ -3,7 +3,9 @@
 :func:`functional_start` is the ``initial guess`` stage's choice of the starting geometry
 (:class:`kinid.identify.config.IdentifyConfig` ``init``): hinges between tracked bodies are put on
 the functional axes and pivots of the data (:mod:`kinid.identify.start.functional`), tracker offsets
-are set from a reference frame.
+are set from a reference frame. A segment measured by markers as points takes part through the
+rigid fit of its markers' layout (:mod:`kinid.identify.start.tracked`): its markers are placed
+on it from the layout.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from kinid.identify.start.functional import (
     rotation_between,
     rotation_vectors,
 )
+from kinid.identify.start.tracked import Tracked, tracked_units, unit_parents
 from kinid.model.joint_type import ROTATION, JointLine
 
 if TYPE_CHECKING:
@@ -41,20 +44,22 @@ def functional_start(
 ) -> dict:
     """An analytic start from the data: functional joint lines and tracker offsets.
 
-    Tracked bodies are visited parent first. For each tracked body below a tracked parent:
+    Tracked bodies, and segments with at least 3 marker points (the rigid fit of their
+    layout, :class:`kinid.identify.start.tracked.Tracked`), are visited parent first. For each
+    below a tracked parent:
 
     - when every DOF between them turns about a line of its joint (hinges, the axes of a
       universal joint: :meth:`kinid.JointType.lines`) and there is one such line, or one carries
       most of their relative rotation (planarity ≥ :data:`DOMINANT_PLANARITY`, a knee's
       flexion), that line is put on the functional axis and pivot of their relative motion
       (:mod:`kinid.identify.start.functional`). Below the anchor this is done by choosing the
-      anchor's
-      tracker offset (a gauge of the whole chain), further down by setting the line itself
-      (:meth:`kinid.JointType.set_line`);
-    - the body's tracker offset is set so that the model reproduces the data at a reference
-      frame (the frame of median angle for a hinge, else the most central relative pose) with the
-      model's reference coordinates; for a hinge, at the angle that puts the middle of the
-      observed motion on the middle of the joint's range (:func:`_reference_angle`).
+      anchor's tracker offset (a gauge of the whole chain), further down by setting the line
+      itself (:meth:`kinid.JointType.set_line`);
+    - the body's tracker offset (a marker segment: every marker's point, from the layout) is set
+      so that the model reproduces the data at a reference frame (the frame of median angle for
+      a hinge, else the most central relative pose) with the model's reference coordinates; for
+      a hinge, at the angle that puts the middle of the observed motion on the middle of the
+      joint's range (:func:`_reference_angle`).
 
     Other joints keep the model file's geometry. With ``init="auto"`` this
     runs for every anchored chain; ``init="file"`` keeps the file's geometry and body-frame
@@ -62,7 +67,8 @@ def functional_start(
 
     Args:
         run: The run (its model and trackers are set in place).
-        choices: Per tracked child body of a pair with several hinge lines, ``(line, sense)``:
+        choices: Per tracked child body (or marker segment) of a pair with several hinge lines,
+            ``(line, sense)``:
             put the functional axis on that line of the pair's list (``pairs[child]["hinges"]``
             of the result) even when it is not dominant, with the data's axis as found
             (``sense`` +1) or reversed (-1). The exploration stage
@@ -70,8 +76,8 @@ def functional_start(
         angles: Filled, when given, with ``column → (frames, q)``: the placed hinge's angle in
             each usable training frame (the functional angle about its axis, in the joint's
             coordinate), a start for per-frame IK.
-        only: Tracked child bodies whose pairs are placed (None: every pair); the others keep
-            their geometry and trackers.
+        only: Tracked child bodies (or marker segments) whose pairs are placed (None: every
+            pair); the others keep their geometry and trackers.
 
     Returns:
         ``{"method": "file"}``, or ``{"method": "functional", "pairs": {...}}`` with the
@@ -89,46 +95,55 @@ def functional_start(
             "--init functional needs a tracked root segment to start from; tracked: "
             + ", ".join(chain.bodies)
         )
-    parents = chain.tracked_parents()
-    order, pending = [chain.anchor], [chain.anchor]
+    units = tracked_units(run)
+    parents = unit_parents(run, units)
+    top = next(i for i, unit in enumerate(units) if unit.name == chain.anchor_name)
+    order, pending = [top], [top]
     while pending:
-        top = pending.pop(0)
-        below = [i for i, p in enumerate(parents) if p == top]
+        above = pending.pop(0)
+        below = [i for i, p in enumerate(parents) if p == above]
         order.extend(below)
         pending.extend(below)
     pairs = {}
     for child in order[1:]:
-        if only is not None and chain.bodies[child] not in only:
+        name = units[child].name
+        if only is not None and name not in only:
             continue
-        if chain.bodies[child] in chain.points or chain.bodies[parents[child]] in chain.points:
-            continue  # a position-only body has no relative pose to fit a hinge to
-        choice = (choices or {}).get(chain.bodies[child])
-        pairs[chain.bodies[child]] = _start_pair(run, parents[child], child, choice, angles)
+        if not (units[child].placeable(run) and units[parents[child]].placeable(run)):
+            pairs[name] = {
+                "parent": units[parents[child]].name,
+                "note": "no 3 markers of a segment seen together: file geometry",
+            }
+            continue
+        choice = (choices or {}).get(name)
+        pairs[name] = _start_pair(
+            run, units[parents[child]], units[child], parents[child] == top, choice, angles
+        )
     return {"method": "functional", "pairs": pairs}
 
 
 def _start_pair(
     run: IdentifyRun,
-    parent: int,
-    child: int,
+    parent: Tracked,
+    child: Tracked,
+    anchored: bool,
     choice: tuple[int, float] | None = None,
     angles: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> dict:
-    """Functional start of one tracked pair (see :func:`functional_start`)."""
-    chain, model = run.chain, run.model
-    parent_name, child_name = chain.bodies[parent], chain.bodies[child]
+    """Functional start of one tracked pair (see :func:`functional_start`).
+
+    ``anchored``: the parent is the chain's anchor.
+    """
+    model = run.model
+    parent_name, child_name = parent.name, child.name
     frames = run.dataset.train_frames
-    relative = relative_poses(
-        run.recording.poses[parent_name][frames], run.recording.poses[child_name][frames]
-    )
+    relative = relative_poses(parent.poses(run)[frames], child.poses(run)[frames])
     path, frame = [], child_name
     while frame is not None and frame != parent_name:
         path.append(frame)
         frame = model.parent(frame)
     path.reverse()  # frames below the parent, down to the child
     moving = [(f, j) for f in path for j in model.frame_joint_names(f) if model.joint(j).ndof]
-    index = {n: i for i, n in enumerate(model.frame_names)}
-    tracker_p = model.frame_transforms[index[chain.trackers[parent]]]  # the parent's tracker
     info: dict = {"parent": parent_name}
     usable = np.isfinite(relative).all(axis=(1, 2))
     rel = relative[usable]
@@ -179,14 +194,14 @@ def _start_pair(
                 axis_a = -axis_a
             if choice is not None and choice[1] < 0:
                 axis_a = -axis_a
-            if parent == chain.anchor:  # move the whole chain: the anchor's offset is a gauge
+            if anchored:  # move the whole chain: the anchor's offset is a gauge
                 rotation = rotation_between(axis_m, axis_a)
                 measured_from_body = np.eye(4)
                 measured_from_body[:3, :3] = rotation
                 measured_from_body[:3, 3] = pivot_a - rotation @ point_m
-                tracker_p.set_matrix(np.linalg.inv(measured_from_body))
+                parent.set_offset(run, np.linalg.inv(measured_from_body))
             else:  # put the hinge itself on the line, given the parent's tracker
-                offset = tracker_p.matrix()  # tracker in the parent body
+                offset = parent.offset(run)  # measured frame in the parent body
                 axis_p = offset[:3, :3] @ axis_a
                 pivot_p = offset[:3, :3] @ pivot_a + offset[:3, 3]
                 to_joint = np.linalg.inv(in_parent)
@@ -204,14 +219,34 @@ def _start_pair(
             reference = _central_frame(rel)
         body_names = [parent_name, child_name]
         at_q0 = {n: p.cpu().double().numpy() for n, p in model(q0, frames=body_names).items()}
-        child_offset = (
-            np.linalg.inv(at_q0[child_name])
-            @ at_q0[parent_name]
-            @ tracker_p.matrix()
-            @ rel[reference]
-        )
-        model.frame_transforms[index[chain.trackers[child]]].set_matrix(child_offset)
+        to_child = np.linalg.inv(at_q0[child_name]) @ at_q0[parent_name]
+        child.set_offset(run, to_child @ parent.offset(run) @ rel[reference])
+        if child.markers and axis_a is not None:
+            _fit_markers(run, parent, child, frames[usable], q0, column, q_reference + offsets)
     return info
+
+
+def _fit_markers(
+    run: IdentifyRun,
+    parent: Tracked,
+    child: Tracked,
+    frames: np.ndarray,
+    q0: torch.Tensor,
+    column: int,
+    q: np.ndarray,
+) -> None:
+    """Place a marker segment's markers from every frame of the pair, at its hinge angles ``q``.
+
+    The segment's pose in each frame is the parent's measured pose carried down by the start
+    model at that frame's angle (:meth:`kinid.identify.start.tracked.Tracked.fit_markers`).
+    """
+    model = run.model
+    angles = q0.detach().cpu().double().repeat(len(frames), 1)
+    angles[:, column] = torch.as_tensor(q, dtype=torch.float64)
+    at = model(angles, frames=[parent.name, child.name])
+    parent_world, child_world = (at[n].cpu().double().numpy() for n in (parent.name, child.name))
+    measured = parent.poses(run)[frames] @ np.linalg.inv(parent.offset(run))  # parent body
+    child.fit_markers(run, frames, measured @ np.linalg.inv(parent_world) @ child_world)
 
 
 def _turning_lines(joint) -> list[int]:

@@ -21,6 +21,7 @@ import torch
 
 from kinid.identify.refinement.ik import solve_ik
 from kinid.identify.start.functional_start import functional_start
+from kinid.identify.start.tracked import Tracked, tracked_units, unit_parents
 
 if TYPE_CHECKING:
     from kinid.identify.run import IdentifyRun
@@ -36,7 +37,7 @@ class Start:
     """One restart: a tracked pair's hinge line on the functional axis, in one sense."""
 
     child: str
-    """The pair's tracked child body."""
+    """The pair's tracked child body (or marker segment)."""
     line: int
     """Index into the pair's hinge lines (``initial_guess["pairs"][child]["hinges"]``)."""
     sense: float
@@ -87,30 +88,30 @@ def _start_angles(run: IdentifyRun, placed: dict, base: torch.Tensor, frames) ->
     return q
 
 
-def _below(chain, child: str) -> set[str]:
-    """``child`` and every tracked body below it."""
-    parents = chain.tracked_parents()
-    out = {chain.bodies.index(child)}
+def _below(run: IdentifyRun, child: str) -> dict[str, Tracked]:
+    """``child`` and every tracked unit below it (:func:`tracked_units`), by name."""
+    units = tracked_units(run)
+    parents = unit_parents(run, units)
+    out = {next(i for i, unit in enumerate(units) if unit.name == child)}
     grew = True
     while grew:
         more = {i for i, p in enumerate(parents) if p in out} - out
         out |= more
         grew = bool(more)
-    return {chain.bodies[i] for i in out}
+    return {units[i].name: units[i] for i in out}
 
 
-def _reset(run: IdentifyRun, bodies: set[str]) -> list[str]:
-    """Set the joints above each of ``bodies`` and its tracker back to the model file's.
+def _reset(run: IdentifyRun, units: dict[str, Tracked]) -> list[str]:
+    """Set the joints above each of ``units`` and its trackers back to the model file's.
 
-    The joints are those up to the body's tracked parent; returns their names.
+    The joints are those up to the unit's tracked parent; returns their names.
     """
     chain, model = run.chain, run.model
     names = {id(p): n for n, p in chain.named_parameters()}
-    tracked = set(chain.bodies)
+    tracked = {*chain.bodies, *(unit.name for unit in tracked_units(run))}
     modules, joints = [], []
-    for body in bodies:
-        tracker = chain.trackers[chain.bodies.index(body)]
-        modules.append(model.frame_transforms[model.frame_names.index(tracker)])
+    for body, unit in units.items():
+        modules.extend(model.frame_transforms[model.frame_names.index(t)] for t in unit.trackers)
         frame = body
         while frame is not None and (frame == body or frame not in tracked):
             joints.extend(model.frame_joint_names(frame))
@@ -136,11 +137,11 @@ def restart(run: IdentifyRun, kept: dict, start: Start) -> dict:
         columns of q placed afresh.
     """
     run.chain.load_state_dict(kept)
-    below = _below(run.chain, start.child)
+    below = _below(run, start.child)
     joints = _reset(run, below)
     angles: dict = {}
     choice = {start.child: (start.line, start.sense)}
-    guess = functional_start(run, choice, angles, only=below)
+    guess = functional_start(run, choice, angles, only=set(below))
     columns = [c for j in joints for c in run.model.joint_columns(j)]
     return {"pairs": guess.get("pairs", {}), "angles": angles, "columns": columns}
 
