@@ -133,6 +133,7 @@ def compare(
     from kinid.recording.io import read_recording
     from kinid.tools.grid import (
         check_executor_options,
+        describe_elsewhere,
         expand_recordings,
         grid_executor,
         make_grid,
@@ -192,12 +193,24 @@ def compare(
             quiet=quiet,
             show_recording=len(paths) > 1,
         )
+
+        def waited_for(record: dict) -> None:  # another command on this --out ran it
+            progress.total -= 1
+
+        records = []
         if plan.pending:
             say(f"running {len(plan.pending)} runs on {where}")
-            run_grid(
-                plan.pending, jobs=jobs, executor=executor, progress=progress, tick=progress.tick
+            records = run_grid(
+                plan.pending,
+                jobs=jobs,
+                executor=executor,
+                progress=progress,
+                tick=progress.tick,
+                elsewhere=waited_for,
             )
         progress.close()
+        for line in describe_elsewhere(records):
+            say(line)
     table = write_grid_outputs(out, tasks)
     if not quiet:
         click.echo(table)

@@ -11,6 +11,7 @@ dependency (``pip install "kinid[cluster]"``), imported only when asked for.
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
@@ -18,13 +19,15 @@ from dataclasses import asdict
 
 from kinid.errors import ConfigError
 from kinid.threads import available_cores
-from kinid.tools.grid_state import write_failure
-from kinid.tools.grid_tasks import GridTask, run_task
+from kinid.tools.grid_claims import BEATS_PER_LEASE, current_holder, lease_seconds, owner_label
+from kinid.tools.grid_state import read_failure, write_failure
+from kinid.tools.grid_tasks import GridTask, outcome_elsewhere, run_task
 
 __all__ = [
     "CLUSTER_INSTALL",
     "WORKER_CONFIG",
     "check_executor_options",
+    "describe_elsewhere",
     "grid_executor",
     "parse_cluster",
     "run_grid",
@@ -55,20 +58,28 @@ def run_grid(
     *,
     tick: Callable[[], None] | None = None,
     tick_seconds: float = 0.5,
+    elsewhere: Callable[[dict], None] | None = None,
 ) -> list[dict]:
     """Run every task, ``jobs`` at a time (default: the process's cores); records in task order.
 
     A task that fails (a kinid error or an unexpected exception in it, or its worker lost for
     good) gives a record with ``error``; the other tasks go on.
 
+    Another command running the same grid at the same time (the same ``--out``) is safe: each
+    run is claimed before it runs (:mod:`kinid.tools.grid_claims`). A run another process holds
+    is skipped while there is other work, then waited for, polling its claim: its outcome is
+    read from its directory when that process finishes it (a record with ``elsewhere``, its
+    ``host:pid``), and it is run here when that process is gone (``took_over``).
+
     Args:
         tasks: The grid.
         jobs: Worker processes for the default local pool.
         executor: Any :class:`concurrent.futures.Executor` (a Dask client's
             ``get_executor()``) to use instead; it is not shut down.
-        progress: Called with each record as its task finishes.
+        progress: Called with each record of a run that ran here, as its task finishes.
         tick: Called every ``tick_seconds`` while no task finishes (to redraw a clock).
         tick_seconds: See ``tick``.
+        elsewhere: Called with each record of a run another process ran meanwhile.
     """
     if not tasks:
         return []
@@ -76,35 +87,87 @@ def run_grid(
     if own:
         executor = ProcessPoolExecutor(max_workers=min(jobs or available_cores(), len(tasks)))
     records: list[dict | None] = [None] * len(tasks)
+    by = owner_label()
+    before = [read_failure(task) for task in tasks]  # a failure that changes is another's
+    poll = min(1.0, lease_seconds() / BEATS_PER_LEASE)
     try:
-        index: dict[Future, int] = {
-            executor.submit(run_task, task): i for i, task in enumerate(tasks)
-        }
+        index: dict[Future, int] = {}
+
+        def submit(i: int) -> None:
+            index[executor.submit(run_task, tasks[i], before=before[i], by=by)] = i
+
+        for i in range(len(tasks)):
+            submit(i)
         pending = set(index)
-        while pending:
-            done, pending = wait(
-                pending, timeout=tick_seconds if tick else None, return_when=FIRST_COMPLETED
+        held: dict[int, str] = {}  # task → the holder of its claim
+        while pending or held:
+            timeouts = [tick_seconds if tick else None, poll if held else None]
+            timeout = min((t for t in timeouts if t is not None), default=None)
+            done, pending = (
+                wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
+                if pending
+                else (set(), set())
             )
+            if not pending and not done:
+                time.sleep(timeout or poll)
             if not done and tick is not None:
                 tick()
             for future in sorted(done, key=index.__getitem__):
-                i = index[future]
-                records[i] = _record(tasks[i], future)
-                if progress is not None:
-                    progress(records[i])
+                i = index.pop(future)
+                record = _record(tasks[i], future, by)
+                if "held" in record:
+                    held[i] = record["held"]
+                    continue
+                records[i] = record
+                callback = elsewhere if "elsewhere" in record else progress
+                if callback is not None:
+                    callback(record)
+            for i in list(held):
+                record = outcome_elsewhere(tasks[i], before[i])
+                if record is not None:
+                    del held[i]
+                    records[i] = record
+                    if elsewhere is not None:
+                        elsewhere(record)
+                elif current_holder(tasks[i].out) is None:  # released, or its holder is gone
+                    del held[i]
+                    submit(i)
+                    pending = set(index)
         return records  # type: ignore[return-value]
     finally:
         if own:
             executor.shutdown(cancel_futures=True)
 
 
-def _record(task: GridTask, future: Future) -> dict:
+def describe_elsewhere(records: Sequence[dict]) -> list[str]:
+    """One line each about the runs that other processes held, from :func:`run_grid`'s records.
+
+    ``2 runs were running in another process (node7:4121); waited for them`` and
+    ``1 run was claimed by a process that is gone (node3:977); ran it here``.
+    """
+    lines = []
+    for key, what, done in (
+        ("elsewhere", "running in another process", "waited for"),
+        ("took_over", "claimed by a process that is gone", "ran"),
+    ):
+        found = [r[key] for r in records if r and key in r]
+        if found:
+            one = len(found) == 1
+            lines.append(
+                f"{len(found)} run{'' if one else 's'} {'was' if one else 'were'} {what} "
+                f"({', '.join(dict.fromkeys(found))}); {done} {'it' if one else 'them'}"
+                + (" here" if key == "took_over" else "")
+            )
+    return lines
+
+
+def _record(task: GridTask, future: Future, by: str | None = None) -> dict:
     """The future's record, or a failure record when the task never returned one."""
     try:
         return future.result()
     except Exception as exc:  # lost worker, broken pool, unpicklable task...
         message = f"{type(exc).__name__}: {exc}"
-        write_failure(task, message, type(exc).__name__)
+        write_failure(task, message, type(exc).__name__, by=by)
         return {"task": asdict(task), "error": message, "error_type": type(exc).__name__}
 
 

@@ -5,19 +5,25 @@ holds either a finished run (``report.json`` and :data:`TASK_FILE`, the task it 
 last) or a failure (:data:`ERROR_FILE`). :func:`plan_grid_dir` decides what a new command does
 with an ``--out``: start it, finish the grid already there (only the runs without a finished,
 matching run directory), or refuse it with a :class:`GridMismatchError` naming the difference;
-:func:`open_grid_dir` then prepares the directory.
+:func:`open_grid_dir` then prepares the directory. Two commands started at once on an empty
+``--out`` agree on it: ``grid.json`` is created exclusively, and the one that finds it made by
+the other carries on in the same grid. A finished run's :data:`TASK_FILE` and a failure's
+:data:`ERROR_FILE` name who ran it (``ran_by``, the grid command's ``host:pid``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from kinid.atomic import OutputExistsError, atomic_write_text
+from kinid.atomic import OutputExistsError, atomic_write_text, current_umask, fsync_dir
 from kinid.runs.layout import REPORT_FILE, check_output_dir
 
 if TYPE_CHECKING:
@@ -34,6 +40,7 @@ __all__ = [
     "mark_finished",
     "open_grid_dir",
     "plan_grid_dir",
+    "ran_by",
     "read_failure",
     "task_dict",
     "write_failure",
@@ -45,6 +52,8 @@ TASK_FILE = "grid_task.json"
 """The task a finished run directory ran (written after ``report.json``)."""
 ERROR_FILE = "error.json"
 """Why a run failed: ``error`` (one line), ``type``, and ``traceback`` for an unexpected one."""
+RAN_BY = "ran_by"
+"""The key of :data:`TASK_FILE` and :data:`ERROR_FILE` naming who ran the run (``host:pid``)."""
 
 
 class GridMismatchError(OutputExistsError):
@@ -70,14 +79,17 @@ class GridPlan:
     """What a command does with its ``--out``.
 
     Attributes:
-        fresh: The directory is (re)started: emptied, and ``grid.json`` written.
+        fresh: The directory is (re)started: ``grid.json`` written (emptied first with
+            ``force``).
         pending: The tasks to run (all of them when ``fresh``).
         finished: The tasks whose finished runs are kept.
+        force: ``--force`` was given: a fresh directory is emptied first.
     """
 
     fresh: bool
     pending: list[GridTask]
     finished: list[GridTask]
+    force: bool = False
 
 
 def task_dict(task: GridTask) -> dict:
@@ -96,16 +108,28 @@ def is_finished(task: GridTask) -> bool:
     """Whether the task's directory holds a complete run of this very task."""
     out = Path(task.out)
     report = _read_json(out / REPORT_FILE)
-    return (
-        isinstance(report, dict)
-        and "metrics" in report
-        and _read_json(out / TASK_FILE) == task_dict(task)
-    )
+    marker = _read_json(out / TASK_FILE)
+    if isinstance(marker, dict):
+        marker.pop(RAN_BY, None)
+    return isinstance(report, dict) and "metrics" in report and marker == task_dict(task)
 
 
-def mark_finished(task: GridTask) -> None:
-    """Record in a finished run directory which task it ran (after its ``report.json``)."""
-    atomic_write_text(Path(task.out) / TASK_FILE, json.dumps(task_dict(task), indent=2) + "\n")
+def mark_finished(task: GridTask, by: str | None = None) -> None:
+    """Record in a finished run directory which task it ran (after its ``report.json``).
+
+    ``by`` (the grid command that ran it, ``host:pid``) is kept under :data:`RAN_BY`.
+    """
+    body = {**task_dict(task), **({RAN_BY: by} if by else {})}
+    atomic_write_text(Path(task.out) / TASK_FILE, json.dumps(body, indent=2) + "\n")
+
+
+def ran_by(task: GridTask) -> str | None:
+    """Who ran the task's finished or failed run (``host:pid``), when its marker says so."""
+    for name in (TASK_FILE, ERROR_FILE):
+        body = _read_json(Path(task.out) / name)
+        if isinstance(body, dict) and isinstance(body.get(RAN_BY), str):
+            return body[RAN_BY]
+    return None
 
 
 def clear_run_markers(task: GridTask) -> None:
@@ -114,16 +138,20 @@ def clear_run_markers(task: GridTask) -> None:
         (Path(task.out) / name).unlink(missing_ok=True)
 
 
-def write_failure(task: GridTask, message: str, kind: str, details: str | None = None) -> bool:
+def write_failure(
+    task: GridTask, message: str, kind: str, details: str | None = None, by: str | None = None
+) -> bool:
     """Write :data:`ERROR_FILE` in the task's directory (and remove a stale report).
 
     Best effort: returns False when the directory cannot be written (the caller still holds
-    the error in its record).
+    the error in its record). ``by``: who ran it (:data:`RAN_BY`).
     """
     out = Path(task.out)
     body = {"error": message, "type": kind}
     if details:
         body["traceback"] = details
+    if by:
+        body[RAN_BY] = by
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / REPORT_FILE).unlink(missing_ok=True)
@@ -152,10 +180,10 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
     """
     out = Path(out)
     grid_file = out / GRID_FILE
-    if force or not out.is_dir() or not any(out.iterdir()) or not grid_file.exists():
+    if force or not out.is_dir() or _being_created(out) or not grid_file.exists():
         inputs = {path for t in tasks for path in (t.robot, t.data)}  # --force never deletes them
         check_output_dir(out, force, sorted(inputs))  # refuses a file, a foreign directory
-        return GridPlan(fresh=True, pending=list(tasks), finished=[])
+        return GridPlan(fresh=True, pending=list(tasks), finished=[], force=force)
     old = _read_json(grid_file)
     if not isinstance(old, list):
         raise GridMismatchError(out, f"its {GRID_FILE} is unreadable")
@@ -167,15 +195,66 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
     return GridPlan(fresh=False, pending=[t for t in tasks if id(t) not in done], finished=finished)
 
 
+def _being_created(out: Path) -> bool:
+    """Whether ``out`` is empty but for a ``grid.json`` another command is writing now."""
+    return all(p.name.startswith(f".{GRID_FILE}.") for p in out.iterdir())
+
+
 def open_grid_dir(out: str | Path, tasks: Sequence[GridTask], plan: GridPlan) -> None:
-    """Prepare ``out`` as :func:`plan_grid_dir` decided: emptied with ``grid.json`` when fresh."""
+    """Prepare ``out`` as :func:`plan_grid_dir` decided: ``grid.json`` written when fresh.
+
+    A fresh ``out`` is emptied only with ``--force`` (the plan's ``force``); otherwise it was
+    empty, and ``grid.json`` is created exclusively: when another command, started at the same
+    moment, created it first with the same tasks, this one carries on in that grid.
+
+    Raises:
+        GridMismatchError: The other command created another grid there.
+    """
     out = Path(out)
     if not plan.fresh:
         return
-    if out.exists():
+    if plan.force and out.exists():
         shutil.rmtree(out)
-    out.mkdir(parents=True)
-    atomic_write_text(out / GRID_FILE, json.dumps([task_dict(t) for t in tasks], indent=2) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps([task_dict(t) for t in tasks], indent=2) + "\n"
+    if plan.force:
+        atomic_write_text(out / GRID_FILE, text)
+    elif not _create_exclusively(out / GRID_FILE, text):
+        new = json.loads(text)
+        for _ in range(20):  # without hard links, the other may be writing it still
+            old = _read_json(out / GRID_FILE)
+            if isinstance(old, list):
+                break
+            time.sleep(0.1)
+        if old != new:
+            difference = _difference(old, new) if isinstance(old, list) else "unreadable"
+            raise GridMismatchError(out, f"another command just started it: {difference}")
+
+
+def _create_exclusively(path: Path, text: str) -> bool:
+    """Write ``path`` whole unless it exists (a hard link of a complete file); False if it did."""
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(name, 0o666 & ~current_umask())  # mkstemp made it 0600
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        try:
+            os.link(name, path)
+        except FileExistsError:
+            return False
+        except OSError:  # a file system without hard links: create it, then fill it
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                return False
+            with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                handle.write(text)
+        fsync_dir(path.parent)
+        return True
+    finally:
+        os.unlink(name)
 
 
 def _values(tasks: list, key: str) -> dict[str, set[str]]:

@@ -11,6 +11,7 @@ With one recording the runs go to ``OUT/runs/MODEL-REG-SEED``; with several, to
 from __future__ import annotations
 
 import glob
+import json
 import os
 import traceback
 from collections.abc import Sequence
@@ -18,7 +19,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from kinid.errors import DataError, KinidError
-from kinid.tools.grid_state import clear_run_markers, mark_finished, write_failure
+from kinid.runs.layout import REPORT_FILE
+from kinid.tools.grid_claims import Claim, current_holder, try_claim
+from kinid.tools.grid_state import (
+    clear_run_markers,
+    is_finished,
+    mark_finished,
+    ran_by,
+    read_failure,
+    write_failure,
+)
 
 __all__ = [
     "METRICS",
@@ -27,6 +37,7 @@ __all__ = [
     "expand_recordings",
     "make_grid",
     "model_labels",
+    "outcome_elsewhere",
     "recording_labels",
     "run_task",
     "task_config",
@@ -199,7 +210,37 @@ def task_config(task: GridTask):
     return IdentifyConfig.from_options({**task.config, "reg": task.reg, "seed": task.seed})
 
 
-def run_task(task: GridTask) -> dict:
+def outcome_elsewhere(task: GridTask, before: dict | None = None) -> dict | None:
+    """The record of a run another process finished or failed since the grid was planned.
+
+    Args:
+        task: The task.
+        before: Its failure when the grid was planned (:func:`kinid.tools.grid_state.read_failure`;
+            None when it had none): a failure that differs from it is another process's.
+
+    Returns:
+        None when the run still has to run; otherwise a record as :func:`run_task` gives, with
+        ``elsewhere`` (who ran it, ``host:pid``).
+    """
+    record: dict = {"task": asdict(task)}
+    if is_finished(task):
+        try:
+            report = json.loads((Path(task.out) / REPORT_FILE).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None  # replaced in between: ask again
+        metrics = report.get("metrics") or {}
+        record["metrics"] = {k: metrics.get(k) for k in METRICS}
+        record["seconds"] = (report.get("timing") or {}).get("total")
+    else:
+        failure = read_failure(task)
+        if failure is None or failure == before:
+            return None
+        record.update(error=failure["error"], error_type=failure.get("type", "Error"))
+    record["elsewhere"] = ran_by(task) or "another process"
+    return record
+
+
+def run_task(task: GridTask, *, before: dict | None = None, by: str | None = None) -> dict:
     """Run one task and write its output directory; returns a short result record.
 
     The record holds ``task`` (the task as a dict) and either ``metrics`` and ``seconds``, or
@@ -207,7 +248,39 @@ def run_task(task: GridTask) -> dict:
     unexpected exception alike fail this task only, and are written to the run directory too
     (:func:`kinid.tools.grid_state.write_failure`). A finished run is marked with its task
     (:func:`kinid.tools.grid_state.mark_finished`), which is how a rerun knows to skip it.
+
+    The run directory is claimed first (:func:`kinid.tools.grid_claims.try_claim`) and the
+    claim heartbeated while the task runs. When another process holds it, nothing is run and
+    the record holds ``held`` (the holder, ``host:pid``); when another process finished or
+    failed it since the grid was planned, the record is that outcome's
+    (:func:`outcome_elsewhere`). A claim taken over from a process that is gone adds
+    ``took_over`` (its ``host:pid``).
+
+    Args:
+        task: The task.
+        before: Its failure when the grid was planned (see :func:`outcome_elsewhere`).
+        by: The grid command this runs for, ``host:pid`` (default: this process).
     """
+    try:
+        claim = try_claim(task.out, by=by)
+    except (KinidError, OSError) as exc:  # an unwritable --out, a bad KINID_GRID_LEASE_S
+        error = str(exc) if isinstance(exc, KinidError) else f"{type(exc).__name__}: {exc}"
+        write_failure(task, error, type(exc).__name__, by=by)
+        return {"task": asdict(task), "error": error, "error_type": type(exc).__name__}
+    if not isinstance(claim, Claim):
+        return {"task": asdict(task), "held": claim.label}
+    with claim:
+        elsewhere = outcome_elsewhere(task, before)
+        if elsewhere is not None:
+            return elsewhere
+        record = _run_claimed(task, claim)
+        if claim.took_over is not None and "held" not in record:
+            record["took_over"] = claim.took_over.label
+        return record
+
+
+def _run_claimed(task: GridTask, claim: Claim) -> dict:
+    """Run a task whose run directory this process holds."""
     import torch
 
     from kinid.identify.run import identify
@@ -222,14 +295,23 @@ def run_task(task: GridTask) -> dict:
         config = task_config(task)
         recording = read_recording(task.data, **task.read)
         run = identify(load_robot(task.robot), recording, config)
+        if not claim.held():  # its heartbeat lapsed and another process took it over
+            return {"task": record["task"], "held": _holder_label(task)}
         write_run(run, task.out, force=True)
-        mark_finished(task)
+        mark_finished(task, by=claim.label)
         record["metrics"] = {k: run.report["metrics"].get(k) for k in METRICS}
         record["seconds"] = run.timing["total"]
     except KinidError as exc:
         record.update(error=str(exc), error_type=type(exc).__name__)
-        write_failure(task, record["error"], record["error_type"])
+        write_failure(task, record["error"], record["error_type"], by=claim.label)
     except Exception as exc:  # a bug in a task fails that task, not the grid
         record.update(error=f"{type(exc).__name__}: {exc}", error_type=type(exc).__name__)
-        write_failure(task, record["error"], record["error_type"], traceback.format_exc())
+        write_failure(
+            task, record["error"], record["error_type"], traceback.format_exc(), by=claim.label
+        )
     return record
+
+
+def _holder_label(task: GridTask) -> str:
+    holder = current_holder(task.out)
+    return holder.label if holder is not None else "another process"
