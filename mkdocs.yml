@@ -24,6 +24,7 @@ nav:
       - Grids (kinid compare): guide/grids.md
       - Models, use and export: guide/models.md
       - xacro models (ROS descriptions): guide/xacro.md
+      - Seeing a run (report.html, kinid view): guide/view.md
       - pytorch-kinematics: guide/pytorch-kinematics.md
       - Command line: guide/cli.md
   - Plugin author's guide:

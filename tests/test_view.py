@@ -122,6 +122,10 @@ def test_names_are_data_not_markup(tmp_path) -> None:
 
 
 def test_scene_json_escapes_script_breakers() -> None:
+    assert json.loads(scene_json({"std": float("nan"), "x": [float("inf")]})) == {
+        "std": None,
+        "x": [None],
+    }
     text = scene_json({"name": "</script><!--&"})
     assert "<" not in text and ">" not in text and "&" not in text
     assert json.loads(text)["name"] == "</script><!--&"

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -43,8 +44,19 @@ def viewer_js() -> str:
 
 def scene_json(scene: dict) -> str:
     """``scene`` as JSON safe inside a ``<script>`` element."""
-    text = json.dumps(scene, separators=(",", ":"), allow_nan=False, default=_plain)
+    text = json.dumps(_finite(scene), separators=(",", ":"), allow_nan=False, default=_plain)
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def _finite(value):
+    """``value`` with every NaN or infinite float as None (JSON has neither)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
 
 
 def _plain(value):

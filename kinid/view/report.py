@@ -10,6 +10,7 @@ model and, when it can still be found, the recording. The playback keeps at most
 from __future__ import annotations
 
 import csv
+import html
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +92,8 @@ def run_page(
         scene["angles"] = angles_block(list(identified.joint_names), angles, times, plot_points)
     calibration = bool((report.get("joint_readings") or {}).get("coordinates"))
     sections = report_sections(report, _figures(figures_dir) if figures_dir else {}, notes)
+    names = ", ".join(html.escape(b["name"]) for b in scene["bodies"])
+    sections += f"<h2>Bodies</h2><p>{names}</p>"
     return scene_page(scene, title, sections, arrows=calibration)
 
 
@@ -139,13 +142,13 @@ def load_run_dir(directory: str | Path) -> dict:
         DataError: Not a run directory (no ``report.json``), a damaged report, or no
             ``identified.urdf``.
     """
-    from kinid.cli.plot import _find_input, _read_json
     from kinid.model.load import load_robot
+    from kinid.view.run_files import find_input, model_options, read_json
 
     directory = Path(directory)
     if not (directory / "report.json").is_file():
         raise DataError("not a kinid identify run directory (no report.json)", path=directory)
-    report = _read_json(directory / "report.json", dict)
+    report = read_json(directory / "report.json", dict)
     if not isinstance(report.get("joints"), dict) or not isinstance(report.get("model"), dict):
         raise DataError(
             "is from an older or other kinid (no joints or model); rerun kinid identify",
@@ -157,10 +160,8 @@ def load_run_dir(directory: str | Path) -> dict:
     notes: list[str] = []
     start, model_path = None, None
     try:
-        model_path = _find_input(directory, report["model"])
-        from kinid.cli.models import run_model_options
-
-        start = load_robot(model_path, **run_model_options(report["model"]))
+        model_path = find_input(directory, report["model"])
+        start = load_robot(model_path, **model_options(report["model"]))
     except Exception as exc:  # noqa: BLE001 - the view still draws the identified model
         notes.append(f"start model not drawn: {exc}")
     angles, times = _read_angles(directory / "angles.csv", list(identified.joint_names))
@@ -184,12 +185,12 @@ def load_run_dir(directory: str | Path) -> dict:
 
 
 def _recording(directory: Path, data: dict, config: dict, n_frames: int):
-    from kinid.cli.plot import _find_input
     from kinid.recording.io import read_recording
+    from kinid.view.run_files import find_input
 
     if not data.get("source"):
         raise DataError("report.json names no recording", path=directory / "report.json")
-    path = _find_input(directory, data)
+    path = find_input(directory, data)
     recording = read_recording(path, units=data.get("units"), mapping=data.get("map") or None)
     if n_frames and recording.n_frames != n_frames:
         raise DataError(
