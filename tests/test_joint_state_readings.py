@@ -136,7 +136,7 @@ def test_a_whole_joint_state_is_calibrated_and_what_was_left_out_is_named(panda_
     shown = CliRunner().invoke(cli, ["show", str(tmp_path / "run")])
     assert shown.exit_code == 0, shown.output
     (shown_line,) = [x for x in shown.output.splitlines() if x.startswith("  finger_joint1: off")]
-    assert "± inf (not determined by the data)" in shown_line, shown_line
+    assert "± inf mm (not determined by the data)" in shown_line, shown_line
 
 
 def test_a_read_joint_that_never_moves_has_an_undetermined_offset() -> None:

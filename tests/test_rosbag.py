@@ -257,6 +257,12 @@ def test_a_robots_own_tf_tree_beside_the_instruments_topics_is_left_out(tmp_path
     recording = kinid.read_recording(bag.write(tmp_path / "all", "mcap"))
     assert recording.bodies == ["/tracker/point"] and sorted(recording.joints) == ["j1", "j2"]
     assert recording.meta["tf_frames_left_out"] == {"link1": "base_link", "link2": "link1"}
+    shown = CliRunner().invoke(cli, ["data", str(tmp_path / "all")])
+    assert shown.exit_code == 0, shown.output
+    assert (
+        "  tf frames left out (not posed in the bodies' frame: the robot's own tree): link1 "
+        "(in base_link), link2 (in link1)" in shown.output.splitlines()
+    )
 
 
 def _error(path: Path, **kwargs) -> str:

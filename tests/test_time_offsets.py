@@ -12,7 +12,9 @@ import pytest
 import torch
 
 import kinid
+from kinid.identify.chain import TrackedChain
 from kinid.identify.config import IdentifyConfig
+from kinid.identify.learning.dataset import EDGE_S, read_where_needed
 from kinid.identify.readings import JointReadings
 from kinid.identify.time_offsets import fold_step, moving_streams, time_streams
 from kinid.recording.streams import JointStream, sample
@@ -171,3 +173,45 @@ def test_the_estimated_offset_std_is_consistent_over_recordings():
         entry = run.report["time_offsets"][JOINT_TOPIC]
         z.append((entry["offset_ms"] - 20.0) / entry["std_ms"])
     assert all(math.isfinite(v) and abs(v) < 4 for v in z), z
+
+
+def test_auto_judges_only_the_models_coordinates_not_a_reading_left_out():
+    """A still arm beside a conveyor that moves smoothly on the same JointState topic."""
+    times = np.arange(0.0, 4.0, 0.01)
+    streams = {
+        "joint1": JointStream(times, np.full(times.shape, 0.3), JOINT_TOPIC),
+        "conveyor": JointStream(times, np.sin(times), JOINT_TOPIC),
+    }
+    joints = {name: sample(stream, times)[0] for name, stream in streams.items()}
+    points = {"flange": np.zeros((times.size, 3))}
+    recording = kinid.Recording.from_arrays(
+        {}, times, points=points, joints=joints, joint_streams=streams
+    )
+    assert moving_streams(recording) == [JOINT_TOPIC]  # the conveyor moves
+    assert moving_streams(recording, ["joint1"]) == []
+    assert time_streams(recording, "auto", ["joint1"]) is None
+
+
+def test_a_calibration_leaves_out_frames_without_readings_and_near_the_streams_ends():
+    """A tracker sample before the first joint state no longer makes the autoencoder run."""
+    recording, _ = simulate_calibration(kinid.load_robot(ARM), "flange", 120, seed=4)
+    joints = {name: values.copy() for name, values in recording.joints.items()}
+    for values in joints.values():
+        values[:2] = np.nan  # the first two frames come before the robot's first reading
+    early = kinid.Recording.from_arrays(recording.poses, recording.time, joints=joints)
+    run = identify(kinid.load_robot(ARM), early, IdentifyConfig(refine_iterations=20))
+    assert run.outcome.stop_reason == "every coordinate measured"
+    assert not run.dataset.usable[:2].any() and run.dataset.usable[2:].all()
+    moving, _ = _moving_arm(3, 0.015)
+    chain = TrackedChain(
+        kinid.load_robot(ARM),
+        moving.bodies,
+        points=list(moving.points),
+        readings=list(moving.joints),
+        time_streams={name: JOINT_TOPIC for name in moving.joints},
+    )
+    keep = read_where_needed(moving, chain)
+    stream = moving.joint_streams["joint1"]
+    near_ends = (moving.time < stream.times[0] + EDGE_S) | (moving.time > stream.times[-1] - EDGE_S)
+    assert near_ends[:12].all() and near_ends[-8:].all() and near_ends.sum() == 20  # 100 Hz
+    assert not keep[near_ends].any() and keep[~near_ends].all()

@@ -62,6 +62,12 @@ def data_command(data_path: Path, data_format, units, allow_pickle: bool, as_jso
                 f"frames aligned, {stats['gap_frames']} in gaps, {stats['outside_frames']} "
                 "outside its time span"
             )
+    left_out = meta.pop("tf_frames_left_out", None)
+    if left_out:
+        click.echo(
+            "  tf frames left out (not posed in the bodies' frame: the robot's own tree): "
+            + ", ".join(f"{child} (in {parent})" for child, parent in left_out.items())
+        )
     extra = {k: v for k, v in meta.items() if k not in ("format", "start_stamp_ns", "gap_periods")}
     if extra:
         click.echo("  " + ", ".join(f"{k}: {v}" for k, v in extra.items()))

@@ -21,7 +21,8 @@ _OPTIONS = (
         "--data",
         "data",
         type=click.Path(path_type=Path),
-        help="Recording: .npz, .csv (kinid wide format) or .npy (with --allow-pickle).  [required]",
+        help="Recording: .npz, .csv, .c3d, .trc, a ROS bag (.bag, a ROS 2 bag directory or its "
+        ".db3/.mcap), ... (kinid plugins lists the formats).  [required]",
     ),
     click.option(
         "--reg",

@@ -118,9 +118,11 @@ def _echo_readings(report: dict) -> None:
         unit = "deg" if "offset_deg" in entry else "mm"
         std = entry.get(f"offset_std_{unit}")
         std_text = "" if std is None else f" ± {std:.2g}"
-        if f"offset_std_{unit}" in entry and std is None:  # report.json's null: infinite
-            std_text = " ± inf (not determined by the data)"
+        undetermined = f"offset_std_{unit}" in entry and std is None  # report.json's null: inf
+        if undetermined:
+            std_text = " ± inf"
         gauge = " (gauge-dependent)" if entry.get("offset_gauge_dependent") else ""
+        gauge += " (not determined by the data)" if undetermined else ""
         folded = " folded into the joint origin" if entry.get("folded") else ""
         scale = "" if entry["scale"] == 1.0 else f", scale {entry['scale']:.6f}"
         click.echo(

@@ -87,18 +87,22 @@ def _smooth(stream: JointStream) -> bool:
     return bool(np.mean(change[both] <= SMOOTH_RATIO * scale[both]) >= SMOOTH_SHARE)
 
 
-def moving_streams(recording: Recording) -> list[str]:
+def moving_streams(recording: Recording, names: list[str] | None = None) -> list[str]:
     """The streams whose readings move smoothly while the frames are recorded (sorted).
 
     A stream counts when one of its readings changes faster than :data:`MOVING_RATE` in at
     least :data:`MOVING_SHARE` of the frames and samples that motion densely (its steps change
     by at most :data:`SMOOTH_RATIO` of themselves from one to the next in
-    :data:`SMOOTH_SHARE` of the moving samples).
+    :data:`SMOOTH_SHARE` of the moving samples). ``names``: only these readings (the model's
+    coordinates) count; None: every reading.
     """
     if recording.time is None:
         return []
     moving = set()
-    for stream in reading_streams(recording).values():
+    streams = reading_streams(recording)
+    for name, stream in streams.items():
+        if names is not None and name not in names:
+            continue  # a reading left out (a joint the model does not have) says nothing
         _, rates = sample(stream, recording.time)
         fast = np.abs(np.nan_to_num(rates)) > MOVING_RATE
         if fast.mean() >= MOVING_SHARE and _smooth(stream):
@@ -128,7 +132,7 @@ def time_streams(recording: Recording, mode: str, read: list[str]) -> dict[str, 
     streams = reading_streams(recording)
     if mode == "auto" and not (set(read) & set(recording.joint_streams)):
         return None  # readings given at the frames (npz, CSV): their clock is the frames'
-    if mode == "auto" and not moving_streams(recording):
+    if mode == "auto" and not moving_streams(recording, list(read)):
         return None  # static dwells: the offset does not matter and the data cannot give it
     return {name: streams[name].stream for name in read}
 

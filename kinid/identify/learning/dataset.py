@@ -1,6 +1,7 @@
 """A recording laid out for training: pose tensors, masks, the train/validation split, batches.
 
-Frames are usable when the anchor (if any) and at least one other body were measured; a body
+Frames are usable when the anchor (if any) and at least one other body were measured (and, in a
+calibration, when the joint readings cover them: :func:`read_where_needed`); a body
 missing in a usable frame is masked out of the loss, not dropped with the whole frame. The
 validation set is the last ``val_fraction`` of the usable frames in time order, as in the reference.
 
@@ -26,6 +27,36 @@ __all__ = ["PoseDataset", "MIN_TRAIN_FRAMES", "evenly_spaced"]
 
 MIN_TRAIN_FRAMES = 20
 """Fewest usable training frames an identification accepts."""
+
+
+EDGE_S = 0.1
+"""With time offsets estimated, frames this close (seconds) to either end of a reading stream
+are not used: a shift of the readings there would leave them without readings."""
+
+
+def read_where_needed(recording: Recording, chain: TrackedChain) -> np.ndarray:
+    """``(m,)`` False for the frames a calibration cannot use for want of joint readings.
+
+    In a calibration whose readings give every coordinate in most frames (at least half), a
+    frame with no reading at all (a tracker sample before the robot's first joint state) is not
+    used: its angles would be the encoder's, which such a run does not train. With time offsets
+    estimated, neither are the frames within :data:`EDGE_S` of the ends of a reading stream.
+    """
+    keep = np.ones(recording.n_frames, dtype=bool)
+    if chain.readings is None:
+        return keep
+    read = np.stack([~np.isnan(recording.joints[n]) for n in chain.readings.names], axis=1)
+    if read.all(axis=1).mean() >= 0.5:
+        keep &= read.any(axis=1)
+    if chain.readings.streams and recording.time is not None:
+        for name in chain.readings.names:
+            stream = recording.joint_streams.get(name)
+            if stream is not None and stream.times.size:
+                inside = (recording.time >= stream.times[0] + EDGE_S) & (
+                    recording.time <= stream.times[-1] - EDGE_S
+                )
+                keep &= inside
+    return keep
 
 
 def _measured(recording: Recording, name: str) -> np.ndarray:
@@ -90,6 +121,7 @@ class PoseDataset:
             usable = measured[:, self.anchor] & others.any(axis=1)
         else:
             usable = measured.any(axis=1)
+        usable &= read_where_needed(recording, chain)
         where = {"path": recording.source}
         if not usable.any():
             reason = (

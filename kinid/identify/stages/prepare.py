@@ -9,7 +9,7 @@ import torch
 
 from kinid.errors import ConfigError, DataError, KinidError, UnknownNameError
 from kinid.geometry import np_nearest_rotation
-from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor
+from kinid.identify.chain import REGISTRATION, TrackedChain, find_anchor, read_coordinates
 from kinid.identify.learning.dataset import PoseDataset
 from kinid.identify.learning.encoder import EncoderContext
 from kinid.identify.markers import bind_markers
@@ -96,7 +96,9 @@ class PrepareStage:
             learn_scale=config.reading_scale,
             static_root=_static_root(run.model, run.recording),
             time_streams=time_streams(
-                run.recording, config.time_offset, list(run.recording.joints)
+                run.recording,
+                config.time_offset,
+                read_coordinates(run.model, list(run.recording.joints))[0],
             ),
         )
         run.dataset = PoseDataset(run.recording, run.chain, config.val_fraction)
