@@ -203,3 +203,22 @@ def test_view_and_report_are_light_commands() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_grid_gets_an_index_linking_every_run_report(run_dir, tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from kinid.view.grid_index import write_grid_index
+
+    (tmp_path / "table.csv").write_text("model,val_mse\n<b>knee</b>,1e-6\n")
+    (tmp_path / "loss_curves.png").write_bytes(b"\x89PNG")
+    tasks = [
+        SimpleNamespace(out=str(run_dir), recording="sim", label="knee", reg="ae", seed=0),
+        SimpleNamespace(
+            out=str(tmp_path / "gone"), recording="sim", label="knee", reg="ae", seed=1
+        ),
+    ]
+    page = write_grid_index(tmp_path, tasks).read_text(encoding="utf-8")
+    assert "&lt;b&gt;knee&lt;/b&gt;" in page and "<b>" not in page
+    assert 'src="loss_curves.png"' in page and "not written" in page
+    assert page.count("report.html</a>") == 1 and "/report.html" in page

@@ -215,4 +215,4 @@ def compare(
     if not quiet:
         click.echo(table)
         where = "recordings.csv, recordings/*/runs/" if len(paths) > 1 else "runs/"
-        click.echo(f"wrote {out}/: table.md, table.csv, figures, {where}")
+        click.echo(f"wrote {out}/: table.md, table.csv, index.html, figures, {where}")

@@ -38,9 +38,13 @@ def write_grid_outputs(out: str | Path, tasks: Sequence[GridTask]) -> str:
     Returns:
         The markdown of ``out/table.md``.
     """
+    from kinid.view.grid_index import write_grid_index
+
     out = Path(out)
     if not several_recordings(tasks):
-        return _write_recording(out, tasks)
+        table = _write_recording(out, tasks)
+        write_grid_index(out, tasks)  # index.html: the tables, figures, each run's report.html
+        return table
     groups: dict[str, list[GridTask]] = {}
     for task in tasks:
         groups.setdefault(task.recording, []).append(task)
@@ -70,6 +74,7 @@ def write_grid_outputs(out: str | Path, tasks: Sequence[GridTask]) -> str:
     from kinid.tools.grid_figures import plot_recordings_val_mse
 
     plot_recordings_val_mse(values, list(groups), out / "val_mse_per_recording.png")
+    write_grid_index(out, tasks)
     return table
 
 
