@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 from pathlib import Path
 
@@ -132,3 +133,34 @@ def test_points_refused_on_the_command_line_write_nothing(knee_markers, tmp_path
     lines = result.output.strip().splitlines()  # the data summary, then the one-line error
     assert "segment 'tibia'" in lines[-1] and "Traceback" not in result.output
     assert not out.exists()
+
+
+def test_map_puts_several_bare_markers_on_one_segment(knee_markers, tmp_path):
+    recording, _ = knee_markers
+    short = {"femur": "FEM", "tibia": "TIB"}
+    bare = {}
+    for name, track in recording.points.items():
+        segment, marker = name.split(":")
+        bare[short[segment] + marker[1:]] = track[:300]
+    data = tmp_path / "bare.trc"
+    kinid.write_recording(kinid.Recording.from_arrays({}, recording.time[:300], points=bare), data)
+    mapping = {name: "femur" if name.startswith("FEM") else "tibia" for name in bare}
+    read = kinid.read_recording(data, mapping=mapping)
+    assert sorted(read.points) == sorted(f"{mapping[n]}:{n}" for n in bare)
+    out = tmp_path / "run"
+    args = ["identify", "--robot", str(KNEE), "--data", str(data), "--out", str(out)]
+    pairs = ",".join(f"{name}={segment}" for name, segment in mapping.items())
+    result = CliRunner().invoke(cli, [*args, "--map", pairs, "--epochs", "2", "--no-refine"])
+    assert result.exit_code == 0, result.output
+    report = json.loads((out / "report.json").read_text())
+    assert sorted(report["data"]["bodies"]) == ["femur", *(f"tibia__TIB{k}" for k in range(1, 5))]
+
+
+def test_map_keeps_one_point_and_pose_bodies_as_named():
+    track = np.zeros((5, 3))
+    recording = kinid.Recording.from_arrays(
+        {"F": np.tile(np.eye(4), (5, 1, 1))}, points={"tip": track, "T1": track, "T2": track}
+    )
+    renamed = recording.rename({"F": "femur", "tip": "distal", "T1": "tibia", "T2": "tibia"})
+    assert list(renamed.poses) == ["femur"]
+    assert sorted(renamed.points) == ["distal", "tibia:T1", "tibia:T2"]

@@ -26,6 +26,7 @@ Two more kinds of measurement may come with the poses (robot calibration):
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -276,6 +277,9 @@ class Recording:
     def rename(self, mapping: Mapping[str, str]) -> Recording:
         """A copy with bodies (and joint readings) renamed by ``mapping`` (data → model name).
 
+        Several point bodies mapped onto one name ``SEGMENT`` are markers on that segment: each
+        becomes ``SEGMENT:MARKER`` (:mod:`kinid.recording.formats.c3d_markers`).
+
         Raises:
             DataError: A mapped name that is neither a body nor a joint reading of the
                 recording (lists both), or two bodies (two readings) mapped onto one name.
@@ -291,8 +295,11 @@ class Recording:
                 )
         renamed: dict[str, np.ndarray] = {}
         renamed_points: dict[str, np.ndarray] = {}
+        onto = Counter(mapping[n] for n in self.points if n in mapping)
         for name in self.bodies:
             target = mapping.get(name, name)
+            if name in self.points and name in mapping and onto[target] > 1:
+                target = f"{target}:{name}"  # one of several markers on the segment
             if target in renamed or target in renamed_points:
                 raise DataError(
                     f"two data bodies are mapped onto {target!r}", path=self.source, body=name
