@@ -131,6 +131,7 @@ def test_the_live_view_draws(browser, which, request) -> None:
     finally:
         process.terminate()
         process.wait(10)
+        process.stdout.close()
 
 
 def test_hostile_names_render_as_text(browser, tmp_path) -> None:

@@ -30,6 +30,9 @@ class ViewServer:
 
         class Handler(BaseHTTPRequestHandler):
             def do_GET(self) -> None:  # noqa: N802 - the http.server name
+                if self.path == "/favicon.ico":  # the browser asks; the page has none
+                    self._send(204, "image/x-icon", b"")
+                    return
                 if self.path.split("?")[0] not in ("/", "/index.html"):
                     self.send_error(404, "kinid view serves only /")
                     return
