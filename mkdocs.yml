@@ -19,6 +19,7 @@ nav:
   - User guide:
       - Identifying a model: guide/identify.md
       - Recordings: guide/recordings.md
+      - Skin markers: guide/markers.md
       - Robot calibration: guide/calibration.md
       - Moving robots, clock offsets: guide/time-offsets.md
       - Grids (kinid compare): guide/grids.md

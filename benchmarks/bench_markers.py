@@ -12,7 +12,12 @@ registered onto the true one by its markers (the learned marker points, or the c
 coordinates through the learned tracker offset): the axis angle, and the distance between the
 lines at the point of the true line closest to the segment's markers. The floor is the marker
 chain refined from the truth (true geometry, marker points and angles; ``kinid.tools.noise_floor``
-does the same for poses).
+does the same for poses). The marker path minimises the same cost on the same frames, so where it
+converges it lands on that optimum to the last digit: the floor measures what the data admit with
+the root segment anchored by its markers' rigid fit, not the noise alone. The row "floor, root
+exact" refines from the truth with the root's true poses instead: the gap between the two floors
+is what taking the root's rigid fit as exact costs (its rotation noise, carried to the joints
+below by the segment's length).
 
 Usage::
 
@@ -26,6 +31,7 @@ import importlib
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +50,8 @@ CASES = {
 MARKERS = 4
 NOISE_MM = 0.5
 MISSING = 0.2
+METHODS = ("markers", "clusters", "floor", "floor, root exact")
+"""The table's rows per case."""
 
 
 def _bursts(rng: np.random.Generator, frames: int, share: float) -> np.ndarray:
@@ -171,8 +179,12 @@ class _Floor:
         self.model, self.chain, self.recording = model, chain, recording
 
 
-def marker_floor(model, recording: kinid.Recording, truth: dict):
-    """The marker chain refined from the truth (see the module docstring)."""
+def marker_floor(model, recording: kinid.Recording, truth: dict, exact_root: bool = False):
+    """The marker chain refined from the truth (see the module docstring).
+
+    ``exact_root``: the root segment's poses are the true ones (through the fitted layout's
+    offset), not its markers' rigid fit: what the other markers give when the anchor is exact.
+    """
     from kinid.geometry import np_matrix_to_quat, np_nearest_rotation
     from kinid.identify.chain import REGISTRATION, TrackedChain
     from kinid.identify.config import IdentifyConfig
@@ -191,6 +203,10 @@ def marker_floor(model, recording: kinid.Recording, truth: dict):
     offset = np.eye(4)
     offset[:3, :3] = np_nearest_rotation(relative[:, :3, :3].mean(0))
     offset[:3, 3] = relative[:, :3, 3].mean(0)
+    if exact_root:
+        exact = np.full_like(fitted, np.nan)
+        exact[good] = world[good] @ offset
+        bound = replace(bound, poses={**bound.poses, root: exact})
     with torch.no_grad():
         for body, tracker in zip(chain.bodies, chain.trackers, strict=True):
             transform = model.frame_transforms[index[tracker]]
@@ -213,7 +229,7 @@ def marker_floor(model, recording: kinid.Recording, truth: dict):
 
 
 def run_case(case: str, frames: int, seed: int, work: Path) -> list[dict]:
-    """Rows (markers, clusters, floor) of one case and seed."""
+    """Rows (markers, clusters, floor, floor with the root exact) of one case and seed."""
     from kinid.identify.config import IdentifyConfig
     from kinid.recording.formats.c3d import read_c3d, read_c3d_markers
 
@@ -237,9 +253,12 @@ def run_case(case: str, frames: int, seed: int, work: Path) -> list[dict]:
             layouts = {anchor["segment"]: np.asarray(anchor["layout"])}
         errors = line_errors(run, model, truth, layouts)
         rows.append(_row(case, seed, method, errors, int(run.dataset.usable.sum()), seconds))
-    floor, layouts = marker_floor(kinid.load_robot(MODELS / file), read_c3d_markers(path), truth)
-    errors = line_errors(floor, model, truth, layouts)
-    rows.append(_row(case, seed, "floor", errors, None, None))
+    for method, exact in (("floor", False), ("floor, root exact", True)):
+        floor, layouts = marker_floor(
+            kinid.load_robot(MODELS / file), read_c3d_markers(path), truth, exact_root=exact
+        )
+        errors = line_errors(floor, model, truth, layouts)
+        rows.append(_row(case, seed, method, errors, None, None))
     return rows
 
 
@@ -265,10 +284,7 @@ def table(rows: list[dict], frames: int) -> str:
         "|---|---|---|---|---|---|",
     ]
     for case in dict.fromkeys(r["case"] for r in rows):
-        by = {
-            m: [r for r in rows if r["case"] == case and r["method"] == m]
-            for m in ("markers", "clusters", "floor")
-        }
+        by = {m: [r for r in rows if r["case"] == case and r["method"] == m] for m in METHODS}
         rms = {
             m: (
                 float(np.sqrt(np.mean([r["axis_deg"] ** 2 for r in v]))),
@@ -276,7 +292,7 @@ def table(rows: list[dict], frames: int) -> str:
             )
             for m, v in by.items()
         }
-        for method in ("markers", "clusters", "floor"):
+        for method in METHODS:
             kept = [r["frames_kept"] for r in by[method] if r["frames_kept"] is not None]
             ratio = rms[method][1] / rms["floor"][1]
             shown = f"{np.mean(kept) / frames:.0%}" if kept else "—"
@@ -300,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     for case in args.cases.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
             rows.extend(run_case(case, args.frames, seed, args.work))
-            print(json.dumps({k: v for k, v in rows[-3].items() if k != "joints"}), flush=True)
+            for row in rows[-len(METHODS) :]:
+                print(json.dumps({k: v for k, v in row.items() if k != "joints"}), flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     print(table(rows, args.frames))
