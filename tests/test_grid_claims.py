@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import kinid
-from kinid.atomic import current_umask
+from kinid.atomic import OutputExistsError, current_umask
 from kinid.errors import ConfigError
 from kinid.tools.grid import GridMismatchError, GridTask, is_finished, make_grid, run_task
 from kinid.tools.grid_claims import (
@@ -110,6 +110,10 @@ def test_an_expired_claim_is_taken_over_by_age_or_dead_pid(tmp_path):
     alive = tmp_path / "alive"  # this host, its process alive: held
     _fake_claim(alive, host=socket.gethostname(), pid=os.getpid(), age=0.0, lease=600.0)
     assert isinstance(try_claim(alive), Holder)
+    boxed = tmp_path / "boxed"  # this host name, another container's pid namespace: its age tells
+    path = _fake_claim(boxed, host=socket.gethostname(), pid=_dead_pid(), age=0.0, lease=600.0)
+    path.write_text(json.dumps({**json.loads(path.read_text()), "pidns": "elsewhere"}))
+    assert current_holder(boxed) is not None
     assert not list(tmp_path.glob("*.break-*"))  # the takeover markers are cleaned up
 
 
@@ -148,6 +152,16 @@ def test_two_commands_creating_one_grid_agree_on_it(take, tmp_path):
     other = make_grid([KNEE], take, ["ae"], 3, out / "x", config=TINY)
     with pytest.raises(GridMismatchError, match="another command just started it"):
         open_grid_dir(out, other, plan_grid_dir(tmp_path / "empty", other, False))
+
+
+def test_force_refuses_a_grid_another_command_is_running(take, tmp_path):
+    out = tmp_path / "grid"
+    tasks = make_grid([KNEE], take, ["ae"], 2, out, config=TINY)
+    open_grid_dir(out, tasks, plan_grid_dir(out, tasks, False))
+    with try_claim(tasks[1].out, by="node7:4121"):
+        with pytest.raises(OutputExistsError, match=r"running this grid now \(node7:4121\)"):
+            plan_grid_dir(out, tasks, True)
+    assert plan_grid_dir(out, tasks, True).fresh
 
 
 def _compare(take: Path, out: Path, seeds: int, epochs: int) -> list[str]:

@@ -3,13 +3,14 @@
 Before a run is worked on, :func:`try_claim` creates its claim file, ``.NAME.claim`` next to the
 run directory ``NAME`` (a run directory is replaced as a whole when it is written, so the claim
 lives beside it), with ``O_CREAT | O_EXCL``: of two processes, on one host or on two sharing
-the file system, exactly one creates it. The file says who holds it (host, pid, the grid
-command's ``host:pid``, a token) and its modification time is the holder's heartbeat, refreshed
-by a thread of :class:`Claim` while the run goes on.
+the file system, exactly one creates it. The file says who holds it (host, pid and pid
+namespace, the grid command's ``host:pid``, a token) and its modification time is the holder's
+heartbeat, refreshed by a thread of :class:`Claim` while the run goes on.
 
 A claim is a lease: it expires when its heartbeat is older than the holder's lease time
 (:func:`lease_seconds`, ``KINID_GRID_LEASE_S``, default 120 s) or, on the holder's own host,
-as soon as its process is gone. An expired claim is taken over by whoever finds it: a
+as soon as its process is gone (a process of another container on that host is judged by
+its heartbeat only). An expired claim is taken over by whoever finds it: a
 ``.NAME.claim.break-TOKEN`` marker, created with ``O_EXCL`` too, lets only one process remove
 the dead holder's claim, and the new claim is again created with ``O_EXCL``.
 """
@@ -82,6 +83,14 @@ def claim_path(target: str | Path) -> Path:
     return target.parent / f".{target.name}.claim"
 
 
+def _pid_namespace() -> str:
+    """This process's pid namespace ("" where unknown): containers on one host have their own."""
+    try:
+        return str(os.stat("/proc/self/ns/pid").st_ino)
+    except OSError:
+        return ""
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -104,6 +113,7 @@ class Holder:
         token: The claim's unique token.
         lease: The holder's lease time in seconds.
         age: Seconds since the holder's last heartbeat.
+        pidns: The holder's pid namespace ("" when unknown).
     """
 
     path: Path
@@ -113,6 +123,7 @@ class Holder:
     token: str
     lease: float
     age: float
+    pidns: str = ""
 
     @property
     def label(self) -> str:
@@ -123,7 +134,8 @@ class Holder:
         """Whether the claim still holds: a recent heartbeat, and a holder that exists."""
         if self.age > self.lease:
             return False
-        if self.host == socket.gethostname() and self.pid and not _pid_alive(self.pid):
+        here = self.host == socket.gethostname() and self.pidns in ("", _pid_namespace())
+        if here and self.pid and not _pid_alive(self.pid):
             return False
         return True
 
@@ -154,6 +166,7 @@ def _read(path: Path, lease: float | None = None) -> Holder | None:
         token=str(body.get("token", "")),
         lease=held_for,
         age=max(time.time() - mtime, 0.0),
+        pidns=str(body.get("pidns", "")),
     )
 
 
@@ -279,6 +292,7 @@ def try_claim(
     info = {
         "host": host,
         "pid": pid,
+        "pidns": _pid_namespace(),
         "by": by or f"{host}:{pid}",
         "token": uuid.uuid4().hex,
         "lease_s": lease,

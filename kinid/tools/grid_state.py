@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 from kinid.atomic import OutputExistsError, atomic_write_text, current_umask, fsync_dir
 from kinid.runs.layout import REPORT_FILE, check_output_dir
+from kinid.tools.grid_claims import current_holder
 
 if TYPE_CHECKING:
     from kinid.tools.grid_tasks import GridTask
@@ -175,7 +176,8 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
 
     Raises:
         OutputExistsError: ``out`` is a file, unwritable, or not empty without a ``grid.json``,
-            or ``force`` would delete a task's model or recording (one inside ``out``).
+            or ``force`` would delete a task's model or recording (one inside ``out``), or the
+            runs of another command running in it now.
         GridMismatchError: ``out`` holds another grid, or an unreadable ``grid.json``.
     """
     out = Path(out)
@@ -183,6 +185,8 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
     if force or not out.is_dir() or _being_created(out) or not grid_file.exists():
         inputs = {path for t in tasks for path in (t.robot, t.data)}  # --force never deletes them
         check_output_dir(out, force, sorted(inputs))  # refuses a file, a foreign directory
+        if force and out.is_dir():
+            _refuse_live_claims(out)
         return GridPlan(fresh=True, pending=list(tasks), finished=[], force=force)
     old = _read_json(grid_file)
     if not isinstance(old, list):
@@ -193,6 +197,20 @@ def plan_grid_dir(out: str | Path, tasks: Sequence[GridTask], force: bool) -> Gr
     finished = [t for t in tasks if is_finished(t)]
     done = {id(t) for t in finished}
     return GridPlan(fresh=False, pending=[t for t in tasks if id(t) not in done], finished=finished)
+
+
+def _refuse_live_claims(out: Path) -> None:
+    """Refuse ``--force`` on a grid another command is running now (it would delete its runs)."""
+    holders = []
+    for path in out.rglob(".*.claim"):
+        holder = current_holder(path.with_name(path.name[1 : -len(".claim")]))
+        if holder is not None:
+            holders.append(holder.label)
+    if holders:
+        raise OutputExistsError(
+            f"--out {out} --force: another command is running this grid now "
+            f"({', '.join(sorted(set(holders)))}); wait for it to finish, or stop it first"
+        )
 
 
 def _being_created(out: Path) -> bool:
