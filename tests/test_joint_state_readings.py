@@ -108,6 +108,9 @@ def test_a_whole_joint_state_is_calibrated_and_what_was_left_out_is_named(panda_
     assert finger["constant"] is True
     assert finger["offset_std_mm"] == float("inf"), finger
     assert "no measured body moves with joint finger_joint1" in finger["offset_not_determined"]
+    for name in ("finger_joint1", "finger_joint2"):  # the reason, not "a redundant joint"
+        verdict = run.report["joints"][name]["identifiability"]
+        assert verdict == "not determined by the data: it does not move in the recording", verdict
     for name in (f"joint{k}" for k in range(1, 7)):
         entry = readings["coordinates"][name]
         assert "constant" not in entry and 0.0 < entry["offset_std_deg"] < 1.0, (name, entry)

@@ -222,3 +222,13 @@ def test_a_grid_gets_an_index_linking_every_run_report(run_dir, tmp_path) -> Non
     assert "&lt;b&gt;knee&lt;/b&gt;" in page and "<b>" not in page
     assert 'src="loss_curves.png"' in page and "not written" in page
     assert page.count("report.html</a>") == 1 and "/report.html" in page
+
+
+def test_an_array_with_infinities_in_the_scene_becomes_json_nulls():
+    """A calibration's undetermined std is inf; report.html was not written for it."""
+    import numpy as np
+
+    from kinid.view.page import scene_json
+
+    text = scene_json({"std": np.array([1.0, np.inf, np.nan]), "x": float("inf")})
+    assert text == '{"std":[1.0,null,null],"x":null}'

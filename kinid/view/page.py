@@ -60,8 +60,8 @@ def _finite(value):
 
 
 def _plain(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
+    if hasattr(value, "tolist"):  # an array: its NaN and infinities as None too
+        return _finite(value.tolist())
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 

@@ -20,6 +20,7 @@ __all__ = [
     "newton_decrement",
     "scaled_norm",
     "solve_arrow",
+    "solve_blocks",
     "uncertainty",
 ]
 
@@ -40,21 +41,19 @@ class Normal:
     jacobians: list | None = None  # per chunk its ChunkJacobian (jacobian_blocks), when kept
 
 
-RELATIVE_RIDGE = 1e-12
-"""Regularisation of each frame block in :func:`newton_decrement` and :func:`uncertainty`,
-relative to its largest diagonal entry (:func:`ridged`; the steps are damped anyway)."""
+def solve_blocks(u: Tensor, rhs: Tensor) -> Tensor:
+    """``U_f⁻¹ · rhs_f`` for every frame block, by a pseudo-inverse where a block is singular.
 
-
-def ridged(u: Tensor) -> Tensor:
-    """The frame blocks ``(m, d, d)`` plus a ridge of :data:`RELATIVE_RIDGE` of each one's scale.
-
-    A frame block singular to working precision (a frame whose weights all but vanished on a
-    badly fitting calibration) stays invertible: an absolute ridge is lost in rounding beside
-    large entries, one relative to the block's largest diagonal entry (at least 1) is not.
+    A frame block singular at working precision (a frame whose weights all but vanished on a
+    badly fitting calibration) used to stop the run in ``torch.linalg.solve``; those frames get
+    the pseudo-inverse's least-norm solution, the others the solve's as before, bit for bit.
     """
-    scale = u.diagonal(dim1=-2, dim2=-1).abs().amax(-1).clamp(min=1.0)
-    eye = torch.eye(u.shape[-1], dtype=u.dtype, device=u.device)
-    return u + (RELATIVE_RIDGE * scale)[:, None, None] * eye
+    out, info = torch.linalg.solve_ex(u, rhs)
+    bad = info != 0
+    if bool(bad.any()):
+        out = out.clone()
+        out[bad] = torch.linalg.pinv(u[bad], hermitian=True) @ rhs[bad]
+    return out
 
 
 def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]:
@@ -70,7 +69,7 @@ def solve_arrow(system, grad_t: Tensor, grad_q: Tensor) -> tuple[Tensor, Tensor]
         The steps ``(δθ, δq)`` solving ``H δ = -g``.
     """
     u_d, w, u_inv_wt, schur = system
-    u_inv_g = torch.linalg.solve(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
+    u_inv_g = solve_blocks(u_d, grad_q.unsqueeze(-1))  # (m, d, 1)
     rhs = -grad_t + (w @ u_inv_g).squeeze(-1).sum(0)
     step_t = torch.linalg.solve(schur, rhs)
     correction = (u_inv_wt @ step_t.unsqueeze(-1)).squeeze(-1)
@@ -93,8 +92,8 @@ def newton_decrement(normal: Normal, eye_q: Tensor, eye_t: Tensor) -> float:
     Returns:
         The predicted decrease of the cost (non-negative up to rounding).
     """
-    u_d, v_d = ridged(normal.u) + eye_q, normal.v + eye_t
-    u_inv_wt = torch.linalg.solve(u_d, normal.w.transpose(1, 2))
+    u_d, v_d = normal.u + eye_q, normal.v + eye_t
+    u_inv_wt = solve_blocks(u_d, normal.w.transpose(1, 2))
     system = (u_d, normal.w, u_inv_wt, v_d - coupling(normal.w, u_inv_wt))
     step_t, step_q = solve_arrow(system, normal.g_t, normal.g_q)
     return -float(normal.g_t @ step_t + (normal.g_q * step_q).sum())
@@ -121,8 +120,9 @@ def uncertainty(normal: Normal) -> tuple[Tensor, Tensor]:
     Returns:
         ``(p, p)`` covariance and ``(p, k)`` orthonormal free directions.
     """
-    u = ridged(normal.u)
-    u_inv_wt = torch.linalg.solve(u, normal.w.transpose(1, 2))  # (m, d, p)
+    n_dof = normal.u.shape[-1]
+    u = normal.u + 1e-12 * torch.eye(n_dof, dtype=normal.u.dtype, device=normal.u.device)
+    u_inv_wt = solve_blocks(u, normal.w.transpose(1, 2))  # (m, d, p)
     hessian = normal.v - coupling(normal.w, u_inv_wt)
     reduced = u_inv_wt.transpose(1, 2) @ normal.g_q.unsqueeze(-1)
     scores = normal.scores - reduced.squeeze(-1)

@@ -28,6 +28,9 @@ POORLY_DETERMINED_MM = 5.0
 """Line standard error above which a joint is reported as poorly determined by the data."""
 SMALL_MOTION_DEG = 10.0
 """Range of motion below which a poorly determined hinge is said to move too little."""
+STILL_DEG = 1e-3
+STILL_MM = 1e-3
+"""A joint that moves less than this (degrees, mm) in the recording does not move at all."""
 NEAR_PARALLEL_DEG = 10.0
 """Angle below which two axes between the same tracked bodies count as near-parallel."""
 
@@ -45,11 +48,19 @@ def diagnose(model: KinematicModel, angles: np.ndarray | None, joints: dict) -> 
     for name, entry in joints.items():
         module = model.joint(name)
         columns = model.joint_columns(name)
-        if angles is not None and len(columns) == 1 and module.angular:
+        mimic = model.mimic_of(name)
+        gain = 1.0
+        if mimic is not None:  # a follower moves as its leader does, scaled
+            columns, gain = model.joint_columns(mimic[0]), abs(mimic[1])
+        if angles is not None and len(columns) == 1 and module.ndof == 1:
             values = angles[:, columns[0]]
-            values = values[np.isfinite(values)]
+            values = gain * values[np.isfinite(values)]
             if values.size:
-                entry["range_of_motion_deg"] = float(np.degrees(values.max() - values.min()))
+                spread = float(values.max() - values.min())
+                if module.angular:
+                    entry["range_of_motion_deg"] = float(np.degrees(spread))
+                else:
+                    entry["range_of_motion_mm"] = 1e3 * spread
         nearest = None
         for other, candidate in joints.items():
             same_path = (candidate["parent_frame"], candidate["child_frame"]) == (
@@ -96,6 +107,10 @@ def identifiability(std: dict, entry: dict | None = None, ambiguity: str | None 
     reasons = []
     axis, line = _best_side_per_line(std, "axis"), _best_side_per_line(std, "point")
     if any(math.isinf(v) for v in axis + line):
+        entry = entry or {}
+        degrees, mm = entry.get("range_of_motion_deg"), entry.get("range_of_motion_mm")
+        if (degrees is not None and degrees < STILL_DEG) or (mm is not None and mm < STILL_MM):
+            return "not determined by the data: it does not move in the recording"
         return (
             "not determined by the data: the fit is the same along a direction that moves it "
             "(a redundant joint, or more joints than the tracked poses can separate)"
