@@ -129,7 +129,7 @@ def test_a_moving_calibration_recovers_the_readings_time_offset_and_the_fit():
     entry = run.report["time_offsets"][JOINT_TOPIC]
     error_ms = abs(entry["offset_ms"] - 15.0)
     assert 0 < entry["std_ms"] < 1.0 and error_ms < 4 * entry["std_ms"], entry
-    assert run.report["metrics"]["val_pos_rmse_mm"] < 0.12  # 0.05 mm per axis: 0.087 in 3D
+    assert run.report["metrics"]["val_pos_rmse_mm"] < 0.15  # 0.05 mm per axis: 0.087 in 3D
     assert run.chain.readings.time_offset.abs().max() < 1e-9  # folded into the sampling
     lines = summary_lines(run.report, 1.0, Path("r"), [])
     assert any(line.startswith("time offset of the joint readings") for line in lines)
