@@ -22,9 +22,16 @@ and point topics and the parent of the tf frames); several are an error naming t
 that when the pose and point topics share one frame, tf frames posed in others (a robot's own tf
 tree) are left out and listed in ``meta["tf_frames_left_out"]``. A ``JointState`` message with
 no positions (a driver publishing only efforts) gives no reading. Stamps are
-the messages' ``header.stamp`` (the bag's receive time where a publisher left it zero); an
-all-zero quaternion (an unset pose) is a missing frame. Other topics are listed in
-``meta["topics"]`` and not read.
+the messages' ``header.stamp`` (the bag's receive time where a publisher left it zero). Other
+topics are listed in ``meta["topics"]`` and not read.
+
+Hostile bags (:mod:`.rosbag_checks`): stamps going backwards are sorted and, of messages sharing
+a stamp, one is kept; a NaN/inf value (an unhomed joint's position, a tracker that lost its
+target) or an all-zero quaternion (an unset pose) is a missing sample of its topic; what was
+done is said in ``meta["bag_checks"]`` (one line in ``kinid data``), as are message counts that
+differ from the bag's own (a ``metadata.yaml`` that lies). A topic whose type changes, a message
+that does not deserialize, and a topic whose listed messages cannot be read are errors naming
+the topic.
 
 Alignment: the pose body with the most messages is the reference (a point body when there is
 no pose); its stamps are the recording's frames. Every other body and joint is interpolated
@@ -35,8 +42,9 @@ readings are also kept as streamed (:attr:`Recording.joint_streams`, one stream 
 ``JointState`` topic), so a calibration can estimate their time offset to the reference.
 ``meta["alignment"]`` gives, per body, its messages, rate, and the frames it was aligned to, left
 missing in a gap, and left missing outside its time span. A body whose messages do not overlap the
-reference's in time is an error naming its topic, as are a bag without any pose topic (listing
-the topics it has) and a bag rosbags cannot read (a truncated file).
+reference's in time is an error naming its topic, as are a body with no usable message, a bag
+without any pose topic (listing the topics it has) and a bag rosbags cannot read (a truncated
+file, a chunk whose CRC does not match, a storage file missing from its directory).
 """
 
 from __future__ import annotations
@@ -48,6 +56,7 @@ import numpy as np
 
 from kinid.errors import DataError
 from kinid.geometry import np_quat_to_matrix
+from kinid.recording.formats import rosbag_checks as checks
 from kinid.recording.recording import Recording
 from kinid.recording.streams import JointStream
 
@@ -154,13 +163,20 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
                     }
                 )
             read = (*POSE_TYPES, TF_TYPE, POINT_TYPE, JOINT_TYPE)
+            checks.check_types(reader.connections, read)
             wanted = [c for c in reader.connections if c.msgtype in read]
+            counted: dict[str, int] = {}
             messages = reader.messages(connections=wanted) if wanted else ()  # [] means all
             for connection, received, raw in messages:
-                message = reader.deserialize(raw, connection.msgtype)
-                _add(streams, connection.topic, connection.msgtype, message, received)
-    except DataError:
-        raise
+                topic, msgtype = connection.topic, connection.msgtype
+                counted[topic] = counted.get(topic, 0) + 1
+                message = checks.deserialized(reader, raw, topic, msgtype)
+                _add(streams, topic, msgtype, message, received)
+            miscounted = checks.check_counts(wanted, counted)
+    except DataError as exc:
+        if exc.path is not None:
+            raise
+        raise DataError(exc.reason, path=path) from None
     except Exception as exc:  # rosbags' ReaderError, a truncated file's struct/EOF errors...
         text = " ".join(str(exc).split()) or type(exc).__name__
         raise DataError(f"cannot read the ROS bag: {text}", path=path) from None
@@ -183,6 +199,9 @@ def read_rosbag(path: Path, *, units: str | None = None) -> Recording:
             path=path,
         )
     recording = _aligned(streams, path)
+    said = checks.notes(recording.meta.pop("done")) + miscounted
+    if said:
+        recording.meta["bag_checks"] = "; ".join(said)
     used = {s.topic for s in streams.values()}
     for entry in topics:
         entry["read"] = entry["topic"] in used
@@ -262,23 +281,6 @@ def _add(streams: dict[str, _Stream], topic: str, msgtype: str, message, receive
     stream.poses.append(pose)
 
 
-def _sorted(stream: _Stream) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps (ns, unique, increasing) and their (n, 7) poses, unit quaternions, w ≥ 0 chain."""
-    stamps = np.asarray(stream.stamps, dtype=np.int64)
-    width = {POSE: 7, POINT: 3, JOINT: 1}[stream.kind]
-    poses = np.asarray(stream.poses, dtype=np.float64).reshape(-1, width)
-    order = np.argsort(stamps, kind="stable")
-    stamps, poses = stamps[order], poses[order]
-    keep = np.concatenate([[True], np.diff(stamps) > 0])
-    stamps, poses = stamps[keep], poses[keep]
-    if stream.kind != POSE:
-        return stamps, poses
-    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
-    poses[:, 3:] /= np.where(norms > 0, norms, 1.0)
-    poses[norms[:, 0] == 0] = np.nan  # an unset (all-zero) quaternion: no pose there
-    return stamps, poses
-
-
 def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Row-wise slerp of unit quaternions ``a`` → ``b`` by ``t`` in [0, 1]."""
     dot = np.sum(a * b, axis=1)
@@ -294,7 +296,17 @@ def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
-    data = {name: _sorted(s) for name, s in streams.items()}
+    data, done = {}, {}
+    for name, s in streams.items():
+        stamps, values, done[name] = checks.cleaned(s.stamps, s.poses, s.kind)
+        if np.isnan(values).all():
+            what = name.removeprefix("joint ") if s.kind == JOINT else f"body {name!r}"
+            raise DataError(
+                f"topic {s.topic}: {what} has no usable message (every one NaN/inf "
+                "or a zero quaternion)",
+                path=path,
+            )
+        data[name] = stamps, values
     placed = [n for n, s in streams.items() if s.kind == POSE] or [
         n for n, s in streams.items() if s.kind == POINT
     ]
@@ -308,6 +320,9 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
     alignment: dict[str, dict] = {}
     for name, (stamps, values) in data.items():
         stream = streams[name]
+        if name != reference:  # a missing sample: interpolated around, or a gap
+            usable = ~np.isnan(values).any(axis=1)
+            stamps, values = stamps[usable], values[usable]
         rows = np.full((grid.size, values.shape[1]), np.nan)
         periods = np.diff(stamps)
         median = float(np.median(periods)) if periods.size else 0.0
@@ -361,6 +376,7 @@ def _aligned(streams: dict[str, _Stream], path: Path) -> Recording:
         "start_stamp_ns": int(grid[0]),
         "gap_periods": GAP_PERIODS,
         "alignment": alignment,
+        "done": done,
     }
     return Recording.from_arrays(
         poses,
