@@ -29,15 +29,22 @@ def show(model_path: Path, start_path: Path | None) -> None:
     MODEL may be a run directory: its identified model is shown, with its joint readings'
     offsets and the differences from the model the run started from.
     """
+    from kinid.cli.plot import _find_input
+    from kinid.errors import KinidError
     from kinid.model.load import load_robot
 
     report, start_options = None, {}
+    run_dir, start_missing = None, None
     if model_path.is_dir():
+        run_dir = model_path
         model_path, report = _run_model(model_path)
         source = report["model"].get("source_abs") or report["model"].get("source")
         if start_path is None and source:  # a run on a model built in code has no file
-            start_path = Path(source)
             start_options = run_model_options(report["model"])
+            try:
+                start_path = _find_input(run_dir, report["model"])
+            except KinidError as exc:  # a run moved off the machine it ran on: shown anyway
+                start_missing = str(exc)
     model = load_robot(model_path)
     click.echo(
         f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
@@ -71,6 +78,8 @@ def show(model_path: Path, start_path: Path | None) -> None:
         _echo_readings(report)
     if start_path is not None:
         _echo_differences(model, load_robot(start_path, **start_options), start_path)
+    elif start_missing is not None:
+        click.echo(f"differences from the start model: not shown ({start_missing})")
 
 
 def run_model_options(section: dict) -> dict:

@@ -136,11 +136,23 @@ def read_unfinished_run(directory: str | Path, version: int) -> tuple[dict, dict
     except Exception as exc:  # corrupt or foreign files: say which, in one line
         raise CheckpointError(
             f"cannot read the checkpoint ({CHECKPOINT_FILE} or {INPUTS_FILE}: "
-            f"{type(exc).__name__}); it is damaged or was not written by kinid",
+            f"{type(exc).__name__}); it is damaged, was not written by kinid, or was written by "
+            f"a kinid older than checkpoint format {version} (format 1 held pickled objects this "
+            "kinid does not load): start the run again without --resume",
             path=directory,
         ) from exc
     if not isinstance(state, dict) or state.get("format") != version:
+        found = state.get("format") if isinstance(state, dict) else None
+        if not isinstance(found, int):
+            raise CheckpointError(
+                f"{CHECKPOINT_FILE} is not a kinid checkpoint of format {version}", path=directory
+            )
+        wrote = state.get("versions") or {}
+        by = ", ".join(f"{k} {v}" for k, v in wrote.items() if k in ("kinid", "torch"))
         raise CheckpointError(
-            f"{CHECKPOINT_FILE} is not a kinid checkpoint of format {version}", path=directory
+            f"{CHECKPOINT_FILE} is checkpoint format {found}"
+            + (f", written by {by}" if by else "")
+            + f"; this kinid resumes format {version} only: start the run again without --resume",
+            path=directory,
         )
     return meta, state
