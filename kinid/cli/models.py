@@ -29,9 +29,9 @@ def show(model_path: Path, start_path: Path | None) -> None:
     MODEL may be a run directory: its identified model is shown, with its joint readings'
     offsets and the differences from the model the run started from.
     """
-    from kinid.cli.plot import _find_input
     from kinid.errors import KinidError
     from kinid.model.load import load_robot
+    from kinid.runs.locate import find_run_model
 
     report, start_options = None, {}
     run_dir, start_missing = None, None
@@ -42,7 +42,7 @@ def show(model_path: Path, start_path: Path | None) -> None:
         if start_path is None and source:  # a run on a model built in code has no file
             start_options = run_model_options(report["model"])
             try:
-                start_path = _find_input(run_dir, report["model"])
+                start_path = find_run_model(run_dir, report["model"])
             except KinidError as exc:  # a run moved off the machine it ran on: shown anyway
                 start_missing = str(exc)
     model = load_robot(model_path)

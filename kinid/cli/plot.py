@@ -39,7 +39,9 @@ def plot(directory: Path) -> None:
     model = report.get("model")
     if not isinstance(model, dict) or not model.get("source"):
         raise DataError("is damaged (no model source); rerun kinid identify", path=report_path)
-    source = _find_input(directory, model)
+    from kinid.runs.locate import find_run_model
+
+    source = find_run_model(directory, model)
     identified = directory / "identified.urdf"
     if not identified.is_file():
         raise DataError("no identified.urdf next to report.json", path=directory)
@@ -64,25 +66,3 @@ def _read_json(path: Path, kind: type):
     if not isinstance(data, kind):
         raise DataError(f"is damaged (not a JSON {kind.__name__})", path=path)
     return data
-
-
-def _find_input(directory: Path, entry: dict) -> Path:
-    """The run's start model, from any working directory.
-
-    Tried in order: the absolute path the run recorded, the path as given (from here), and that
-    path relative to the run directory and to its parent.
-    """
-    from kinid.errors import DataError
-
-    given = Path(entry["source"])
-    candidates = [Path(entry["source_abs"])] if entry.get("source_abs") else []
-    candidates += [given, directory / given, directory.parent / given]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise DataError(
-        f"cannot find the run's model {str(given)!r} (looked at "
-        + ", ".join(str(c) for c in dict.fromkeys(candidates))
-        + ")",
-        path=directory / "report.json",
-    )
