@@ -100,7 +100,14 @@ def test_kinid_data_reads_every_layout(calibration, tmp_path, layout, slash) -> 
     assert f"/joint_states  sensor_msgs/msg/JointState  {FRAMES} messages  read" in result.output
 
 
-@pytest.mark.parametrize("layout", [name for name in LAYOUTS if name != "mcap-file"])
+@pytest.mark.parametrize(
+    "layout",
+    [
+        name if name == "ros2-dir" else pytest.param(name, marks=pytest.mark.slow)
+        for name in LAYOUTS
+        if name != "mcap-file"
+    ],
+)
 def test_identify_and_resume_read_every_layout(calibration, tmp_path, layout, monkeypatch):
     """The run records the bag (a directory as the directory) and its digest; resume reads it."""
     data, out = _write(tmp_path / "bag", layout, calibration), tmp_path / "run"
@@ -166,6 +173,7 @@ def test_a_bag_directorys_digest_covers_metadata_and_listed_storage(calibration,
     assert directory_digest(bag) != digest
 
 
+@pytest.mark.slow
 def test_compare_grids_bags_and_a_rerun_keeps_the_finished_runs(calibration, tmp_path):
     """A grid's tasks name the bag (a directory as the directory); a rerun finds them finished."""
     layouts = ["ros2-dir-named-cal.bag", "mcap-file"]  # each run is a whole identify: two

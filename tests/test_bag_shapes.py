@@ -82,6 +82,7 @@ def streamed(tmp_path_factory) -> Path:
     return bag.write(tmp_path_factory.mktemp("streamed") / "cal", "mcap")
 
 
+@pytest.mark.slow
 def test_a_1khz_joint_stream_against_a_200hz_tracker_gives_its_time_offset(streamed, tmp_path):
     out = tmp_path / "run"
     args = ["--data", streamed, *MAP, "--out", out, *FAST, "--refine-frames", "400"]

@@ -190,6 +190,7 @@ def _ran_here(stderr: str) -> list[int]:
     return [int(s) for s in re.findall(r"\] knee_1dof ae seed (\d+): val_mse", stderr)]
 
 
+@pytest.mark.slow
 def test_two_commands_at_once_share_a_grid_and_run_each_run_once(take, tmp_path):
     out = tmp_path / "grid"
     argv = _compare(take, out, seeds=4, epochs=2)

@@ -82,6 +82,7 @@ def marker_run(knee_markers):
     return identify(kinid.load_robot(KNEE), recording, IdentifyConfig(seed=0))
 
 
+@pytest.mark.slow
 def test_a_marker_only_knee_runs_end_to_end_anchored_by_the_femur_markers(marker_run):
     anchor = marker_run.recording.meta["marker_anchor"]
     assert anchor["segment"] == "femur" and len(anchor["markers"]) == 4
@@ -109,6 +110,7 @@ def test_the_marker_start_puts_the_knee_axis_on_the_markers_functional_axis(knee
     "at the hip, 0.43 m from the knee) is ~6 mm at the tibia markers, and the refinement, from "
     "the start or from the truth alike, ends ~15° off"
 )
+@pytest.mark.slow
 def test_a_marker_only_knee_finds_the_axis(marker_run, knee_markers):
     _, truth = knee_markers
     layouts = {"femur": np.asarray(marker_run.recording.meta["marker_anchor"]["layout"])}

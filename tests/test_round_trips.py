@@ -253,6 +253,7 @@ def test_identified_urdf_converted_three_times_keeps_its_links(knee_data, tmp_pa
     assert all(names == links[0] for names in links)
 
 
+@pytest.mark.slow
 def test_identify_three_times_from_its_own_output_keeps_the_links(knee_data, tmp_path):
     """The trackers the first export wrote are the next runs' trackers, not a second set."""
     robot, links, axes = KNEE, [], []

@@ -122,6 +122,7 @@ def _moving_arm(seed: int, offset_s: float):
     )
 
 
+@pytest.mark.slow
 def test_a_moving_calibration_recovers_the_readings_time_offset_and_the_fit():
     """15 ms between a 100 Hz tracker and 250 Hz joint states: found, with its std."""
     recording, truth = _moving_arm(3, 0.015)
@@ -192,6 +193,7 @@ def test_auto_judges_only_the_models_coordinates_not_a_reading_left_out():
     assert time_streams(recording, "auto", ["joint1"]) is None
 
 
+@pytest.mark.slow
 def test_a_calibration_leaves_out_frames_without_readings_and_near_the_streams_ends():
     """A tracker sample before the first joint state no longer makes the autoencoder run."""
     recording, _ = simulate_calibration(kinid.load_robot(ARM), "flange", 120, seed=4)

@@ -94,6 +94,7 @@ def test_simulate_from_a_xacro(tmp_path: Path) -> None:
     assert kinid.load_robot(out / "start.urdf").joint_names[0] == "a_shoulder_joint"
 
 
+@pytest.mark.slow
 def test_a_calibration_from_a_xacro_model(tmp_path: Path) -> None:
     """The arm (prefix left_, no gripper) measured at its forearm: report.json records the
     xacro, its arguments and packages; identified.urdf is the expansion with the changes;
