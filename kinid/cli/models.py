@@ -31,7 +31,7 @@ def show(model_path: Path, start_path: Path | None) -> None:
     """
     from kinid.errors import KinidError
     from kinid.model.load import load_robot
-    from kinid.runs.locate import find_run_model
+    from kinid.runs.run_files import find_input, model_options
 
     report, start_options = None, {}
     run_dir, start_missing = None, None
@@ -40,9 +40,9 @@ def show(model_path: Path, start_path: Path | None) -> None:
         model_path, report = _run_model(model_path)
         source = report["model"].get("source_abs") or report["model"].get("source")
         if start_path is None and source:  # a run on a model built in code has no file
-            start_options = run_model_options(report["model"])
+            start_options = model_options(report["model"])
             try:
-                start_path = find_run_model(run_dir, report["model"])
+                start_path = find_input(run_dir, report["model"], "model")
             except KinidError as exc:  # a run moved off the machine it ran on: shown anyway
                 start_missing = str(exc)
     model = load_robot(model_path)
@@ -80,17 +80,6 @@ def show(model_path: Path, start_path: Path | None) -> None:
         _echo_differences(model, load_robot(start_path, **start_options), start_path)
     elif start_missing is not None:
         click.echo(f"differences from the start model: not shown ({start_missing})")
-
-
-def run_model_options(section: dict) -> dict:
-    """:func:`kinid.load_robot`'s keywords that read a run's model again as the run read it.
-
-    A xacro is expanded with the arguments and the package folders ``report.json`` recorded.
-    """
-    record = section.get("xacro")
-    if not isinstance(record, dict):
-        return {}
-    return {"xacro_args": record.get("args") or {}, "packages": record.get("packages") or {}}
 
 
 def _run_model(run_dir: Path) -> tuple[Path, dict]:

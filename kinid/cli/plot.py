@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -16,11 +15,12 @@ def plot(directory: Path) -> None:
     """Redraw the figures of a `kinid identify` or `kinid compare` output directory."""
     from kinid.errors import DataError
     from kinid.model.load import load_robot
+    from kinid.runs.run_files import find_input, model_options, read_json
     from kinid.tools.grid import GridTask, write_grid_outputs
     from kinid.tools.plotting import plot_axes_3d
 
     if (directory / "grid.json").exists():
-        grid = _read_json(directory / "grid.json", list)
+        grid = read_json(directory / "grid.json", list)
         try:
             tasks = [GridTask(**t) for t in grid]
         except TypeError as exc:
@@ -35,34 +35,15 @@ def plot(directory: Path) -> None:
         raise DataError(
             "not a kinid identify or compare output (no report.json or grid.json)", path=directory
         )
-    report = _read_json(report_path, dict)
+    report = read_json(report_path, dict)
     model = report.get("model")
     if not isinstance(model, dict) or not model.get("source"):
         raise DataError("is damaged (no model source); rerun kinid identify", path=report_path)
-    from kinid.runs.locate import find_run_model
-
-    source = find_run_model(directory, model)
+    source = find_input(directory, model, "model")
     identified = directory / "identified.urdf"
     if not identified.is_file():
         raise DataError("no identified.urdf next to report.json", path=directory)
-    from kinid.cli.models import run_model_options
 
-    start = load_robot(source, **run_model_options(model))
+    start = load_robot(source, **model_options(model))
     plot_axes_3d(start, load_robot(identified), directory / "axes.png")
     click.echo(f"wrote {directory / 'axes.png'}")
-
-
-def _read_json(path: Path, kind: type):
-    """The JSON in ``path``, of type ``kind``; a damaged file is one line."""
-    from kinid.errors import DataError
-
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        reason = "it is empty" if path.exists() and path.stat().st_size == 0 else exc
-        raise DataError(
-            f"is damaged ({reason}); rerun the command that wrote it", path=path
-        ) from None
-    if not isinstance(data, kind):
-        raise DataError(f"is damaged (not a JSON {kind.__name__})", path=path)
-    return data

@@ -143,7 +143,7 @@ def load_run_dir(directory: str | Path) -> dict:
             ``identified.urdf``.
     """
     from kinid.model.load import load_robot
-    from kinid.view.run_files import find_input, model_options, read_json
+    from kinid.runs.run_files import find_input, model_options, read_json
 
     directory = Path(directory)
     if not (directory / "report.json").is_file():
@@ -186,7 +186,7 @@ def load_run_dir(directory: str | Path) -> dict:
 
 def _recording(directory: Path, data: dict, config: dict, n_frames: int):
     from kinid.recording.io import read_recording
-    from kinid.view.run_files import find_input
+    from kinid.runs.run_files import find_input
 
     if not data.get("source"):
         raise DataError("report.json names no recording", path=directory / "report.json")

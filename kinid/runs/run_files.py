@@ -1,9 +1,9 @@
 """Reading a finished run's files back: ``report.json``, the start model and the recording.
 
-The same rules as ``kinid plot`` and ``kinid show RUN`` (kept here so that :mod:`kinid.view`
-does not depend on the command line): a damaged JSON file is one line, and an input is looked
-for at the absolute path the run recorded, the path as given, and that path relative to the run
-directory and to its parent.
+One home for ``kinid plot``, ``kinid show RUN``, ``kinid report`` and :mod:`kinid.view`: a
+damaged JSON file is one line, and an input is looked for at the absolute path the run
+recorded, the path as given, and that path relative to the run directory and to its parent (a
+run copied off the machine it ran on).
 """
 
 from __future__ import annotations
@@ -30,8 +30,12 @@ def read_json(path: Path, kind: type):
     return data
 
 
-def find_input(directory: Path, entry: dict) -> Path:
-    """The file a ``report.json`` section (``model``, ``data``) names, from any directory."""
+def find_input(directory: Path, entry: dict, what: str = "input") -> Path:
+    """The file a ``report.json`` section (``model``, ``data``) names, from any directory.
+
+    Raises:
+        DataError: Found nowhere (the message names ``what`` and every place looked).
+    """
     given = Path(entry["source"])
     candidates = [Path(entry["source_abs"])] if entry.get("source_abs") else []
     candidates += [given, directory / given, directory.parent / given]
@@ -39,7 +43,7 @@ def find_input(directory: Path, entry: dict) -> Path:
         if candidate.exists():
             return candidate
     raise DataError(
-        f"cannot find the run's input {str(given)!r} (looked at "
+        f"cannot find the run's {what} {str(given)!r} (looked at "
         + ", ".join(str(c) for c in dict.fromkeys(candidates))
         + ")",
         path=directory / "report.json",
