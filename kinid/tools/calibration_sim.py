@@ -27,7 +27,7 @@ from kinid.model.kinematic_model import KinematicModel
 from kinid.recording.recording import Recording
 from kinid.tools.simulate import random_rotation
 
-__all__ = ["MAX_SAMPLE_ANGLE", "simulate_calibration", "joint_space_samples"]
+__all__ = ["MAX_SAMPLE_ANGLE", "simulate_calibration", "joint_space_samples", "unknowns"]
 
 MAX_SAMPLE_ANGLE = math.pi
 """Half-width of the sampled range of a joint without (or with wider) limits."""
@@ -45,6 +45,28 @@ def joint_space_samples(model: KinematicModel, count: int, rng: np.random.Genera
     )
     middle, half = 0.5 * (low + high), 0.45 * (high - low)
     return middle + half * rng.uniform(-1.0, 1.0, size=(count, model.n_dof))
+
+
+def unknowns(
+    truth: KinematicModel, measure: str, offsets_deg: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What a calibration does not know: the readings' offsets, the registration, the tracker.
+
+    Returns:
+        ``(offsets, registration, tracker)``: ``(n_dof,)`` offsets uniform in ``±offsets_deg``
+        (slides: the same number in mm); the ``(4, 4)`` instrument ← model world (any rotation,
+        1-2 m away); the ``(4, 4)`` tracker in the flange (a pose's up to 25°, 2-5 cm).
+    """
+    offsets = rng.uniform(-1.0, 1.0, size=truth.n_dof)
+    for name, joint in truth.joints().items():
+        scale = math.radians(offsets_deg) if joint.angular else 1e-3 * offsets_deg
+        offsets[list(truth.joint_columns(name))] *= scale
+    registration = random_rotation(rng, 180.0)
+    registration[:3, 3] = rng.uniform(-1.0, 1.0, size=3) + np.array([0.0, 0.0, 1.0])
+    tracker = random_rotation(rng, 25.0 if measure == "pose" else 0.0)
+    direction = rng.normal(size=3)
+    tracker[:3, 3] = rng.uniform(0.02, 0.05) * direction / np.linalg.norm(direction)
+    return offsets, registration, tracker
 
 
 def simulate_calibration(
@@ -86,15 +108,7 @@ def simulate_calibration(
         raise ConfigError("simulate_calibration: measure must be pose or point, poses >= 1")
     rng = np.random.default_rng(seed)
     q = joint_space_samples(truth, poses, rng)
-    offsets = rng.uniform(-1.0, 1.0, size=truth.n_dof)
-    for name, joint in truth.joints().items():
-        scale = math.radians(offsets_deg) if joint.angular else 1e-3 * offsets_deg
-        offsets[list(truth.joint_columns(name))] *= scale
-    registration = random_rotation(rng, 180.0)
-    registration[:3, 3] = rng.uniform(-1.0, 1.0, size=3) + np.array([0.0, 0.0, 1.0])
-    tracker = random_rotation(rng, 25.0 if measure == "pose" else 0.0)
-    direction = rng.normal(size=3)
-    tracker[:3, 3] = rng.uniform(0.02, 0.05) * direction / np.linalg.norm(direction)
+    offsets, registration, tracker = unknowns(truth, measure, offsets_deg, rng)
     base = truth.frame_names[0]
     with torch.no_grad():
         world = truth(torch.tensor(q), frames=[flange, base])

@@ -22,8 +22,7 @@ from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.model.kinematic_model import KinematicModel
 from kinid.recording.recording import Recording
 from kinid.recording.streams import JointStream, sample
-from kinid.tools.calibration_sim import MAX_SAMPLE_ANGLE
-from kinid.tools.simulate import random_rotation
+from kinid.tools.calibration_sim import MAX_SAMPLE_ANGLE, unknowns
 
 __all__ = ["JOINT_TOPIC", "joint_trajectory", "simulate_moving_calibration"]
 
@@ -98,15 +97,7 @@ def simulate_moving_calibration(
     if measure not in ("pose", "point") or min(duration_s, tracker_hz, joint_hz) <= 0:
         raise ConfigError("simulate_moving_calibration: measure pose or point, positive rates")
     rng = np.random.default_rng(seed)
-    offsets = rng.uniform(-1.0, 1.0, size=truth.n_dof)
-    for name, joint in truth.joints().items():
-        scale = math.radians(offsets_deg) if joint.angular else 1e-3 * offsets_deg
-        offsets[list(truth.joint_columns(name))] *= scale
-    registration = random_rotation(rng, 180.0)
-    registration[:3, 3] = rng.uniform(-1.0, 1.0, size=3) + np.array([0.0, 0.0, 1.0])
-    tracker = random_rotation(rng, 25.0 if measure == "pose" else 0.0)
-    direction = rng.normal(size=3)
-    tracker[:3, 3] = rng.uniform(0.02, 0.05) * direction / np.linalg.norm(direction)
+    offsets, registration, tracker = unknowns(truth, measure, offsets_deg, rng)
     motion = np.random.default_rng([seed, 1])
     joint_times = np.arange(0.0, duration_s, 1.0 / joint_hz)
     sampled = np.arange(0.0, duration_s, 1.0 / tracker_hz)  # the instruments' true times
