@@ -118,19 +118,41 @@ def joint_frame_poses(model, q: Tensor | None = None) -> dict[str, Tensor]:
     if q is None:
         q = torch.zeros(model.n_dof, dtype=dtype, device=device)
     q = torch.as_tensor(q).to(dtype=dtype, device=device).reshape(1, model.n_dof)
+    return {name: homogeneous(pose) for name, pose in _joint_frames(model, q, False).items()}
+
+
+def joint_frames(model, q: Tensor) -> dict[str, Tensor]:
+    """Each joint's frame at every row of ``q`` ``(m, n_dof)``: ``(m, 3, 4)`` world poses.
+
+    The batched form of :func:`joint_frame_poses` (a playback of a recording's frames).
+    """
+    return _joint_frames(model, q, True)
+
+
+def _joint_frames(model, q: Tensor, batched: bool) -> dict[str, Tensor]:
+    """Joint name → the affine pose of the frame it acts in.
+
+    ``(m, 3, 4)`` per row of ``q``, or unbatched ``(3, 4)`` for its one row.
+    """
     parents = sorted({p for p in model._parents if p >= 0})
     world = model.forward_affine(q, frames=[model.frame_names[i] for i in parents])
     out: dict[str, Tensor] = {}
-    eye = torch.eye(3, 4, dtype=dtype, device=device)
+    eye = torch.eye(3, 4, dtype=q.dtype, device=q.device)
+    if batched:
+        eye = eye.expand(q.shape[0], 3, 4)
+
+    def pick(value: Tensor) -> Tensor:
+        return value if batched else value[0]
+
     for index, slots in enumerate(model._frame_joints):
         if not slots:
             continue
         parent = model._parents[index]
-        pose = eye if parent < 0 else world[model.frame_names[parent]][0]
+        pose = eye if parent < 0 else pick(world[model.frame_names[parent]])
         pose = compose(pose, affine(*model.frame_transforms[index]()))
         for slot in slots:
             module = model.joint_modules[slot.module_index]
-            out[module.name] = homogeneous(pose)
+            out[module.name] = pose
             if module.floating:
                 continue
             if slot.mimic is not None:
@@ -139,5 +161,5 @@ def joint_frame_poses(model, q: Tensor | None = None) -> dict[str, Tensor]:
             else:
                 qj = q[:, list(slot.columns)]
             rot, trans = module.transform(qj)
-            pose = compose(pose, affine(rot[0], trans[0]))
+            pose = compose(pose, affine(pick(rot), pick(trans)))
     return out

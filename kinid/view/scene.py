@@ -21,6 +21,7 @@ import math
 import numpy as np
 import torch
 
+from kinid.model.kernel import joint_frames
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.model.trackers import written_tracker_name
 
@@ -54,17 +55,6 @@ def verdict_class(verdict: str | None) -> str:
     return "unknown"
 
 
-def _affine(rot: torch.Tensor, trans: torch.Tensor) -> torch.Tensor:
-    return torch.cat([rot, trans.unsqueeze(-1)], dim=-1)
-
-
-def _compose(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``a ∘ b`` of affine ``(..., 3, 4)`` poses (broadcasting)."""
-    rot = a[..., :3] @ b[..., :3]
-    trans = (a[..., :3] @ b[..., 3:]).squeeze(-1) + a[..., 3]
-    return _affine(rot, trans)
-
-
 def _invert(a: np.ndarray) -> np.ndarray:
     rot = np.swapaxes(a[..., :3], -1, -2)
     return np.concatenate([rot, -(rot @ a[..., 3:])], axis=-1)
@@ -72,36 +62,6 @@ def _invert(a: np.ndarray) -> np.ndarray:
 
 def _np_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([a[..., :3] @ b[..., :3], a[..., :3] @ b[..., 3:] + a[..., 3:]], axis=-1)
-
-
-def joint_frames(model: KinematicModel, q: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Each joint's frame (where its lines are expressed), ``(m, 3, 4)`` world poses at ``q``.
-
-    The batched form of :meth:`kinid.KinematicModel.joint_frame_poses`.
-    """
-    parents = sorted({p for p in model._parents if p >= 0})
-    world = model.forward_affine(q, frames=[model.frame_names[i] for i in parents])
-    out: dict[str, torch.Tensor] = {}
-    eye = torch.eye(3, 4, dtype=q.dtype).expand(q.shape[0], 3, 4)
-    for index, slots in enumerate(model._frame_joints):
-        if not slots:
-            continue
-        parent = model._parents[index]
-        pose = eye if parent < 0 else world[model.frame_names[parent]]
-        pose = _compose(pose, _affine(*model.frame_transforms[index]()))
-        for slot in slots:
-            module = model.joint_modules[slot.module_index]
-            out[module.name] = pose
-            if module.floating:
-                continue
-            if slot.mimic is not None:
-                leader, gain, offset = slot.mimic
-                qj = q[:, leader : leader + 1] * gain + offset
-            else:
-                qj = q[:, list(slot.columns)]
-            rot, trans = module.transform(qj)
-            pose = _compose(pose, _affine(rot, trans))
-    return out
 
 
 def _lines(model: KinematicModel, q: torch.Tensor) -> list[tuple[str, int, np.ndarray]]:
