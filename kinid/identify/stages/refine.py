@@ -114,12 +114,8 @@ def _closest_to_start(run: IdentifyRun, batch, angles, before, settings) -> torc
         with torch.no_grad():
             for param, value in zip(run.geometry, moved.split(sizes), strict=True):
                 param.copy_(value.reshape(param.shape))
-        angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
-        run.refinement.iterations += first.iterations
-        run.refinement.rescued_frames += first.rescued_frames
-        run.refinement.cost_start = first.cost_start
-        run.refinement.history = first.history + run.refinement.history
-        first = run.refinement
+        angles, outcome = refine(run.chain, run.geometry, batch, angles, polish)
+        run.refinement = first = _continued(first, outcome)
     return angles
 
 
@@ -138,15 +134,20 @@ def _fold_time_offsets(run: IdentifyRun, frames, angles, settings):
         if fold_step(run) < CONVERGED_S:
             break
         batch = run.dataset.batch(frames, run.model.device)
-        angles, run.refinement = refine(run.chain, run.geometry, batch, angles, polish)
-        run.refinement.iterations += first.iterations
-        run.refinement.rescued_frames += first.rescued_frames
-        run.refinement.cost_start = first.cost_start
-        run.refinement.history = first.history + run.refinement.history
-        first = run.refinement
+        angles, outcome = refine(run.chain, run.geometry, batch, angles, polish)
+        run.refinement = first = _continued(first, outcome)
     else:
         fold_step(run)
     return angles, run.dataset.batch(frames, run.model.device)
+
+
+def _continued(first: RefineOutcome, outcome: RefineOutcome) -> RefineOutcome:
+    """``outcome`` of a polish, counted from the refinement ``first`` it continues."""
+    outcome.iterations += first.iterations
+    outcome.rescued_frames += first.rescued_frames
+    outcome.cost_start = first.cost_start
+    outcome.history = first.history + outcome.history
+    return outcome
 
 
 def refined_joint_std(run: IdentifyRun, outcome: RefineOutcome) -> dict:
