@@ -55,21 +55,12 @@ def _page_parts(run: Path | None) -> tuple[dict, Path | None]:
 
 def _write_time(parts: dict, figures: Path | None, out: Path) -> tuple[float, int]:
     from kinid.atomic import atomic_write_text
-    from kinid.view.report import run_page
+    from kinid.view.report import parts_page
 
     best = float("inf")
     for _ in range(5):
         start = time.perf_counter()
-        page = run_page(
-            parts["start"],
-            parts["identified"],
-            parts["angles"],
-            parts["recording"],
-            parts["report"],
-            model_path=parts["model_path"],
-            figures_dir=figures,
-            notes=parts["notes"],
-        )
+        page = parts_page(parts, figures)
         atomic_write_text(out, page)
         best = min(best, time.perf_counter() - start)
     return best, out.stat().st_size

@@ -66,20 +66,9 @@ def view(target: Path, data: Path | None, port: int, no_open: bool, frames: int)
 
 
 def _run_page(directory: Path, frames: int) -> str:
-    from kinid.view.report import load_run_dir, run_page
+    from kinid.view.report import load_run_dir, parts_page
 
-    parts = load_run_dir(directory)
-    return run_page(
-        parts["start"],
-        parts["identified"],
-        parts["angles"],
-        parts["recording"],
-        parts["report"],
-        model_path=parts["model_path"],
-        figures_dir=directory,
-        max_frames=frames,
-        notes=parts["notes"],
-    )
+    return parts_page(load_run_dir(directory), directory, max_frames=frames)
 
 
 def _model_page(model: Path, data: Path | None) -> str:

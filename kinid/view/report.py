@@ -200,20 +200,27 @@ def _recording(directory: Path, data: dict, config: dict, n_frames: int):
     return recording
 
 
-def write_dir_html(directory: str | Path, out: str | Path | None = None) -> Path:
-    """Write ``report.html`` of a run directory on disk (``kinid report RUN_DIR --html``)."""
-    directory = Path(directory)
-    parts = load_run_dir(directory)
-    page = run_page(
+def parts_page(
+    parts: dict, figures_dir: Path | None, max_frames: int | None = REPORT_FRAMES
+) -> str:
+    """:func:`run_page` of what :func:`load_run_dir` read."""
+    return run_page(
         parts["start"],
         parts["identified"],
         parts["angles"],
         parts["recording"],
         parts["report"],
         model_path=parts["model_path"],
-        figures_dir=directory,
+        figures_dir=figures_dir,
+        max_frames=max_frames,
         notes=parts["notes"],
     )
+
+
+def write_dir_html(directory: str | Path, out: str | Path | None = None) -> Path:
+    """Write ``report.html`` of a run directory on disk (``kinid report RUN_DIR --html``)."""
+    directory = Path(directory)
+    page = parts_page(load_run_dir(directory), directory)
     path = Path(out) if out else directory / REPORT_FILE_HTML
     atomic_write_text(path, page)
     return path
