@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("")
     for name in args.sweeps.split(","):
         t, m = results[name]["time_exponent"], results[name]["memory_exponent"]
-        fmt = (lambda v: "n/a" if v is None or math.isnan(v) else f"{v:.2f}")  # noqa: E731
+        fmt = lambda v: "n/a" if v is None or math.isnan(v) else f"{v:.2f}"  # noqa: E731
         lines.append(f"- {name}: time ∝ size^{fmt(t)}, peak memory ∝ size^{fmt(m)}")
     lines.append(f"\n({time.perf_counter() - began:.0f} s in all)")
     print("\n".join(lines))

@@ -15,6 +15,8 @@ Cases (issue 27's table):
 - ``knee3``: the 3-hinge knee (``models/knee_3dof.xml``, femur and tibia tracked), 5000
   simulated frames of each of ``--recordings`` recordings (seeds 0, 1, ...), explore on (the
   default); the median over the recordings, one run each;
+- ``first``: the demo as a user's first run after ``pip install`` (kinid's bytecode removed,
+  matplotlib's font cache in a new empty folder), beside the warm ``demo``;
 - ``light``: the commands that need no tensors (``--version``, ``--help``, ``plugins``,
   ``data models/hand_demo.npz``), the median of ``--repeats`` runs each.
 
@@ -24,7 +26,7 @@ bytecode cached (as after a first run); its stage timings come from ``report.jso
 a run slows roughly in proportion to the load (``kinid.threads``). ``--threads`` sets
 ``KINID_THREADS`` for the runs.
 
-    python benchmarks/bench_speed.py [--cases demo,hand,finger,knee,knee3,light] [--repeats 3]
+    python benchmarks/bench_speed.py [--cases demo,first,hand,finger,knee,knee3,light] [--repeats 3]
         [--recordings 10] [--load] [--threads N] [--reference-s S] [--out speed.json]
         [-- extra identify options]
 """
@@ -37,6 +39,7 @@ import json
 import multiprocessing
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -86,12 +89,32 @@ def _busy() -> None:
         pass
 
 
-def run_case(case: str, work: Path, extra: list[str], load: bool, seed: int = 0) -> dict:
-    """One ``kinid identify`` run of ``case``: wall and CPU seconds, stage timings, metrics."""
+def _as_first_run(work: Path) -> dict[str, str]:
+    """Make the next run a first one: no bytecode of kinid, a matplotlib with no font cache.
+
+    What a user's first ``kinid identify`` after ``pip install`` meets: pip byte-compiles the
+    wheels it installs (torch, numpy, matplotlib...) but not an editable kinid, and matplotlib
+    builds its font cache on its first import. Returns the environment of that run.
+    """
+    for folder in ("kinid", "plugins"):
+        for cache in (REPO / folder).rglob("__pycache__"):
+            shutil.rmtree(cache, ignore_errors=True)
+    config = Path(tempfile.mkdtemp(prefix="mplconfig-", dir=work))
+    return {**os.environ, "MPLCONFIGDIR": str(config)}
+
+
+def run_case(
+    case: str, work: Path, extra: list[str], load: bool, seed: int = 0, first: bool = False
+) -> dict:
+    """One ``kinid identify`` run of ``case``: wall and CPU seconds, stage timings, metrics.
+
+    With ``first``, the run is a first run (:func:`_as_first_run`).
+    """
     robot, data, options = _inputs(case, work, seed)
     out = work / f"{case}-{seed}-{'loaded' if load else 'alone'}"
     cmd = [sys.executable, "-m", "kinid", "identify", "--robot", str(robot), "--data", str(data)]
     cmd += ["--out", str(out), "--force", "-q", *options, *extra]
+    env = _as_first_run(work) if first else None
     hog = None
     if load:
         hog = multiprocessing.Process(target=_busy, daemon=True)
@@ -99,7 +122,7 @@ def run_case(case: str, work: Path, extra: list[str], load: bool, seed: int = 0)
     try:
         before = os.times()
         began = time.perf_counter()
-        done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+        done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - began
         after = os.times()
     finally:
@@ -154,9 +177,10 @@ def summary(case: str, runs: list[dict], reference_s: float) -> dict:
             stage: statistics.median(r["timing"].get(stage, 0.0) for r in good) / reference_s
             for stage in (*STAGES, "total")
         }
-        row["outside_stages_r"] = statistics.median(
-            r["wall_s"] - r["timing"].get("total", 0.0) for r in good
-        ) / reference_s
+        row["outside_stages_r"] = (
+            statistics.median(r["wall_s"] - r["timing"].get("total", 0.0) for r in good)
+            / reference_s
+        )
         row["val_mse"] = statistics.median(r["val_mse"] for r in good)
         row["refine_iterations"] = [r["refine_iterations"] for r in good]
     return row
@@ -192,7 +216,7 @@ def table(rows: list[dict], reference_s: float) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", default="demo,hand,finger,knee,knee3,light")
+    parser.add_argument("--cases", default="demo,first,hand,finger,knee,knee3,light")
     parser.add_argument("--repeats", type=int, default=3, help="runs per case (the median)")
     parser.add_argument("--recordings", type=int, default=10, help="knee3: recordings")
     parser.add_argument("--load", action="store_true", help="also run next to a busy process")
@@ -223,7 +247,14 @@ def main(argv: list[str] | None = None) -> int:
                     print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
                 continue
             for load in (False, True) if args.load else (False,):
-                if case == "knee3":  # one run per recording, the median over recordings
+                if case == "first":
+                    runs = [
+                        run_case("demo", Path(tmp), args.extra, load, first=True)
+                        for _ in range(args.repeats)
+                    ]
+                    compileall.compile_dir(REPO / "kinid", quiet=1)  # warm again for the rest
+                    compileall.compile_dir(REPO / "plugins", quiet=1)
+                elif case == "knee3":  # one run per recording, the median over recordings
                     runs = [
                         run_case(case, Path(tmp), args.extra, load, seed)
                         for seed in range(args.recordings)
@@ -232,7 +263,9 @@ def main(argv: list[str] | None = None) -> int:
                     runs = [
                         run_case(case, Path(tmp), args.extra, load) for _ in range(args.repeats)
                     ]
-                rows.append(summary(case, runs, reference_s))
+                rows.append(
+                    summary("demo (first run)" if case == "first" else case, runs, reference_s)
+                )
                 rows[-1]["all_runs"] = runs
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print(table(rows, reference_s))
