@@ -1,21 +1,24 @@
-"""report.html and kinid view on the real hand (3000 frames): size, write time, start time.
+"""report.html and kinid view of an identified real hand run (3000 frames): size and times.
 
 usage: python benchmarks/bench_view.py [--run RUN_DIR] [--reference-s X]
 
-Without ``--run`` the real hand's start model (``hand_init.xml``) stands in for the identified
-one, with a tracker per tracked body and angles of zero: the page then has exactly a hand run's
-size (every body, line and tracker, 3000 frames); with ``--run`` (a ``kinid identify`` run of the
-real hand) it is that run's page. Printed: the page's size, the time to build and write it (best
-of 5, in this process, with the models loaded), and the time from starting ``kinid view`` to the
-page served (HTTP 200), best of 3. Give ``--reference-s`` (``python
-/work/shared/bench/machine_speed.py``, measured in the same session) to also state them in R
-units (seconds / reference_s). Targets: ≤ 5 MB, ≤ 1 s to write, ≤ 3 s to serve.
+The run is a ``kinid identify`` of the real hand (``hand_init.xml`` on ``poses.npz`` of
+``/work/shared/data/hand_testbench``, its defaults): ``--run`` names one made before, else the
+benchmark makes one first (about 30 s, not timed). Printed: the size of its ``report.html``
+and the time to build and write it (best of 5, in this process) from the loaded run, as the end
+of ``kinid identify`` does, and with the run directory read first, as ``kinid report RUN
+--html`` does; the time
+from starting ``kinid view RUN`` to the page served (HTTP 200), best of 3; and, for
+information, the same for ``kinid view hand_init.xml --data poses.npz`` (no run: it runs the
+initial guess first), once. Give ``--reference-s`` (``python /work/shared/bench/machine_speed.py``,
+measured in the same session) to also state them in R units (seconds / reference_s). The load
+average is printed too: the machine is shared. Targets: ≤ 5 MB, ≤ 1 s to write, ≤ 3 s to serve.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
+import os
 import subprocess
 import sys
 import tempfile
@@ -23,52 +26,35 @@ import time
 import urllib.request
 from pathlib import Path
 
-import numpy as np
-
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hand_testbench"
+MODEL, RECORDING = DATA / "hand_init.xml", DATA / "poses.npz"
 
 
-def _page_parts(run: Path | None) -> tuple[dict, Path | None]:
-    import kinid
-    from kinid.recording.io import read_recording
-    from kinid.view.report import load_run_dir
-
-    if run is not None:
-        return load_run_dir(run), run
-    start = kinid.load_robot(DATA / "hand_init.xml")
-    recording = read_recording(DATA / "poses.npz")
-    identified = copy.deepcopy(start)
-    for body in recording.bodies:
-        identified.add_tracker(body)
-    report = {"data": {"anchor": "ZF_MCP"}, "joints": {}, "model": {"source": "hand_init.xml"}}
-    parts = {
-        "start": start,
-        "identified": identified,
-        "angles": np.zeros((recording.n_frames, start.n_dof)),
-        "recording": recording,
-        "report": report,
-        "model_path": DATA / "hand_init.xml",
-        "notes": [],
-    }
-    return parts, None
+def _identify(out: Path) -> Path:
+    command = [sys.executable, "-m", "kinid", "identify", "--robot", str(MODEL),
+               "--data", str(RECORDING), "--out", str(out), "--quiet"]  # fmt: skip
+    subprocess.run(command, check=True)
+    return out
 
 
-def _write_time(parts: dict, figures: Path | None, out: Path) -> tuple[float, int]:
+def _write_time(run: Path, out: Path) -> tuple[float, float, int, int]:
+    """Best of 5: the page built and written from the loaded run (as identify writes it), and
+    the same with the run directory read first (``kinid report RUN --html``)."""
     from kinid.atomic import atomic_write_text
-    from kinid.view.report import parts_page
+    from kinid.view.report import load_run_dir, parts_page
 
-    best = float("inf")
+    write = read_write = float("inf")
     for _ in range(5):
         start = time.perf_counter()
-        page = parts_page(parts, figures)
-        atomic_write_text(out, page)
-        best = min(best, time.perf_counter() - start)
-    return best, out.stat().st_size
+        parts = load_run_dir(run)
+        loaded = time.perf_counter()
+        atomic_write_text(out, parts_page(parts, run))
+        end = time.perf_counter()
+        write, read_write = min(write, end - loaded), min(read_write, end - start)
+    return write, read_write, out.stat().st_size, len(parts["angles"])
 
 
-def _view_time(run: Path | None, port: int) -> float:
-    target = [str(run)] if run is not None else [str(DATA / "hand_init.xml"), "--data",
-                                                  str(DATA / "poses.npz")]  # fmt: skip
+def _view_time(target: list[str], port: int) -> float:
     start = time.perf_counter()
     process = subprocess.Popen(
         [sys.executable, "-m", "kinid", "view", *target, "--no-open", "--port", str(port)],
@@ -78,11 +64,11 @@ def _view_time(run: Path | None, port: int) -> float:
     try:
         while True:
             try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30) as answer:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=120) as answer:
                     answer.read()
                     return time.perf_counter() - start
             except OSError:
-                if process.poll() is not None or time.perf_counter() - start > 60:
+                if process.poll() is not None or time.perf_counter() - start > 180:
                     raise RuntimeError("kinid view did not come up") from None
                 time.sleep(0.02)
     finally:
@@ -96,16 +82,23 @@ def main() -> None:
     parser.add_argument("--reference-s", type=float, help="machine_speed.py's reference_s")
     parser.add_argument("--port", type=int, default=8791)
     args = parser.parse_args()
-    parts, figures = _page_parts(args.run)
     with tempfile.TemporaryDirectory() as tmp:
-        seconds, size = _write_time(parts, figures, Path(tmp) / "report.html")
-    frames = 0 if parts["angles"] is None else len(parts["angles"])
-    view = min(_view_time(args.run, args.port + i) for i in range(3))
+        run = args.run or _identify(Path(tmp) / "run")
+        seconds, with_read, size, frames = _write_time(run, Path(tmp) / "report.html")
+        view = min(_view_time([str(run)], args.port + i) for i in range(3))
+        model_view = _view_time([str(MODEL), "--data", str(RECORDING)], args.port + 3)
     ref = args.reference_s
     unit = (lambda s: f" ({s / ref:.3f} R)") if ref else (lambda s: "")
-    print(f"report.html of the real hand ({frames} frames): {size / 1e6:.2f} MB (target ≤ 5 MB)")
-    print(f"written in {seconds:.3f} s{unit(seconds)} (target ≤ 1 s), best of 5")
-    print(f"kinid view: page served {view:.2f} s{unit(view)} after the start (target ≤ 3 s)")
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(f"report.html of an identified real hand run ({frames} frames, {run.name}): "
+          f"{size / 1e6:.2f} MB (target ≤ 5 MB)")  # fmt: skip
+    print(f"built and written in {seconds:.3f} s{unit(seconds)} (target ≤ 1 s), best of 5; "
+          f"with the run directory read first (kinid report): {with_read:.3f} s"
+          f"{unit(with_read)}")  # fmt: skip
+    print(f"kinid view RUN: page served {view:.2f} s{unit(view)} after the start (target ≤ 3 s)")
+    print(f"kinid view MODEL --data RECORDING (no run, initial guess first): {model_view:.2f} s"
+          f"{unit(model_view)}, once")  # fmt: skip
+    print(f"load average (1, 5, 15 min): {load}")
     if ref:
         print(f"reference_s={ref:.3f}")
 

@@ -134,6 +134,26 @@ def test_the_live_view_draws(browser, which, request) -> None:
         process.stdout.close()
 
 
+def test_the_live_view_of_a_model_and_a_recording_draws_a_labelled_prediction(browser) -> None:
+    import kinid
+
+    model, data = REPO / "models" / "hand.urdf", REPO / "models" / "hand_demo.npz"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "kinid", "view", str(model), "--data", str(data), "--no-open"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        url = process.stdout.readline().split()[2]
+        _check_page(browser, url, list(kinid.load_robot(model).joint_names))
+        text = browser.find_element("tag name", "body").text
+        assert "no run: the prediction is kinid's initial guess" in text
+        assert "initial guess's line (no run" in text  # the legend says what the lines are
+    finally:
+        process.terminate()
+        process.wait(10)
+        process.stdout.close()
+
+
 def test_hostile_names_render_as_text(browser, tmp_path) -> None:
     from kinid.view.report import model_page
 

@@ -16,10 +16,11 @@ def plot(directory: Path) -> None:
     from kinid.errors import DataError
     from kinid.model.load import load_robot
     from kinid.runs.run_files import find_input, model_options, read_json
-    from kinid.tools.grid import GridTask, write_grid_outputs
     from kinid.tools.plotting import plot_axes_3d
 
     if (directory / "grid.json").exists():
+        from kinid.tools.grid import GridTask, write_grid_outputs
+
         grid = read_json(directory / "grid.json", list)
         try:
             tasks = [GridTask(**t) for t in grid]
@@ -45,5 +46,6 @@ def plot(directory: Path) -> None:
         raise DataError("no identified.urdf next to report.json", path=directory)
 
     start = load_robot(source, **model_options(model))
-    plot_axes_3d(start, load_robot(identified), directory / "axes.png")
+    joints = report.get("joints") if isinstance(report.get("joints"), dict) else None
+    plot_axes_3d(start, load_robot(identified), directory / "axes.png", joints=joints)
     click.echo(f"wrote {directory / 'axes.png'}")

@@ -33,7 +33,9 @@ def view(target: Path, data: Path | None, port: int, no_open: bool, frames: int)
 
     The page is served on localhost until Ctrl-C: the model as its file draws it, the start and
     identified joint lines with their uncertainty, the recording played on a timeline, the
-    joint angles, and for a calibration each pose's residual before and after.
+    joint angles, and for a calibration each pose's residual before and after. MODEL --data
+    RECORDING, with no run, shows the model's prediction at the recording's joint readings, or
+    else kinid's initial guess (a few seconds), and says which.
     """
     from kinid.view.server import ViewServer
 

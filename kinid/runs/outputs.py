@@ -141,7 +141,13 @@ def write_run(
         # submitted first: a worker draws them while the rest is written
         plot_training(run, staging / "training.png", worker=figures)
         if run.initial is not None:
-            plot_axes_3d(run.initial, run.model, staging / "axes.png", worker=figures)
+            plot_axes_3d(
+                run.initial,
+                run.model,
+                staging / "axes.png",
+                worker=figures,
+                joints=report.get("joints"),
+            )
         exports = {}
         writers = (("identified.urdf", run.model.to_urdf), ("identified.xml", run.model.to_mjcf))
         for name, writer in writers:

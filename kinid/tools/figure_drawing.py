@@ -76,15 +76,22 @@ def draw_axes(data: dict, path: str | Path) -> None:
     for a, b in data["bones"]:
         ax.plot(*zip(a, b, strict=True), color="0.3", lw=2.5, solid_capstyle="round")
         ax.scatter(*b, color="0.3", s=12)
-    for label, style, colour in (("initial", "--", "C3"), ("identified", "-", "C0")):
-        for k, (a, b) in enumerate(data["axes"][label]):
-            ax.plot(
-                *zip(a, b, strict=True),
-                style,
-                color=colour,
-                lw=1.8,
-                label=label if k == 0 else None,
-            )
+    for k, (a, b) in enumerate(data["axes"]["initial"]):
+        ax.plot(*zip(a, b, strict=True), "--", color="0.55", lw=1.6,
+                label="initial" if k == 0 else None)  # fmt: skip
+    lines = data.get("lines") or [{"class": "unknown"}] * len(data["axes"]["identified"])
+    size = max(high - low for low, high in data["limits"])
+    shown: set[str] = set()
+    for (a, b), line in zip(data["axes"]["identified"], lines, strict=True):
+        kind = line["class"] if line["class"] in VERDICT_COLOURS else "unknown"
+        colour, text = VERDICT_COLOURS[kind]
+        ax.plot(*zip(a, b, strict=True), "-", color=colour, lw=1.8,
+                label=None if kind in shown else text)  # fmt: skip
+        shown.add(kind)
+        _rings(ax, line, data.get("half_length") or 0.0, data.get("uncertainty_scale", 1), colour,
+               size)  # fmt: skip
+    if any(line.get("axis_std_deg") is not None for line in lines):
+        ax.plot([], [], "-", color="0.4", lw=0.8, label=_RINGS.format(data["uncertainty_scale"]))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -95,6 +102,41 @@ def draw_axes(data: dict, path: str | Path) -> None:
     ax.set_title(data["title"])
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+
+
+VERDICT_COLOURS = {
+    "determined": ("#17702e", "identified: determined"),
+    "poorly": ("#d98200", "identified: poorly determined"),
+    "not": ("#c01010", "identified: not determined"),
+    "unknown": ("C0", "identified"),
+}
+"""Verdict class → colour and legend text of an identified axis (the viewer's colours)."""
+_RINGS = "rings: axis std (cone, at the ends), line std (tube) ×{}"
+
+
+def _rings(ax, line: dict, half: float, scale: float, colour: str, size: float) -> None:
+    """The uncertainty rings of one identified axis (see :func:`draw_axes`)."""
+    import math
+
+    import numpy as np
+
+    if "point" not in line:
+        return
+    p, a = np.asarray(line["point"]), np.asarray(line["axis"])
+    u = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    t = np.linspace(0, 2 * math.pi, 33)[:, None]
+    rings = []
+    if line.get("axis_std_deg") is not None and math.isfinite(line["axis_std_deg"]):
+        r = half * math.tan(math.radians(min(scale * line["axis_std_deg"], 80.0)))
+        rings += [(p + s * half * a, r) for s in (-1, 1)]
+    if line.get("line_std_mm") is not None and math.isfinite(line["line_std_mm"]):
+        rings.append((p, scale * 1e-3 * line["line_std_mm"]))
+    for centre, r in rings:
+        r = min(r, 0.5 * size)  # a poorly determined line's ring stays inside the figure
+        ring = centre + r * (np.cos(t) * u + np.sin(t) * v)
+        ax.plot(*ring.T, "-", color=colour, lw=0.8, alpha=0.7)
 
 
 DRAWERS = {"training": draw_training, "axes": draw_axes}

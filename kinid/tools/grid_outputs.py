@@ -116,6 +116,7 @@ def _write_recording(directory: Path, tasks: Sequence[GridTask]) -> str:
             load_robot(Path(task.out) / "identified.urdf"),
             directory / f"axes_{label}.png",
             title=f"{label} ({reg}, seed {task.seed}): initial vs identified",
+            joints=(read_report(task) or {}).get("joints"),
         )
         if len(first) > 1:
             plot_angle_trajectories(

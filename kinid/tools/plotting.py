@@ -140,16 +140,28 @@ def plot_angle_trajectories(
     plt.close(fig)
 
 
+UNCERTAINTY_SCALES = (1, 10, 100, 1000)
+"""Magnifications of ``axes.png``'s uncertainty rings: the first that makes them visible."""
+
+
 def axes_figure_data(
-    initial, identified, title: str = "", half_length: float | None = None
+    initial,
+    identified,
+    title: str = "",
+    half_length: float | None = None,
+    joints: dict | None = None,
 ) -> dict:
     """What ``axes.png`` shows (arguments as :func:`plot_axes_3d`), as plain data.
 
     Returns:
-        The data :func:`kinid.tools.figure_drawing.draw_axes` draws.
+        The data :func:`kinid.tools.figure_drawing.draw_axes` draws: ``lines`` holds, for each
+        identified axis, its verdict class, point, direction and standard errors, and
+        ``uncertainty_scale`` the magnification of the rings that show them.
     """
     import numpy as np
     import torch
+
+    from kinid.view.scene import line_uncertainty, verdict_class
 
     with torch.no_grad():
         q = torch.zeros(identified.n_dof, dtype=torch.float64)
@@ -168,25 +180,67 @@ def axes_figure_data(
     size = max(float(np.ptp(points, axis=0).max()), 0.05)
     half_length = half_length or 0.08 * size
     axes: dict[str, list] = {}
+    lines: list[dict] = []
     for model, label in ((initial, "initial"), (identified, "identified")):
         with torch.no_grad():
             frames = model.joint_frame_poses(torch.zeros(model.n_dof, dtype=torch.float64))
         axes[label] = []
         for joint_name, pose in frames.items():
             pose = pose.numpy()
-            for line in model.joint(joint_name).lines():
+            for k, line in enumerate(model.joint(joint_name).lines()):
                 if line.axis is None:
                     continue
                 a = pose[:3, :3] @ line.axis
                 p = pose[:3, :3] @ line.point + pose[:3, 3]
                 axes[label].append(((p - half_length * a).tolist(), (p + half_length * a).tolist()))
+                if label == "identified":
+                    entry = (joints or {}).get(joint_name)
+                    axis_std, line_std = line_uncertainty(entry, k)
+                    lines.append(
+                        {
+                            "class": verdict_class((entry or {}).get("identifiability")),
+                            "point": p.tolist(),
+                            "axis": (a / (np.linalg.norm(a) or 1.0)).tolist(),
+                            "axis_std_deg": axis_std,
+                            "line_std_mm": line_std,
+                        }
+                    )
     centre = points.mean(0)
     return {
         "bones": bones,
         "axes": axes,
+        "lines": lines,
+        "half_length": half_length,
+        "uncertainty_scale": _uncertainty_scale(lines, half_length, size),
         "limits": [(float(c - size / 2), float(c + size / 2)) for c in centre],
         "title": title or f"{identified.name}: joint axes, initial (dashed) vs identified",
     }
+
+
+def _uncertainty_scale(lines: list[dict], half_length: float, size: float) -> int:
+    """The first of :data:`UNCERTAINTY_SCALES` whose largest ring is 1.5 % of the model's size.
+
+    An infinite std (a line the data do not determine) has no ring and does not count.
+    """
+    import math
+
+    finite = lambda v: v is not None and math.isfinite(v)  # noqa: E731 - inf: undetermined
+    radii = [
+        r
+        for line in lines
+        for r in (
+            half_length * math.tan(math.radians(min(line["axis_std_deg"], 80.0)))
+            if finite(line["axis_std_deg"])
+            else None,
+            1e-3 * line["line_std_mm"] if finite(line["line_std_mm"]) else None,
+        )
+        if r is not None
+    ]
+    largest = max(radii, default=0.0)
+    for scale in UNCERTAINTY_SCALES:
+        if scale * largest >= 0.015 * size:
+            return scale
+    return UNCERTAINTY_SCALES[-1]
 
 
 def plot_axes_3d(
@@ -196,8 +250,14 @@ def plot_axes_3d(
     title: str = "",
     half_length: float | None = None,
     worker: FigureWorker | None = None,
+    joints: dict | None = None,
 ) -> None:
     """The model's bodies at q = 0 with each joint axis drawn as a line, initial vs identified.
+
+    Each identified axis is coloured by its verdict (green determined, orange poorly, red not,
+    blue without one) and ringed by its uncertainty: a ring at each end for the cone of the
+    axis std, one at the point for the tube of the line std, magnified by the factor the legend
+    states (:data:`UNCERTAINTY_SCALES`).
 
     Args:
         initial: The starting :class:`kinid.KinematicModel`.
@@ -207,5 +267,7 @@ def plot_axes_3d(
         half_length: Half the drawn length of each axis line, metres (default: 8 % of the
             model's size).
         worker: The drawing process to draw it in (None: this process).
+        joints: ``report.json``'s ``joints`` (verdicts and standard errors; None: neither).
     """
-    draw("axes", axes_figure_data(initial, identified, title, half_length), path, worker)
+    data = axes_figure_data(initial, identified, title, half_length, joints)
+    draw("axes", data, path, worker)

@@ -72,14 +72,42 @@ def run_page(
     max_frames: int | None = REPORT_FRAMES,
     plot_points: int | None = PLOT_POINTS,
     notes: list[str] | None = None,
+    model_options: dict | None = None,
+    labels: dict[str, str] | None = None,
+    predict: bool = True,
+    title: str | None = None,
 ) -> str:
-    """The HTML page of a run (what ``report.html`` holds and ``kinid view`` serves)."""
+    """The HTML page of a run (what ``report.html`` holds and ``kinid view`` serves).
+
+    Args:
+        start: The start model (None: no start lines).
+        identified: The identified model, with its trackers.
+        angles: ``(m, n_dof)`` joint coordinates per frame, or None.
+        recording: The recording, or None.
+        report: ``report.json``'s content.
+        model_path: The model file whose visuals are drawn.
+        figures_dir: Where the run's PNGs are (inlined), or None.
+        max_frames: Frames the playback keeps.
+        plot_points: Samples per joint the angle plot keeps.
+        notes: One-line notes shown first.
+        model_options: :func:`kinid.load_robot`'s xacro keywords the model was read with.
+        labels: The viewer's legend texts (``ident``, ``start``) where they are not a run's.
+        predict: False: the tracked bodies are measured only (see
+            :func:`kinid.view.scene.build_scene`).
+        title: The page's title (default: ``kinid: MODEL``).
+    """
     from kinid.view.scene import build_scene
 
     notes = list(notes or [])
-    title = f"kinid: {identified.name}"
-    scene = build_scene(start, identified, angles, recording, report, max_frames=max_frames)
-    visuals = read_visuals(model_path)
+    title = title or f"kinid: {identified.name}"
+    scene = build_scene(
+        start, identified, angles, recording, report, max_frames=max_frames, predict=predict
+    )
+    if labels:
+        scene["labels"] = dict(labels)
+    xacro = {k: v for k, v in (model_options or {}).items() if k in ("xacro_args", "packages")}
+    visuals = read_visuals(model_path, **xacro)
+    notes += visuals.pop("visual_notes")
     scene.update(visuals)
     if visuals["missing_meshes"]:
         notes.append(
@@ -105,6 +133,8 @@ def write_run_html(run, directory: str | Path, report: dict | None = None) -> Pa
         directory: Where its other files are being written (the PNGs are inlined from there).
         report: The report as written (default: ``run.report``).
     """
+    from kinid.runs.run_files import model_options
+
     directory = Path(directory)
     report = run.report if report is None else report
     model = report.get("model") or {}
@@ -116,6 +146,7 @@ def write_run_html(run, directory: str | Path, report: dict | None = None) -> Pa
         report,
         model_path=model.get("source_abs") or model.get("source"),
         figures_dir=directory,
+        model_options=model_options(model),
     )
     path = directory / REPORT_FILE_HTML
     atomic_write_text(path, page)
@@ -180,6 +211,7 @@ def load_run_dir(directory: str | Path) -> dict:
         "recording": recording,
         "report": report,
         "model_path": model_path or directory / "identified.urdf",
+        "model_options": model_options(report["model"]) if model_path else {},
         "notes": notes,
     }
 
@@ -214,6 +246,10 @@ def parts_page(
         figures_dir=figures_dir,
         max_frames=max_frames,
         notes=parts["notes"],
+        model_options=parts.get("model_options"),
+        labels=parts.get("labels"),
+        predict=parts.get("predict", True),
+        title=parts.get("title"),
     )
 
 
@@ -229,16 +265,21 @@ def write_dir_html(directory: str | Path, out: str | Path | None = None) -> Path
 def model_page(model_path: str | Path, data_path: str | Path | None = None, **model_options) -> str:
     """The page of a model without a run (``kinid view MODEL [--data RECORDING]``).
 
-    The model stands at zero; with a recording, its bodies' measured positions play back beside
-    it (no prediction: nothing was identified).
+    Without a recording the model stands at zero. With one, its measured trackers and points
+    play back beside the model's prediction: at the recording's joint readings, or else at
+    kinid's initial guess (:mod:`kinid.view.estimate`); the page says which.
     """
     from kinid.model.load import load_robot
     from kinid.recording.io import read_recording
+    from kinid.view.estimate import estimate_parts
 
     model = load_robot(model_path, **model_options)
-    recording = read_recording(data_path) if data_path is not None else None
-    angles = None
-    if recording is not None:
-        angles = np.zeros((recording.n_frames, model.n_dof))
-    report = {"model": {"source": str(model_path)}, "data": {"source": str(data_path or "")}}
-    return run_page(model, model, angles, recording, report, model_path=model_path)
+    if data_path is None:
+        report = {"model": {"source": str(model_path)}}
+        return run_page(
+            model, model, None, None, report, model_path=model_path, model_options=model_options
+        )
+    parts = estimate_parts(model, read_recording(data_path), model_path)
+    parts["model_options"] = model_options
+    parts["title"] = f"kinid: {model.name} (no run)"
+    return parts_page(parts, None)

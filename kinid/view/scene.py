@@ -25,7 +25,7 @@ from kinid.model.kernel import joint_frames
 from kinid.model.kinematic_model import TRACKER, KinematicModel
 from kinid.model.trackers import written_tracker_name
 
-__all__ = ["build_scene", "pack", "subsample", "verdict_class", "SCENE_VERSION"]
+__all__ = ["build_scene", "line_uncertainty", "pack", "subsample", "verdict_class", "SCENE_VERSION"]
 
 SCENE_VERSION = 1
 """Bumped when the scene's layout changes (the viewer checks it)."""
@@ -103,20 +103,26 @@ def _std_entry(std: dict, key: str, k: int) -> float | None:
     return None
 
 
+def line_uncertainty(entry: dict | None, k: int) -> tuple[float | None, float | None]:
+    """``(axis std in degrees, line std in mm)`` of line ``k`` of a report's joint entry."""
+    std = (entry or {}).get("std") or {}
+    return _std_entry(std, "axe", k), _std_entry(std, "point", k)
+
+
 def _joint_lines(report: dict, lines) -> list[dict]:
     joints = report.get("joints") or {}
     out = []
     for name, k, _ in lines:
         entry = joints.get(name) or {}
-        std = entry.get("std") or {}
+        axis_std, line_std = line_uncertainty(entry, k)
         out.append(
             {
                 "joint": name,
                 "k": k,
                 "verdict": entry.get("identifiability") or "",
                 "class": verdict_class(entry.get("identifiability")),
-                "axis_std_deg": _std_entry(std, "axe", k),
-                "line_std_mm": _std_entry(std, "point", k),
+                "axis_std_deg": axis_std,
+                "line_std_mm": line_std,
             }
         )
     return out
@@ -166,6 +172,7 @@ def build_scene(
     times: np.ndarray | None = None,
     max_frames: int | None = 400,
     title: str = "",
+    predict: bool = True,
 ) -> dict:
     """The scene of a run (see the module's text for its layout).
 
@@ -179,6 +186,8 @@ def build_scene(
         times: ``(m,)`` time stamps (default: the recording's, else the frame index).
         max_frames: Frames kept for the playback, spread evenly (None: all).
         title: Shown above the scene.
+        predict: Whether the model's positions of the tracked bodies are a prediction (False:
+            the measured ones alone are shown, NaN where predicted).
 
     Returns:
         A JSON-ready dict.
@@ -221,7 +230,7 @@ def build_scene(
         "flags": _flags(report, keep),
         "size": _size(poses),
     }
-    scene.update(_measurements(recording, trackers, identified, start, q, base, keep))
+    scene.update(_measurements(recording, trackers, identified, start, q, base, keep, predict))
     return scene
 
 
@@ -252,7 +261,7 @@ def _size(poses: np.ndarray) -> float:
     return max(float(np.ptp(points, axis=0).max()), 0.05)
 
 
-def _measurements(recording, trackers, identified, start, q, base, keep) -> dict:
+def _measurements(recording, trackers, identified, start, q, base, keep, predict) -> dict:
     """Measured, predicted (identified and start) positions of the tracked bodies."""
     names = list(trackers)
     if not names:
@@ -281,6 +290,8 @@ def _measurements(recording, trackers, identified, start, q, base, keep) -> dict
                 offset = _np_compose(_invert(world[body].double().numpy()), world[frame].numpy())
                 placed = _np_compose(base, _np_compose(start_world[body].double().numpy(), offset))
                 before[:, i] = placed[..., 3]
+    if not predict:
+        pred, before = np.full_like(pred, np.nan), np.full_like(before, np.nan)
     residual = 1e3 * np.linalg.norm(measured - pred, axis=-1)
     finite = residual[np.isfinite(residual)]
     return {

@@ -231,19 +231,25 @@
     for (const v of visuals) {
       const b = bodyIndex[v.body];
       const bodyM = b === undefined ? scaleM(1, 1, 1) : affine(poses, (f * B + b) * 12);
-      let m = mul(bodyM, affine(v.pose, 0)), g;
-      const s = v.size || [];
-      if (v.type === "mesh") g = meshes[v.mesh];
-      else if (v.type === "box") { g = prims.box; m = mul(m, scaleM(s[0], s[1] ?? s[0], s[2] ?? s[0])); }
-      else if (v.type === "sphere") { g = prims.sphere; m = mul(m, scaleM(s[0], s[0], s[0])); }
-      else { g = prims.cylinder; m = mul(m, scaleM(s[0], s[0], s[1] ?? s[0])); }
-      if (!g) continue;
+      const m = mul(bodyM, affine(v.pose, 0)), s = v.size || [], parts = [];
+      if (v.type === "mesh") parts.push([meshes[v.mesh], m]);
+      else if (v.type === "box") parts.push([prims.box, mul(m, scaleM(s[0], s[1] ?? s[0], s[2] ?? s[0]))]);
+      else if (v.type === "sphere") parts.push([prims.sphere, mul(m, scaleM(s[0], s[0], s[0]))]);
+      else if (v.type === "ellipsoid") parts.push([prims.sphere, mul(m, scaleM(s[0], s[1] ?? s[0], s[2] ?? s[0]))]);
+      else {
+        const h = s[1] ?? s[0];
+        parts.push([prims.cylinder, mul(m, scaleM(s[0], s[0], h))]);
+        if (v.type === "capsule") for (const z of [-h, h]) parts.push([prims.sphere, mul(m, [s[0], 0, 0, 0, 0, s[0], 0, 0, 0, 0, s[0], 0, 0, 0, z, 1])]);
+      }
       const c = v.rgba || [0.72, 0.74, 0.78, 1];
       gl.uniform4fv(gl.getUniformLocation(lit, "c"), [c[0], c[1], c[2], Math.min(c[3] ?? 1, 0.8)]);
-      gl.uniformMatrix4fv(gl.getUniformLocation(lit, "m"), false, m);
-      gl.bindBuffer(gl.ARRAY_BUFFER, g.pb); gl.enableVertexAttribArray(pl); gl.vertexAttribPointer(pl, 3, gl.FLOAT, false, 0, 0);
-      gl.bindBuffer(gl.ARRAY_BUFFER, g.nb); gl.enableVertexAttribArray(nl); gl.vertexAttribPointer(nl, 3, gl.FLOAT, false, 0, 0);
-      gl.drawArrays(gl.TRIANGLES, 0, g.count);
+      for (const [g, gm] of parts) {
+        if (!g) continue;
+        gl.uniformMatrix4fv(gl.getUniformLocation(lit, "m"), false, gm);
+        gl.bindBuffer(gl.ARRAY_BUFFER, g.pb); gl.enableVertexAttribArray(pl); gl.vertexAttribPointer(pl, 3, gl.FLOAT, false, 0, 0);
+        gl.bindBuffer(gl.ARRAY_BUFFER, g.nb); gl.enableVertexAttribArray(nl); gl.vertexAttribPointer(nl, 3, gl.FLOAT, false, 0, 0);
+        gl.drawArrays(gl.TRIANGLES, 0, g.count);
+      }
     }
     gl.disableVertexAttribArray(nl);
   }
@@ -313,7 +319,9 @@
   }
   const legend = el("kv-legend");
   if (legend) {
-    const rows = [["identified line (colour: verdict)", VERDICT.determined], ["start model's line (dashed)", START], ["poorly determined", VERDICT.poorly], ["not determined", VERDICT.not]];
+    const labels = scene.labels || {};
+    const rows = labels.ident ? [[labels.ident, VERDICT.unknown], [labels.start || "start model's line (dashed)", START]]
+      : [["identified line (colour: verdict)", VERDICT.determined], ["start model's line (dashed)", START], ["poorly determined", VERDICT.poorly], ["not determined", VERDICT.not]];
     for (const [text, col] of rows) {
       const item = document.createElement("span"); item.className = "kv-key";
       const dot = document.createElement("i"); dot.style.background = `rgb(${col.map((v) => Math.round(255 * v)).join(",")})`;
