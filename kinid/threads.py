@@ -21,20 +21,31 @@ Two things make a torch run on a shared CPU slow out of proportion to the load:
 
 ``KINID_THREADS`` (or ``kinid identify --threads``) sets the count explicitly (capped the same
 way only when it is not given).
+
+The command line does not import torch for commands that need no tensors (``kinid plugins``,
+``kinid data``...): it calls :func:`configure_threads_on_import`, which checks the count at once
+and sets it when torch is first imported (at once when it already is).
 """
 
 from __future__ import annotations
 
+import importlib.abc
+import importlib.util
 import math
 import os
+import sys
+from importlib.machinery import ModuleSpec
 from pathlib import Path
+from types import ModuleType
 
 __all__ = [
     "DEFAULT_THREADS",
     "THREADS_ENV",
     "available_cores",
     "configure_threads",
+    "configure_threads_on_import",
     "passive_openmp",
+    "thread_count",
 ]
 
 THREADS_ENV = "KINID_THREADS"
@@ -78,8 +89,8 @@ def _cgroup_quota() -> float | None:
         return None
 
 
-def configure_threads(threads: int | None = None) -> int:
-    """Set torch's intra-op thread count and return it.
+def thread_count(threads: int | None = None) -> int:
+    """The torch thread count :func:`configure_threads` sets, without importing torch.
 
     Args:
         threads: The count; None takes ``KINID_THREADS`` when set, else
@@ -88,8 +99,6 @@ def configure_threads(threads: int | None = None) -> int:
     Raises:
         ConfigError: ``threads`` (or ``KINID_THREADS``) is not a positive integer.
     """
-    import torch
-
     from kinid.errors import ConfigError
 
     if threads is None:
@@ -107,6 +116,90 @@ def configure_threads(threads: int | None = None) -> int:
             threads = min(DEFAULT_THREADS, available_cores())
     if threads < 1:
         raise ConfigError(f"threads must be a positive number, got {threads}")
+    return threads
+
+
+def configure_threads(threads: int | None = None) -> int:
+    """Set torch's intra-op thread count and return it (importing torch).
+
+    Args:
+        threads: The count; None takes ``KINID_THREADS`` when set, else
+            :data:`DEFAULT_THREADS` capped at :func:`available_cores`.
+
+    Raises:
+        ConfigError: ``threads`` (or ``KINID_THREADS``) is not a positive integer.
+    """
+    count = thread_count(threads)
+    import torch
+
+    _set_threads(torch, count)
+    return count
+
+
+def configure_threads_on_import(threads: int | None = None, module: str = "torch") -> int:
+    """Check the thread count now and set it when torch is first imported (now if it is).
+
+    Args:
+        threads: As for :func:`configure_threads`.
+        module: The module whose ``set_num_threads`` is called (torch; a test's stand-in).
+
+    Returns:
+        The count.
+
+    Raises:
+        ConfigError: ``threads`` (or ``KINID_THREADS``) is not a positive integer.
+    """
+    count = thread_count(threads)
+    loaded = sys.modules.get(module)
+    if loaded is not None:
+        _set_threads(loaded, count)
+        return count
+    for finder in sys.meta_path:
+        if isinstance(finder, _SetThreadsOnImport) and finder.module == module:
+            finder.threads = count
+            return count
+    sys.meta_path.insert(0, _SetThreadsOnImport(module, count))
+    return count
+
+
+def _set_threads(torch: ModuleType, threads: int) -> None:
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
-    return threads
+
+
+class _SetThreadsOnImport(importlib.abc.MetaPathFinder):
+    """Finds nothing itself: it wraps the loader of ``module`` to set its threads once loaded."""
+
+    def __init__(self, module: str, threads: int) -> None:
+        self.module = module
+        self.threads = threads
+
+    def find_spec(
+        self, fullname: str, path: object = None, target: ModuleType | None = None
+    ) -> ModuleSpec | None:
+        if fullname != self.module:
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(fullname)  # by the finders after this one
+        if spec is not None and spec.loader is not None:
+            spec.loader = _ThenSetThreads(spec.loader, self.threads)
+        return spec
+
+
+class _ThenSetThreads(importlib.abc.Loader):
+    """Runs the real loader (restored as the module's own), then sets the thread count."""
+
+    def __init__(self, loader: importlib.abc.Loader, threads: int) -> None:
+        self.loader = loader
+        self.threads = threads
+
+    def create_module(self, spec: ModuleSpec) -> ModuleType | None:
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module: ModuleType) -> None:
+        module.__loader__ = self.loader
+        if module.__spec__ is not None:
+            module.__spec__.loader = self.loader
+        self.loader.exec_module(module)
+        _set_threads(module, self.threads)

@@ -1,56 +1,31 @@
 """Free joint (MJCF ``free``/``<freejoint>``, URDF ``floating``): a floating base.
 
-It owns no columns of q. Without a measured pose the body stays at its pose in the file (MuJoCo's
-qpos0); :meth:`kinid.KinematicModel.forward` takes ``root_poses={body: (m, 4, 4)}`` to place it,
-as MuJoCo places a free body at its qpos. As a function of a 6-vector ``(x, y, z, rx, ry, rz)`` —
-translation, then rotation vector — its transform is ``(exp([r]×), x)``.
+Registered as a :class:`kinid.LazyClass`: the class, in :mod:`kinid_plugins.classes.free`, and torch
+are imported when it is first used, not when the plugins load (``kinid plugins``, ``kinid show``,
+``kinid data``); the attributes given here are checked against the class's then.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from torch import Tensor
-
 import kinid
-from kinid.geometry import so3_exp
-from kinid.model.joint_type import ROTATION, TRANSLATION, JointType, MjcfJoint, UrdfStep
-from kinid.model.spec import JointSpec
-
-
-class FreeJoint(JointType):
-    """Six-DOF floating base driven by measured poses."""
-
-    type_name = "free"
-    description = "floating base driven by measured poses (MJCF free, URDF floating)"
-    aliases = ("floating",)
-    mjcf_types = ("free",)
-    urdf_types = ("floating",)
-    ndof = 6
-    dof_suffixes = (".x", ".y", ".z", ".rx", ".ry", ".rz")
-    floating = True
-
-    def __init__(self, spec: JointSpec) -> None:
-        super().__init__(spec)
-        self._axis = spec.axis
-
-    def dof_kinds(self) -> tuple[str, ...]:
-        """Translation ``x, y, z`` (metres), then the rotation vector (radians)."""
-        return (TRANSLATION,) * 3 + (ROTATION,) * 3
-
-    def transform(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        return so3_exp(q[:, 3:6]), q[:, 0:3]
-
-    def to_spec(self) -> JointSpec:
-        return JointSpec(name=self.name, type=self.type_name, axis=self._axis, attrs=self.attrs)
-
-    def to_mjcf(self) -> list[MjcfJoint]:
-        return [MjcfJoint({"name": self.name, "type": "free"})]
-
-    def to_urdf(self) -> tuple[list[UrdfStep], np.ndarray]:
-        return [UrdfStep(origin=np.eye(4), type="floating")], np.eye(4)
+from kinid import LazyClass
 
 
 @kinid.hookimpl
 def register_joint_types(register):
     """Register the free joint type."""
-    register(FreeJoint)
+    register(
+        LazyClass(
+            "kinid_plugins.classes.free:FreeJoint",
+            type_name="free",
+            description="floating base driven by measured poses (MJCF free, URDF floating)",
+            aliases=("floating",),
+            mjcf_types=("free",),
+            urdf_types=("floating",),
+            ndof=6,
+            dof_suffixes=(".x", ".y", ".z", ".rx", ".ry", ".rz"),
+            angular=False,
+            floating=True,
+            reads_element=False,
+        )
+    )

@@ -10,16 +10,18 @@ by name or by the output's suffix.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import kinid
 from kinid.model.formats.base import ModelFormat
-from kinid.model.formats.mjcf_reader import read_mjcf
-from kinid.model.formats.mjcf_writer import write_mjcf
-from kinid.model.formats.urdf_reader import read_urdf
-from kinid.model.formats.urdf_writer import write_urdf
-from kinid.model.formats.xacro_reader import XACRO_SUFFIXES, read_xacro
-from kinid.model.kinematic_model import KinematicModel
-from kinid.model.spec import ModelSpec
+from kinid.model.formats.xacro_reader import XACRO_SUFFIXES
+
+if TYPE_CHECKING:
+    from kinid.model.kinematic_model import KinematicModel
+    from kinid.model.spec import ModelSpec
+
+# the readers and writers are imported by the methods that use them: loading the plugins
+# imports no XML library, and reading a model no torch (the writers' checks need it)
 
 __all__ = ["UrdfFormat", "MjcfFormat", "XacroFormat"]
 
@@ -33,10 +35,14 @@ class UrdfFormat(ModelFormat):
 
     def read(self, path: Path) -> ModelSpec:
         """Read with :func:`kinid.model.formats.urdf_reader.read_urdf`."""
+        from kinid.model.formats.urdf_reader import read_urdf
+
         return read_urdf(path)
 
     def write(self, model: KinematicModel, path: Path) -> None:
         """Write with :func:`kinid.model.formats.urdf_writer.write_urdf`."""
+        from kinid.model.formats.urdf_writer import write_urdf
+
         write_urdf(model, path)
 
 
@@ -49,10 +55,14 @@ class MjcfFormat(ModelFormat):
 
     def read(self, path: Path) -> ModelSpec:
         """Read with :func:`kinid.model.formats.mjcf_reader.read_mjcf`."""
+        from kinid.model.formats.mjcf_reader import read_mjcf
+
         return read_mjcf(path)
 
     def write(self, model: KinematicModel, path: Path) -> None:
         """Write with :func:`kinid.model.formats.mjcf_writer.write_mjcf`."""
+        from kinid.model.formats.mjcf_writer import write_mjcf
+
         write_mjcf(model, path)
 
 
@@ -68,6 +78,8 @@ class XacroFormat(ModelFormat):
 
     def read(self, path: Path) -> ModelSpec:
         """Read with :func:`kinid.model.formats.xacro_reader.read_xacro`."""
+        from kinid.model.formats.xacro_reader import read_xacro
+
         return read_xacro(path)
 
 

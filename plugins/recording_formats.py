@@ -10,18 +10,16 @@ kinid_plugins.recording_formats``) leaves kinid without these formats.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import kinid
 from kinid.recording.format import RecordingFormat
-from kinid.recording.formats.c3d import read_c3d, read_c3d_markers
-from kinid.recording.formats.kinid_csv import read_kinid_csv, write_kinid_csv
-from kinid.recording.formats.motive import read_motive, sniff_motive
-from kinid.recording.formats.npy import read_npy
-from kinid.recording.formats.npz import read_npz, write_npz
-from kinid.recording.formats.rosbag import read_rosbag
-from kinid.recording.formats.testbench_csv import read_testbench, sniff_testbench
-from kinid.recording.formats.trc import read_trc, sniff_trc, write_trc
-from kinid.recording.recording import Recording
+
+if TYPE_CHECKING:
+    from kinid.recording.recording import Recording
+
+# each reader and writer is imported by the method that uses it: loading the plugins imports no
+# numpy (``kinid --help``, ``kinid plugins``) and reading one format none of the others' modules
 
 __all__ = [
     "NpzFormat",
@@ -45,10 +43,14 @@ class NpzFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.npz.read_npz` (never unpickles)."""
+        from kinid.recording.formats.npz import read_npz
+
         return read_npz(path, units=units)
 
     def write(self, recording: Recording, path: Path) -> None:
         """Write with :func:`kinid.recording.formats.npz.write_npz`."""
+        from kinid.recording.formats.npz import write_npz
+
         write_npz(recording, path)
 
 
@@ -61,6 +63,8 @@ class NpyFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.npy.read_npy`."""
+        from kinid.recording.formats.npy import read_npy
+
         return read_npy(path, allow_pickle=allow_pickle, units=units)
 
 
@@ -77,10 +81,14 @@ class KinidCsvFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.kinid_csv.read_kinid_csv`."""
+        from kinid.recording.formats.kinid_csv import read_kinid_csv
+
         return read_kinid_csv(path, units=units)
 
     def write(self, recording: Recording, path: Path) -> None:
         """Write with :func:`kinid.recording.formats.kinid_csv.write_kinid_csv`."""
+        from kinid.recording.formats.kinid_csv import write_kinid_csv
+
         write_kinid_csv(recording, path)
 
 
@@ -96,10 +104,14 @@ class MotiveFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.motive.read_motive`."""
+        from kinid.recording.formats.motive import read_motive
+
         return read_motive(path, units=units)
 
     def sniff(self, path: Path) -> bool:
         """Whether the file's first cell is ``Format Version``."""
+        from kinid.recording.formats.motive import sniff_motive
+
         return sniff_motive(path)
 
 
@@ -117,10 +129,14 @@ class TestbenchFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.testbench_csv.read_testbench`."""
+        from kinid.recording.formats.testbench_csv import read_testbench
+
         return read_testbench(path, units=units)
 
     def sniff(self, path: Path) -> bool:
         """Whether the file's first row has the testbench layout."""
+        from kinid.recording.formats.testbench_csv import sniff_testbench
+
         return sniff_testbench(path)
 
 
@@ -136,6 +152,8 @@ class C3dFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.c3d.read_c3d` (sidecar or label clusters)."""
+        from kinid.recording.formats.c3d import read_c3d
+
         return read_c3d(path, units=units)
 
 
@@ -155,6 +173,8 @@ class C3dMarkersFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.c3d.read_c3d_markers`."""
+        from kinid.recording.formats.c3d import read_c3d_markers
+
         return read_c3d_markers(path, units=units)
 
 
@@ -170,14 +190,20 @@ class TrcFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.trc.read_trc`."""
+        from kinid.recording.formats.trc import read_trc
+
         return read_trc(path, units=units)
 
     def write(self, recording: Recording, path: Path) -> None:
         """Write with :func:`kinid.recording.formats.trc.write_trc`."""
+        from kinid.recording.formats.trc import write_trc
+
         write_trc(recording, path)
 
     def sniff(self, path: Path) -> bool:
         """Whether the file starts with ``PathFileType``."""
+        from kinid.recording.formats.trc import sniff_trc
+
         return sniff_trc(path)
 
 
@@ -194,6 +220,8 @@ class RosbagFormat(RecordingFormat):
 
     def read(self, path: Path, *, allow_pickle: bool, units: str | None) -> Recording:
         """Read with :func:`kinid.recording.formats.rosbag.read_rosbag`."""
+        from kinid.recording.formats.rosbag import read_rosbag
+
         return read_rosbag(path, units=units)
 
 

@@ -15,7 +15,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from kinid_plugins.revolute import RevoluteJoint
+from kinid_plugins.classes.revolute import RevoluteJoint
 
 import kinid
 from kinid.geometry import quat_to_matrix

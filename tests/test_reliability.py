@@ -26,31 +26,53 @@ def one_error_line(result) -> str:
     return lines[-1]
 
 
-# Ctrl-C arrives while kinid's imports run (torch takes a second): a finder raises it there, so
-# the test does not depend on timing
-_INTERRUPT_DURING_IMPORT = (
-    "import sys\n"
-    "class Interrupt:\n"
-    "    def find_spec(self, name, path=None, target=None):\n"
-    "        if name == 'kinid.version':\n"
-    "            raise KeyboardInterrupt\n"
-    "sys.meta_path.insert(0, Interrupt())\n"
-)
+# Ctrl-C arrives while the command line's imports run, or while torch loads (a second) inside a
+# command: a finder raises it there, so the test does not depend on timing
+def _interrupt_at(module: str) -> str:
+    return (
+        "import sys\n"
+        "class Interrupt:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        f"        if name == {module!r}:\n"
+        "            raise KeyboardInterrupt\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+    )
 
 
 def test_ctrl_c_while_importing_exits_quietly(tmp_path: Path) -> None:
     script = tmp_path / "interrupt.py"
-    script.write_text(_INTERRUPT_DURING_IMPORT + "sys.argv[0] = 'kinid'\nimport kinid\n")
+    script.write_text(
+        _interrupt_at("kinid.version") + "sys.argv[0] = 'kinid'\nfrom kinid.cli.main import cli\n"
+    )
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "kinid: interrupted" in done.stderr
 
 
-def test_a_program_importing_kinid_keeps_its_keyboard_interrupt(tmp_path: Path) -> None:
+def test_ctrl_c_while_a_command_loads_torch_exits_quietly(tmp_path: Path) -> None:
+    script = tmp_path / "interrupt.py"
+    model = REPO / "models" / "knee_1dof.urdf"
+    script.write_text(
+        _interrupt_at("torch")
+        + "sys.argv[0] = 'kinid'\nfrom kinid.cli.main import cli\n"
+        + f"cli(['convert', {str(model)!r}, {str(tmp_path / 'knee.xml')!r}])\n"
+    )
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "kinid: interrupted" in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("module", "code"),
+    [("kinid.version", "from kinid.cli.main import cli"), ("torch", "kinid.KinematicModel")],
+)
+def test_a_program_importing_kinid_keeps_its_keyboard_interrupt(
+    tmp_path: Path, module: str, code: str
+) -> None:
     script = tmp_path / "interrupt.py"
     script.write_text(
-        _INTERRUPT_DURING_IMPORT
-        + "try:\n    import kinid\nexcept KeyboardInterrupt:\n    print('caught')\n"
+        _interrupt_at(module)
+        + f"import kinid\ntry:\n    {code}\nexcept KeyboardInterrupt:\n    print('caught')\n"
     )
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=REPO)
     assert done.stdout.strip() == "caught", done.stderr

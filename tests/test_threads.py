@@ -113,3 +113,44 @@ def test_a_fractional_quota_rounds_down_but_leaves_one_core(tmp_path, monkeypatc
     assert threads.available_cores() == 1
     monkeypatch.setattr(threads, "_CGROUP_CPU_MAX", tmp_path / "absent")
     assert threads.available_cores() == len(os.sched_getaffinity(0))
+
+
+_FAKE_TORCH = (
+    "n = [4]\ndef get_num_threads():\n    return n[0]\ndef set_num_threads(k):\n    n[0] = k\n"
+)
+
+
+def test_the_count_is_set_when_torch_is_first_imported(tmp_path, monkeypatch):
+    (tmp_path / "fake_torch_threads.py").write_text(_FAKE_TORCH)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "fake_torch_threads", raising=False)
+    try:
+        assert threads.configure_threads_on_import(3, module="fake_torch_threads") == 3
+        assert threads.configure_threads_on_import(2, module="fake_torch_threads") == 2
+        assert "fake_torch_threads" not in sys.modules
+        import fake_torch_threads
+
+        assert fake_torch_threads.n == [2]  # the latest count, set once the module had run
+        assert type(fake_torch_threads.__loader__).__name__ == "SourceFileLoader"
+        assert not any(isinstance(f, threads._SetThreadsOnImport) for f in sys.meta_path)
+        threads.configure_threads_on_import(5, module="fake_torch_threads")  # loaded: at once
+        assert fake_torch_threads.n == [5]
+    finally:
+        sys.modules.pop("fake_torch_threads", None)
+        sys.meta_path[:] = [
+            f for f in sys.meta_path if not isinstance(f, threads._SetThreadsOnImport)
+        ]
+
+
+@pytest.mark.slow  # imports torch in a fresh interpreter
+def test_torch_imported_after_a_light_command_gets_the_command_lines_count():
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from kinid.cli.main import cli\n"
+        "assert CliRunner().invoke(cli, ['plugins']).exit_code == 0\n"
+        "assert 'torch' not in sys.modules\n"
+        "import torch\n"
+        "print(torch.get_num_threads())"
+    )
+    assert _python(code, KINID_THREADS="3") == "3"

@@ -4,23 +4,39 @@ Every :class:`kinid.KinidError` raised by a command is turned into a one-line
 ``click.ClickException`` in :class:`_KinidGroup`, so a user never sees a traceback for bad input.
 Each command lives in its own module of :mod:`kinid.cli` and is added to the group here.
 Plugins add commands through the ``register_commands(cli)`` hook.
+
+The command modules import what a command needs inside the command, so ``kinid --version``,
+``--help``, ``plugins``, ``data`` and ``show MODEL`` never load torch; torch's thread count is
+set when a command first imports it (:func:`kinid.threads.configure_threads_on_import`). Ctrl-C
+in a command that does not handle it (while torch loads, for one) exits quietly with 130.
 """
 
 from __future__ import annotations
 
-import click
+import os
+import sys
 
-from kinid.cli.compare import compare
-from kinid.cli.data import data_command
-from kinid.cli.evaluate import evaluate
-from kinid.cli.identify import identify
-from kinid.cli.models import convert, show
-from kinid.cli.plot import plot
-from kinid.cli.plugins import plugins
-from kinid.cli.simulate import simulate
-from kinid.cli.view import report_command, view
-from kinid.errors import KinidError
-from kinid.version import __version__
+try:
+    import click
+
+    from kinid.cli.compare import compare
+    from kinid.cli.data import data_command
+    from kinid.cli.evaluate import evaluate
+    from kinid.cli.identify import identify
+    from kinid.cli.models import convert, show
+    from kinid.cli.plot import plot
+    from kinid.cli.plugins import plugins
+    from kinid.cli.simulate import simulate
+    from kinid.cli.view import report_command, view
+    from kinid.errors import KinidError
+    from kinid.version import __version__
+except KeyboardInterrupt:
+    # Ctrl-C while the command line loads: it exits quietly with 130, as it does when
+    # interrupted later; a program importing this module gets its KeyboardInterrupt
+    if os.path.basename(sys.argv[0] if sys.argv else "") in ("kinid", "kinid.exe", "__main__.py"):
+        sys.stderr.write("kinid: interrupted\n")
+        raise SystemExit(130) from None
+    raise
 
 __all__ = ["cli"]
 
@@ -33,10 +49,10 @@ class _KinidGroup(click.Group):
 
     def invoke(self, ctx: click.Context):
         from kinid.plugins.manager import load_plugins
-        from kinid.threads import configure_threads
+        from kinid.threads import configure_threads_on_import
 
         try:
-            configure_threads()  # no more torch threads than this process has cores
+            configure_threads_on_import()  # no more torch threads than this process has cores
         except KinidError as exc:
             raise click.ClickException(str(exc)) from exc
 
@@ -60,6 +76,9 @@ class _KinidGroup(click.Group):
         except click.UsageError as exc:
             exc.ctx = None  # one line: click prints the usage header only when ctx is set
             raise
+        except KeyboardInterrupt:  # not handled by the command (e.g. while torch loads)
+            click.echo("kinid: interrupted", err=True)
+            ctx.exit(130)
 
     def _plugin_commands(self) -> dict[str, click.Command]:
         from kinid.plugins.manager import plugin_commands

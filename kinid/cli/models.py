@@ -30,7 +30,9 @@ def show(model_path: Path, start_path: Path | None) -> None:
     offsets and the differences from the model the run started from.
     """
     from kinid.errors import KinidError
-    from kinid.model.load import load_robot
+    from kinid.model.load import read_spec
+    from kinid.model.outline import outline
+    from kinid.plugins.manager import joint_types
     from kinid.runs.run_files import find_input, model_options
 
     report, start_options = None, {}
@@ -45,41 +47,52 @@ def show(model_path: Path, start_path: Path | None) -> None:
                 start_path = find_input(run_dir, report["model"], "model")
             except KinidError as exc:  # a run moved off the machine it ran on: shown anyway
                 start_missing = str(exc)
-    model = load_robot(model_path)
+    spec = read_spec(model_path)
+    tree = outline(spec, joint_types())  # checked as a KinematicModel would be; no torch
     click.echo(
-        f"model {model.name!r} from {model_path}: {len(model.frame_names)} frames, "
-        f"{model.n_dof} DOF"
+        f"model {spec.name!r} from {model_path}: {len(tree.frame_names)} frames, "
+        f"{len(tree.dof_names)} DOF"
     )
     click.echo("frames:")
-    for name in model.frame_names:
-        depth = 0
-        parent = model.parent(name)
-        while parent is not None:
+    for index, frame in enumerate(tree.frames):
+        depth, parent = 0, tree.parents[index]
+        while parent >= 0:
             depth += 1
-            parent = model.parent(parent)
-        joints = model.frame_joint_names(name)
+            parent = tree.parents[parent]
+        joints = [tree.joint_specs[slot.module_index].name for slot in tree.frame_joints[index]]
         suffix = f"  [{', '.join(joints)}]" if joints else ""
-        click.echo(f"  {'  ' * depth}{name} ({model.frame_kind(name)}){suffix}")
+        click.echo(f"  {'  ' * depth}{frame.name} ({frame.kind}){suffix}")
     click.echo("joints:")
-    for name, joint in model.joints().items():
-        spec = joint.to_spec()
-        limits = "" if spec.range is None else f" range=[{spec.range[0]:.4g}, {spec.range[1]:.4g}]"
-        leader = model.mimic_of(name)
-        mimic = "" if leader is None else f" (mimics {leader[0]}: x{leader[1]:g} {leader[2]:+g})"
-        columns = [model.joint_names[c] for c in model.joint_columns(name)]
-        axis = " ".join(f"{v:+.4f}" for v in spec.axis)
-        point = " ".join(f"{v:+.4f}" for v in spec.pos)
-        click.echo(
-            f"  {name}: {joint.type_name}{mimic} axis=({axis}) point=({point}){limits}"
-            + (f" q columns: {', '.join(columns)}" if len(columns) > 1 else "")
-        )
-    click.echo("q columns: " + (", ".join(model.joint_names) or "(none)"))
+    for name, index in tree.joint_index.items():
+        click.echo(f"  {name}: {_joint_line(tree, index)}")
+    click.echo("q columns: " + (", ".join(tree.dof_names) or "(none)"))
     if report is not None:
         _echo_readings(report)
-    if start_path is not None:
+    if start_path is not None:  # the differences need the models' poses: torch
+        from kinid.model.kinematic_model import KinematicModel
+        from kinid.model.load import load_robot
+
+        model = KinematicModel(spec)
         _echo_differences(model, load_robot(start_path, **start_options), start_path)
     elif start_missing is not None:
         click.echo(f"differences from the start model: not shown ({start_missing})")
+
+
+def _joint_line(tree, index: int) -> str:
+    """``revolute axis=(...) point=(...) range=[...]`` of a joint, from its spec as read."""
+    import numpy as np
+
+    spec, cls = tree.joint_specs[index], tree.joint_types[index]
+    limits = "" if spec.range is None else f" range=[{spec.range[0]:.4g}, {spec.range[1]:.4g}]"
+    leader = tree.mimic_of(spec.name)
+    mimic = "" if leader is None else f" (mimics {leader[0]}: x{leader[1]:g} {leader[2]:+g})"
+    columns = [tree.dof_names[c] for c in tree.joint_columns.get(spec.name, ())]
+    norm = float(np.linalg.norm(spec.axis))
+    axis = " ".join(f"{v:+.4f}" for v in (spec.axis / norm if norm > 0 else spec.axis))
+    point = " ".join(f"{v:+.4f}" for v in spec.pos)
+    return f"{cls.type_name}{mimic} axis=({axis}) point=({point}){limits}" + (
+        f" q columns: {', '.join(columns)}" if len(columns) > 1 else ""
+    )
 
 
 def _run_model(run_dir: Path) -> tuple[Path, dict]:

@@ -120,6 +120,15 @@ class JointType(torch.nn.Module, abc.ABC):
     file says so (MJCF ``<compiler angle="degree">``)."""
     floating: ClassVar[bool] = False
     """True for a floating-base joint: it owns no columns of q; a measured pose drives it."""
+    reads_element: ClassVar[bool] = False
+    """True when the type overrides :meth:`read_spec` (set for every subclass, not by hand):
+    the readers call it only then, so a type registered as a :class:`kinid.LazyClass` that
+    declares ``reads_element=False`` is not imported to read a file."""
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        own = cls.read_spec.__func__  # type: ignore[attr-defined]
+        cls.reads_element = own is not JointType.read_spec.__func__  # type: ignore[attr-defined]
 
     def __init__(self, spec: JointSpec) -> None:
         super().__init__()

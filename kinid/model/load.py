@@ -12,12 +12,15 @@ file's suffix (the longest suffix that ends the name; ties go to the format regi
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinid.errors import ModelFileError, UnknownNameError
 from kinid.model.formats.base import ModelFormat
-from kinid.model.kinematic_model import KinematicModel
 from kinid.model.spec import ModelSpec
 from kinid.plugins.manager import model_formats
+
+if TYPE_CHECKING:
+    from kinid.model.kinematic_model import KinematicModel
 
 __all__ = [
     "available_model_formats",
@@ -149,6 +152,8 @@ def load_robot(
         ModelStructureError: Bad tree (missing parent/child, loop, two roots).
         UnknownNameError: A joint type no plugin provides (lists the known ones).
     """
+    from kinid.model.kinematic_model import KinematicModel  # torch: read_spec needs none
+
     return KinematicModel(read_spec(path, format, xacro_args=xacro_args, packages=packages))
 
 

@@ -3,20 +3,22 @@
 Every registration hook (``register_joint_types(register)``...) fills one registry. Its entry in
 :data:`KINDS` says which base class the registered classes subclass, which class attribute is
 their registry key, how ``kinid plugins`` labels them, and any checks beyond "complete, named,
-of the right base class".
+of the right base class". The base classes are named by import path and imported only to check a
+class (those of joint types, encoders and regularizers import torch).
+
+A :class:`~kinid.plugins.lazy.LazyClass` is checked in two steps: when it registers, its path
+and the names it declares (:meth:`Kind.problems`); when its class is imported, the class as any
+other, and its declared attributes against the class's own (:meth:`Kind.class_problems`).
 """
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from kinid.identify.learning.encoder import Encoder
-from kinid.identify.learning.regularizer import Regularizer
-from kinid.model.formats.base import ModelFormat
-from kinid.model.joint_type import JointType
-from kinid.recording.format import RecordingFormat
+from kinid.plugins.lazy import LazyClass
 
 __all__ = ["Kind", "KINDS", "COMMAND_HOOK", "COMMAND_LABEL"]
 
@@ -37,8 +39,9 @@ class Kind:
     """Word ``kinid plugins`` puts before the name users type (``joint``, ``model-format``)."""
     hook: str
     """Registration hook whose ``register(cls)`` fills this kind's registry."""
-    base: type
-    """Base class every registered class must subclass (exported as ``kinid.<name>``)."""
+    base_path: str
+    """``module:Name`` of the base class every registered class must subclass (exported as
+    ``kinid.<Name>``)."""
     key: str
     """Class attribute holding the registry key (``name``, ``type_name``)."""
     extra_checks: tuple[Callable[[type], list[str]], ...] = ()
@@ -46,26 +49,53 @@ class Kind:
     alias_attr: str | None = None
     """Class attribute holding further names the registry accepts (``aliases``), if any."""
 
+    @property
+    def base_name(self) -> str:
+        """The base class's name (``JointType``), without importing it."""
+        return self.base_path.rpartition(":")[2]
+
+    def base(self) -> type:
+        """The base class (imported)."""
+        module, _, name = self.base_path.partition(":")
+        return getattr(importlib.import_module(module), name)
+
     def key_of(self, cls: object) -> str | None:
         """The registry key of ``cls``, or None when it has no non-empty string one."""
-        value = getattr(cls, self.key, None) if isinstance(cls, type) else None
+        if isinstance(cls, LazyClass):
+            value = cls.attrs.get(self.key)
+        else:
+            value = getattr(cls, self.key, None) if isinstance(cls, type) else None
         return value if isinstance(value, str) and value else None
 
-    def aliases_of(self, cls: type) -> tuple[str, ...]:
+    def aliases_of(self, cls: object) -> tuple[str, ...]:
         """The other names ``cls`` is registered under (none when the kind has no aliases)."""
-        return () if self.alias_attr is None else tuple(getattr(cls, self.alias_attr))
+        if self.alias_attr is None:
+            return ()
+        if isinstance(cls, LazyClass):
+            return tuple(cls.attrs.get(self.alias_attr, ()))
+        return tuple(getattr(cls, self.alias_attr))
 
     def problems(self, cls: object) -> list[str]:
-        """Why ``cls`` cannot be registered as this kind (empty when it can).
+        """Why ``cls`` (a class or a :class:`LazyClass`) cannot be registered (empty if it can).
 
         Each problem is a phrase that follows the class's description in a message, e.g.
-        ``does not implement to_mjcf, to_urdf``.
+        ``does not implement to_mjcf, to_urdf``. A lazy class is checked without importing it.
         """
+        if isinstance(cls, LazyClass):
+            problems = [p for p in (cls.path_problem(),) if p is not None]
+            if self.key_of(cls) is None:
+                problems.append(f"declares no {self.key!r} (a non-empty string)")
+            problems.extend(self._alias_problems(cls.attrs.get(self.alias_attr or "", ())))
+            return problems
         if not isinstance(cls, type):
             return [f"is not a class ({type(cls).__name__})"]
-        if not issubclass(cls, self.base):
+        return self.class_problems(cls)
+
+    def class_problems(self, cls: type, declared: LazyClass | None = None) -> list[str]:
+        """Why the class ``cls`` cannot be registered; ``declared``: the lazy class it came from."""
+        if not issubclass(cls, self.base()):
             where = f"{cls.__module__}.{cls.__qualname__}"
-            return [f"({where}) is not a subclass of kinid.{self.base.__name__}"]
+            return [f"({where}) is not a subclass of kinid.{self.base_name}"]
         if self.key_of(cls) is None:
             return [f"has no {self.key!r} (a non-empty string class attribute)"]
         problems = []
@@ -73,20 +103,27 @@ class Kind:
             missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
             problems.append(f"does not implement {missing}")
         if self.alias_attr is not None:
-            aliases = getattr(cls, self.alias_attr)
-            if not isinstance(aliases, tuple | list) or not all(
-                isinstance(a, str) and a for a in aliases
-            ):
-                problems.append(f"has {self.alias_attr} = {aliases!r}; it must be a tuple of names")
+            problems.extend(self._alias_problems(getattr(cls, self.alias_attr)))
         for check in self.extra_checks:
             problems.extend(check(cls))
+        if declared is not None:
+            problems.extend(declared.mismatches(cls))
         return problems
+
+    def _alias_problems(self, aliases: object) -> list[str]:
+        if self.alias_attr is None or (
+            isinstance(aliases, tuple | list) and all(isinstance(a, str) and a for a in aliases)
+        ):
+            return []
+        return [f"has {self.alias_attr} = {aliases!r}; it must be a tuple of names"]
 
     def describe(self, cls: object) -> str:
         """``joint type 'screw'`` (or the class path when the class has no key), for messages."""
         key = self.key_of(cls)
         if key is not None:
             return f"{self.kind} {key!r}"
+        if isinstance(cls, LazyClass):
+            return f"{self.kind} {cls.path}"
         where = f"{cls.__module__}.{cls.__qualname__}" if isinstance(cls, type) else repr(cls)
         return f"{self.kind} {where}"
 
@@ -103,6 +140,8 @@ def _joint_dofs(cls: type) -> list[str]:
 
 def _joint_line_edits(cls: type) -> list[str]:
     """A type that reports lines must let the stages edit them (set_line, flip_sense)."""
+    from kinid.model.joint_type import JointType  # imported with the class checked
+
     if cls.lines is JointType.lines:
         return []
     missing = [
@@ -127,18 +166,26 @@ KINDS: tuple[Kind, ...] = (
         "joint type",
         "joint",
         "register_joint_types",
-        JointType,
+        "kinid.model.joint_type:JointType",
         "type_name",
         (_joint_dofs, _joint_line_edits),
         alias_attr="aliases",
     ),
-    Kind("encoder", "encoder", "register_encoders", Encoder, "name"),
-    Kind("regularizer", "regularizer", "register_regularizers", Regularizer, "name"),
+    Kind(
+        "encoder", "encoder", "register_encoders", "kinid.identify.learning.encoder:Encoder", "name"
+    ),
+    Kind(
+        "regularizer",
+        "regularizer",
+        "register_regularizers",
+        "kinid.identify.learning.regularizer:Regularizer",
+        "name",
+    ),
     Kind(
         "recording format",
         "recording-format",
         "register_recording_formats",
-        RecordingFormat,
+        "kinid.recording.format:RecordingFormat",
         "name",
         (_format_suffixes,),
     ),
@@ -146,7 +193,7 @@ KINDS: tuple[Kind, ...] = (
         "model format",
         "model-format",
         "register_model_formats",
-        ModelFormat,
+        "kinid.model.formats.base:ModelFormat",
         "name",
         (_format_suffixes,),
     ),

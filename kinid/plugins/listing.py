@@ -89,7 +89,7 @@ def _provided(pm: KinidPluginManager, name: str) -> tuple[Provided, ...]:
         for key in registry.names():
             if registry.origin(key) != name:
                 continue
-            cls = registry.get(key)
+            cls = registry.info(key)  # a lazy class is not imported for its description
             out.append(Provided(kind.label, key, registry.aliases(key), cls.description or None))
     for command_name, command in sorted(pm.commands().items()):
         if pm.command_origin(command_name) == name:

@@ -25,6 +25,7 @@ import difflib
 import importlib
 import os
 from importlib import metadata
+from typing import TYPE_CHECKING
 
 import click
 
@@ -35,14 +36,16 @@ from kinid.errors import (
     PluginsUnavailableError,
     UnknownNameError,
 )
-from kinid.identify.learning.encoder import Encoder
-from kinid.identify.learning.regularizer import Regularizer
-from kinid.model.formats.base import ModelFormat
-from kinid.model.joint_type import JointType
 from kinid.plugins.plugin_manager import KinidPluginManager, PluginSource
 from kinid.plugins.registry import Registry
-from kinid.recording.format import RecordingFormat
 from kinid.version import __version__
+
+if TYPE_CHECKING:
+    from kinid.identify.learning.encoder import Encoder
+    from kinid.identify.learning.regularizer import Regularizer
+    from kinid.model.formats.base import ModelFormat
+    from kinid.model.joint_type import JointType
+    from kinid.recording.format import RecordingFormat
 
 __all__ = [
     "BUILTIN_PLUGINS",

@@ -67,7 +67,9 @@ class KinidPluginManager(pluggy.PluginManager):
     def __init__(self) -> None:
         super().__init__(hookspecs.PROJECT_NAME)
         self.add_hookspecs(hookspecs)
-        self.registries: dict[str, Registry[Any]] = {kind.hook: Registry(kind) for kind in KINDS}
+        self.registries: dict[str, Registry[Any]] = {
+            kind.hook: Registry(kind, self._distribution_of) for kind in KINDS
+        }
         self.sources: dict[str, PluginSource] = {}
         self.failures: list[PluginError] = []
         self.notices: list[str] = []
@@ -156,6 +158,10 @@ class KinidPluginManager(pluggy.PluginManager):
         if not broken:
             return None
         return ",".join(dict.fromkeys([*self.disabled, *broken]))
+
+    def _distribution_of(self, plugin: str) -> str | None:
+        source = self.sources.get(plugin)
+        return None if source is None else source.distribution_label
 
     def _spec_names(self) -> list[str]:
         return sorted(

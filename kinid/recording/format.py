@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import abc
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from kinid.errors import ConfigError
-from kinid.recording.recording import Recording
+
+if TYPE_CHECKING:
+    from kinid.recording.recording import Recording
 
 __all__ = ["RecordingFormat"]
 

@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar
 
 from kinid.errors import ExportError
-from kinid.model.spec import ModelSpec
 
 if TYPE_CHECKING:
     from kinid.model.kinematic_model import KinematicModel
+    from kinid.model.spec import ModelSpec
 
 __all__ = ["ModelFormat"]
 

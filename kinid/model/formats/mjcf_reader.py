@@ -310,6 +310,8 @@ class _Reader:
             range=limits,
             attrs=extra,
         )
+        if not cls.reads_element:  # a lazily registered type is then not imported
+            return spec
         source = JointElement(
             MJCF, item.element, attrs, str(where.path), item.frame, self.compiler.degree
         )
@@ -344,7 +346,7 @@ class _Reader:
                     )
             follower, leader = joints[names[0]][1], joints[names[1]][1]
             for spec in (follower, leader):
-                if self.registry.get(spec.type).ndof != 1 or self.registry.get(spec.type).floating:
+                if (info := self.registry.info(spec.type)).ndof != 1 or info.floating:
                     raise where.error(
                         f"joint {names[0]!r} cannot follow {names[1]!r}: {spec.name!r} is a "
                         f"{spec.type} joint; a joint coupling needs one-DOF joints",

@@ -314,7 +314,9 @@ def _frame(
         jattrs[JOINT_EXTRA] = kept
         cls = reader.registry.for_format("urdf_types", "fixed", context=f"{reader.path}: {where}")
         spec = JointSpec(name=name, type=cls.type_name, axis=axis, attrs=jattrs)
-        spec = cls.read_spec(spec, JointElement(URDF, joint, dict(joint.attrib), str(reader.path)))
+        if cls.reads_element:
+            element = JointElement(URDF, joint, dict(joint.attrib), str(reader.path))
+            spec = cls.read_spec(spec, element)
         return FrameSpec(
             name=child,
             parent=parent,
@@ -334,7 +336,8 @@ def _frame(
     spec = JointSpec(
         name=name, type=cls.type_name, axis=axis, range=joint_range, mimic=mimic, attrs=jattrs
     )
-    spec = cls.read_spec(spec, JointElement(URDF, joint, dict(joint.attrib), str(reader.path)))
+    if cls.reads_element:  # only then is a lazily registered type imported
+        spec = cls.read_spec(spec, JointElement(URDF, joint, dict(joint.attrib), str(reader.path)))
     quat = np_matrix_to_quat(rpy_to_matrix(rpy))
     return FrameSpec(
         name=child, parent=parent, pos=xyz, quat=quat, joints=[spec], kind="link", attrs=attrs

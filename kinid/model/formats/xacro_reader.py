@@ -22,11 +22,14 @@ import json
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinid.errors import ModelFileError
 from kinid.model.formats.xacro_expand import expand_xacro
 from kinid.model.formats.xacro_packages import PackageFinder
-from kinid.model.spec import ModelSpec
+
+if TYPE_CHECKING:
+    from kinid.model.spec import ModelSpec
 
 __all__ = [
     "ARGS_ENV",
