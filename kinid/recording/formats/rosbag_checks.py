@@ -14,9 +14,6 @@ from kinid.errors import DataError
 
 __all__ = ["check_types", "check_counts", "deserialized", "cleaned", "notes"]
 
-WIDTH = {"pose": 7, "point": 3, "joint": 1}
-"""Values per message of each kind of stream."""
-
 
 def check_types(connections, read: tuple[str, ...]) -> None:
     """Refuse a topic read by kinid that has several message types in the bag."""
@@ -65,33 +62,45 @@ def check_counts(connections, counted: dict[str, int]) -> list[str]:
     return out
 
 
-def cleaned(stamps: list[int], values: list[tuple], kind: str):
+def cleaned(times: np.ndarray, rows: np.ndarray, kind: str):
     """Stamps (ns, unique, increasing), their value rows and what was done to get them.
 
     Stamps going backwards are sorted; of messages with one stamp the first usable one is kept;
     a row with a NaN/inf value or an all-zero quaternion (an unset pose) becomes NaN (a missing
     sample); quaternions are normalised.
+
+    Args:
+        times: ``(n,)`` int64 stamps (ns) as read.
+        rows: ``(n, width)`` float64 values as read, changed in place (NaN rows, normalised
+            quaternions); a bag read in order is returned as it is, without a copy.
+        kind: ``"pose"``, ``"point"`` or ``"joint"``.
     """
-    times = np.asarray(stamps, dtype=np.int64)
-    rows = np.asarray(values, dtype=np.float64).reshape(-1, WIDTH[kind])
-    backwards = int((times[1:] < np.maximum.accumulate(times)[:-1]).sum()) if times.size else 0
+    steps = np.diff(times)
+    backwards = 0
+    if (steps < 0).any():
+        backwards = int((times[1:] < np.maximum.accumulate(times)[:-1]).sum())
     bad = ~np.isfinite(rows).all(axis=1)
     zero = np.zeros_like(bad)
     if kind == "pose":
         norms = np.linalg.norm(np.where(bad[:, None], 1.0, rows[:, 3:]), axis=1)
         zero = (norms == 0) & ~bad
         rows[:, 3:] /= np.where(zero | bad, 1.0, norms)[:, None]
-    rows[bad | zero] = np.nan
-    order = np.lexsort((bad | zero, times))  # by stamp, a usable message first
-    times, rows = times[order], rows[order]
-    keep = np.concatenate([[True], np.diff(times) > 0])
+    missing = bad | zero
+    rows[missing] = np.nan
+    duplicates = 0
+    if (steps <= 0).any():  # out of order or repeated: by stamp, a usable message first
+        order = np.lexsort((missing, times))
+        times, rows = times[order], rows[order]
+        keep = np.concatenate([[True], np.diff(times) > 0])
+        duplicates = int((~keep).sum())
+        times, rows = times[keep], rows[keep]
     done = {
         "stamps_out_of_order": backwards,
-        "duplicate_stamps": int((~keep).sum()),
+        "duplicate_stamps": duplicates,
         "non_finite": int(bad.sum()),
         "zero_quaternions": int(zero.sum()),
     }
-    return times[keep], rows[keep], {k: v for k, v in done.items() if v}
+    return times, rows, {k: v for k, v in done.items() if v}
 
 
 WORDS = {
