@@ -5,6 +5,9 @@ from __future__ import annotations
 import base64
 import json
 import re
+import subprocess
+import sys
+import urllib.request
 
 import numpy as np
 import pytest
@@ -132,6 +135,30 @@ def test_a_xacro_model_draws_the_visuals_it_expands_to(tmp_path) -> None:
     scene = _scene_of(model_page(path))  # kinid view MODEL.xacro: the arguments' defaults
     assert {v["body"] for v in scene["visuals"]} == {"upper", "lower"}
     assert set(scene["missing_meshes"]) == set()
+
+
+def test_kinid_view_expands_a_xacro_with_its_arguments_and_packages(tmp_path) -> None:
+    package = tmp_path / "elsewhere" / "two_description"  # not beside the model: --package
+    (package / "meshes").mkdir(parents=True)
+    (package / "meshes" / "tet.obj").write_text(TETRA)
+    path = tmp_path / "two.urdf.xacro"
+    path.write_text(XACRO)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "kinid", "view", str(path), "--no-open",
+         "--xacro-arg", "prefix:=left_", "--package", f"two_description={package}"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        url = process.stdout.readline().split()[2]
+        with urllib.request.urlopen(url, timeout=60) as response:
+            scene = _scene_of(response.read().decode("utf-8"))
+    finally:
+        process.terminate()
+        process.wait(10)
+        process.stdout.close()
+        process.stderr.close()
+    assert {v["body"] for v in scene["visuals"]} == {"left_upper", "left_lower"}
+    assert scene["missing_meshes"] == [] and len(scene["meshes"]) == 1
 
 
 def test_missing_urdf_meshes_are_named_and_the_body_drawn_as_a_frame(tmp_path) -> None:

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from kinid.cli.model_options import model_file_options, parse_packages, parse_xacro_args
+
 __all__ = ["report_command", "view"]
 
 
@@ -28,14 +30,25 @@ __all__ = ["report_command", "view"]
     show_default=True,
     help="Frames of the recording kept for the playback, spread evenly.",
 )
-def view(target: Path, data: Path | None, port: int, no_open: bool, frames: int) -> None:
+@model_file_options(keep=True)
+def view(
+    target: Path,
+    data: Path | None,
+    port: int,
+    no_open: bool,
+    frames: int,
+    xacro_args: tuple[str, ...],
+    packages: tuple[str, ...],
+) -> None:
     """Open a run directory (or MODEL [--data RECORDING]) in an interactive 3D view.
 
     The page is served on localhost until Ctrl-C: the model as its file draws it, the start and
     identified joint lines with their uncertainty, the recording played on a timeline, the
     joint angles, and for a calibration each pose's residual before and after. MODEL --data
     RECORDING, with no run, shows the model's prediction at the recording's joint readings, or
-    else kinid's initial guess (a few seconds), and says which.
+    else kinid's initial guess (a few seconds), and says which. A xacro MODEL expands with
+    --xacro-arg and finds its packages with --package; a run directory's model is read with the
+    options the run was given.
     """
     from kinid.view.server import ViewServer
 
@@ -43,7 +56,8 @@ def view(target: Path, data: Path | None, port: int, no_open: bool, frames: int)
     if target.is_dir():
         build = lambda: _run_page(target, frames)  # noqa: E731
     else:
-        build = lambda: _model_page(target, data)  # noqa: E731
+        options = {"xacro_args": parse_xacro_args(xacro_args), "packages": parse_packages(packages)}
+        build = lambda: _model_page(target, data, options)  # noqa: E731
     with ViewServer(build, port) as server:
         click.echo(f"kinid view: {server.url}  (Ctrl-C to stop)")
         if not no_open:
@@ -73,10 +87,10 @@ def _run_page(directory: Path, frames: int) -> str:
     return parts_page(load_run_dir(directory), directory, max_frames=frames)
 
 
-def _model_page(model: Path, data: Path | None) -> str:
+def _model_page(model: Path, data: Path | None, options: dict) -> str:
     from kinid.view.report import model_page
 
-    return model_page(model, data)
+    return model_page(model, data, **options)
 
 
 @click.command("report")
