@@ -15,7 +15,11 @@ import kinid
 from kinid.errors import DataError
 from kinid.plugins.manager import recording_formats
 from kinid.recording.formats.c3d import read_c3d
-from kinid.recording.formats.c3d_clusters import COLLINEAR_TOLERANCE, fit_cluster_poses
+from kinid.recording.formats.c3d_clusters import (
+    COLLINEAR_TOLERANCE,
+    SUBSET_CONDITION,
+    fit_cluster_poses,
+)
 
 DATA = Path(__file__).resolve().parent / "data"
 TINY = DATA / "tiny.c3d"
@@ -343,6 +347,30 @@ def test_fit_cluster_poses_needs_three_non_collinear_visible_markers():
     line = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, COLLINEAR_TOLERANCE / 10, 0]])
     poses, _ = fit_cluster_poses(line, line[None])
     assert np.isnan(poses).all()
+
+
+def test_three_nearly_collinear_markers_of_four_give_no_pose():
+    """Hidden, the fourth marker leaves three whose spread across their line (1 mm against
+    40 mm along it) fixes the rotation about it badly: 0.5 mm of noise turns such fits by tens
+    of degrees, so the frame has no pose; a well-spread three of the same cluster keeps one."""
+    reference = np.array(
+        [[0.0, 0, 0], [0.02, 0.001, 0], [0.04, -0.0005, 0.0005], [0.01, 0.03, 0.03]]
+    )
+    rng = np.random.default_rng(0)
+    points = reference[None] + rng.normal(0.0, 5e-4, (200, 4, 3))
+    visible = np.ones((200, 4), dtype=bool)
+    visible[:100, 3] = False  # the near-line three
+    visible[100:, 1] = False  # markers 0, 2 and 3: a wide triangle
+    poses, _ = fit_cluster_poses(reference, points, visible)
+    assert np.isnan(poses[:100]).all()
+    assert np.isfinite(poses[100:]).all()
+    angles = np.degrees(
+        np.arccos(np.clip((np.trace(poses[100:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1))
+    )
+    assert angles.max() < 5.0
+    # the same near-line three are used where nothing better was ever seen (a 3-marker cluster)
+    three = fit_cluster_poses(reference[:3], points[:, :3])[0]
+    assert np.isfinite(three).all() and SUBSET_CONDITION > 1.0
 
 
 # --- errors -----------------------------------------------------------------------------------

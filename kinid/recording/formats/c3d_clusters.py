@@ -21,6 +21,7 @@ from kinid.errors import DataError
 
 __all__ = [
     "COLLINEAR_TOLERANCE",
+    "SUBSET_CONDITION",
     "SIDECAR_SUFFIXES",
     "ClusterSpec",
     "fit_cluster_poses",
@@ -35,6 +36,15 @@ __all__ = [
 COLLINEAR_TOLERANCE = 1e-2
 """Visible markers whose RMS spread across their best-fit line is below this fraction of their
 RMS spread along it are collinear: the rotation about that line is undetermined."""
+
+SUBSET_CONDITION = 10.0
+"""A frame's visible markers are used when the rotation they fix is at most this many times
+less certain, about its weakest axis, than the rotation all the cluster's markers fix: three
+markers nearly on a line (one of four hidden) fix the rotation about that line by their small
+spread across it alone, so 0.5 mm of noise there can turn the fit by tens of degrees. Random
+layouts of four markers in a box have their worst three at 1.8-5.4 times; the 1-DOF knee of
+``benchmarks/bench_markers.py`` (seed 3) had one at 64 times, whose fits were off by up to
+175°."""
 
 SIDECAR_SUFFIXES = (".clusters.json", "_clusters.json")
 """Endings that, appended to a C3D file's stem, name its cluster-definition sidecar."""
@@ -58,8 +68,9 @@ def fit_cluster_poses(
 
     Returns:
         ``(m, 4, 4)`` poses with ``points ≈ R reference + t`` (NaN where fewer than three
-        markers are visible or they are collinear in the reference) and ``(m,)`` RMS residuals
-        over the visible markers (NaN where the pose is).
+        markers are visible, they are collinear in the reference, or they fix the rotation
+        more than :data:`SUBSET_CONDITION` times less well than all the markers seen in any
+        frame do) and ``(m,)`` RMS residuals over the visible markers (NaN where the pose is).
     """
     reference = np.asarray(reference, dtype=np.float64)
     points = np.asarray(points, dtype=np.float64)
@@ -77,6 +88,8 @@ def fit_cluster_poses(
     # Degeneracy from the known reference geometry of the visible subset.
     spread = np.linalg.eigvalsh(np.einsum("fni,fnj->fij", dq, dq))  # (m, 3) ascending
     ok = (count >= 3) & (spread[:, 2] > 0) & (spread[:, 1] > COLLINEAR_TOLERANCE**2 * spread[:, 2])
+    # the rotation's information about its weakest axis is the sum of the two smaller spreads
+    ok &= SUBSET_CONDITION**2 * (spread[:, 0] + spread[:, 1]) >= _weakest(reference, visible)
     cross = np.einsum("fni,fnj->fij", dq, dp)  # (m, 3, 3) = Σ (q - q̄)(p - p̄)ᵀ
     u, _, vt = np.linalg.svd(cross)
     v = np.swapaxes(vt, 1, 2)
@@ -95,6 +108,20 @@ def fit_cluster_poses(
     poses[~ok] = np.nan
     rms[~ok] = np.nan
     return poses, rms
+
+
+def _weakest(reference: np.ndarray, visible: np.ndarray) -> float:
+    """The rotational information about the weakest axis of the markers seen in any frame.
+
+    For centred coordinates ``q_k`` the rotation's information is ``Σ (|q|² I - q qᵀ)``, whose
+    smallest eigenvalue is the sum of the two smaller eigenvalues of ``Σ q qᵀ``.
+    """
+    seen = visible.any(axis=0)
+    if int(seen.sum()) < 3:
+        return 0.0
+    centred = reference[seen] - reference[seen].mean(axis=0)
+    spread = np.linalg.eigvalsh(centred.T @ centred)
+    return float(spread[0] + spread[1])
 
 
 def _is_number(value: object) -> bool:
