@@ -191,3 +191,29 @@ def test_axes_png_gets_the_verdict_colours_and_the_uncertainty() -> None:
     joints["knee_flexion"]["std"]["axes_in_parent_deg"] = [0.001]
     assert axes_figure_data(knee, knee, joints=joints)["uncertainty_scale"] == 1000
     assert axes_figure_data(knee, knee)["lines"][0]["class"] == "unknown"
+
+
+FAR_TRACKER_URDF = """<robot name="far">
+  <link name="femur"/><link name="tibia"/><link name="tibia__tracker"/>
+  <joint name="knee" type="revolute"><parent link="femur"/><child link="tibia"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="tibia__tracker_fixed" type="fixed"><parent link="tibia"/>
+    <child link="tibia__tracker"/><origin xyz="0.05 0.4 -0.3"/></joint>
+</robot>
+"""
+
+
+def test_axes_png_draws_each_line_beside_the_trackers_it_moves(tmp_path) -> None:
+    """A start whose frames are far from the data: the tracker is drawn, linked to its body,
+    and the line's piece is the one nearest it (where along the line is a gauge), in view."""
+    path = tmp_path / "far.urdf"
+    path.write_text(FAR_TRACKER_URDF)
+    model = kinid.load_robot(path)
+    data = axes_figure_data(model, model)
+    assert data["trackers"] == [([0.0, 0.0, 0.0], [0.05, 0.4, -0.3])]
+    (a, b) = data["axes"]["identified"][0]
+    middle = (np.asarray(a) + np.asarray(b)) / 2
+    np.testing.assert_allclose(middle, [0.0, 0.4, 0.0], atol=1e-12)  # the tracker's foot
+    for pair in [*data["axes"]["initial"], *data["axes"]["identified"], *data["trackers"]]:
+        for end in pair:
+            assert all(low <= x <= high for x, (low, high) in zip(end, data["limits"], strict=True))

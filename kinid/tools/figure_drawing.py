@@ -76,6 +76,10 @@ def draw_axes(data: dict, path: str | Path) -> None:
     for a, b in data["bones"]:
         ax.plot(*zip(a, b, strict=True), color="0.3", lw=2.5, solid_capstyle="round")
         ax.scatter(*b, color="0.3", s=12)
+    for k, (a, b) in enumerate(data.get("trackers", ())):  # body → its measured tracker
+        ax.plot(*zip(a, b, strict=True), ":", color="0.6", lw=0.9)
+        ax.scatter(*b, facecolors="none", edgecolors="0.35", s=22,
+                   label="measured tracker (dotted: its body)" if k == 0 else None)  # fmt: skip
     for k, (a, b) in enumerate(data["axes"]["initial"]):
         ax.plot(*zip(a, b, strict=True), "--", color="0.55", lw=1.6,
                 label="initial" if k == 0 else None)  # fmt: skip

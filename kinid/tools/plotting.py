@@ -176,9 +176,15 @@ def axes_figure_data(
         for name in bodies
         if (parent := identified.parent(name)) is not None
     ]
+    trackers = [  # where the measured poses are: on a start whose frames are elsewhere, apart
+        (poses[parent][:3, 3].tolist(), poses[name][:3, 3].tolist())
+        for name in identified.frame_names
+        if is_tracker(name) and (parent := identified.parent(name)) is not None
+    ]
     points = np.stack([poses[n][:3, 3] for n in bodies])
     size = max(float(np.ptp(points, axis=0).max()), 0.05)
     half_length = half_length or 0.08 * size
+    near = _measured_near(identified, poses, is_tracker)
     axes: dict[str, list] = {}
     lines: list[dict] = []
     for model, label in ((initial, "initial"), (identified, "identified")):
@@ -192,6 +198,9 @@ def axes_figure_data(
                     continue
                 a = pose[:3, :3] @ line.axis
                 p = pose[:3, :3] @ line.point + pose[:3, 3]
+                if joint_name in near:  # the line's piece beside what measures its motion
+                    unit = a / (np.linalg.norm(a) or 1.0)
+                    p = p + unit * float(np.dot(near[joint_name] - p, unit))
                 axes[label].append(((p - half_length * a).tolist(), (p + half_length * a).tolist()))
                 if label == "identified":
                     entry = (joints or {}).get(joint_name)
@@ -205,9 +214,17 @@ def axes_figure_data(
                             "line_std_mm": line_std,
                         }
                     )
-    centre = points.mean(0)
+    # the view holds the bodies and every line: an identified line can lie far from the bodies
+    # of a start whose frames are not where the data put the joints (the real hand's)
+    drawn_pairs = [pair for drawn in axes.values() for pair in drawn] + trackers
+    ends = [np.asarray(end) for pair in drawn_pairs for end in pair]
+    extent = np.concatenate([points, np.stack(ends)]) if ends else points
+    low, high = extent.min(0), extent.max(0)
+    size = max(float((high - low).max()), size)
+    centre = (low + high) / 2
     return {
         "bones": bones,
+        "trackers": trackers,
         "axes": axes,
         "lines": lines,
         "half_length": half_length,
@@ -215,6 +232,34 @@ def axes_figure_data(
         "limits": [(float(c - size / 2), float(c + size / 2)) for c in centre],
         "title": title or f"{identified.name}: joint axes, initial (dashed) vs identified",
     }
+
+
+def _measured_near(model, poses: dict, is_tracker) -> dict:
+    """Joint → where the trackers its motion moves are (the nearest of the child's subtree).
+
+    A joint line is drawn around the point of the line nearest to them: where along the line
+    its ``point`` lies is a gauge, and a start whose frames are far from the data (the real
+    hand's) would otherwise draw the lines far from everything measured.
+    """
+    import numpy as np
+
+    children: dict[str, list[str]] = {}
+    for name in model.frame_names:
+        if (parent := model.parent(name)) is not None:
+            children.setdefault(parent, []).append(name)
+    out = {}
+    for body in model.frame_names:
+        joints = [j for j in model.frame_joint_names(body)]
+        if not joints:
+            continue
+        level, found = [body], []
+        while level and not found:  # breadth first: the nearest trackers below the joint
+            found = [c for b in level for c in children.get(b, ()) if is_tracker(c)]
+            level = [c for b in level for c in children.get(b, ()) if not is_tracker(c)]
+        if found:
+            centre = np.mean([poses[f][:3, 3] for f in found], axis=0)
+            out.update({joint: centre for joint in joints})
+    return out
 
 
 def _uncertainty_scale(lines: list[dict], half_length: float, size: float) -> int:
