@@ -7,17 +7,19 @@ read twice: as points (format ``c3d-markers``, every marker a learned point on i
 as rigid clusters (format ``c3d``, a segment pose where 3 of its markers are visible). Both start
 from the model perturbed by 10° / 5 mm.
 
-Each joint's line is compared with the truth in its parent segment, the estimated segment
+Each joint's line is compared with the truth in its parent segment (in its child segment where
+another moving joint comes between: the MCP flexion below the abduction), the estimated segment
 registered onto the true one by its markers (the learned marker points, or the cluster's marker
 coordinates through the learned tracker offset): the axis angle, and the distance between the
 lines at the point of the true line closest to the segment's markers. The floor is the marker
 chain refined from the truth (true geometry, marker points and angles; ``kinid.tools.noise_floor``
-does the same for poses). The marker path minimises the same cost on the same frames, so where it
-converges it lands on that optimum to the last digit: the floor measures what the data admit with
-the root segment anchored by its markers' rigid fit, not the noise alone. The row "floor, root
-exact" refines from the truth with the root's true poses instead: the gap between the two floors
-is what taking the root's rigid fit as exact costs (its rotation noise, carried to the joints
-below by the segment's length).
+does the same for poses), as the marker path refines it: the root segment's pose in each frame
+corrected with the angles, its markers residuals too
+(:mod:`kinid.identify.refinement.root_pose`). The marker path minimises the same cost on the
+same frames, so where it converges it lands on that optimum. The row "floor, root exact" refines
+from the truth with the root's true poses taken as exact (its markers unused): what a root known
+without error would give; the gap between the two floors is what measuring the root by its
+markers costs.
 
 Usage::
 
@@ -131,16 +133,28 @@ def _segment_markers(run, segment: str, layout_of: dict) -> np.ndarray:
     return np.stack([model.frame_transforms[index[f]].matrix()[:3, 3] for f in frames])
 
 
+def _segment_of(model, joint: str, segments) -> str:
+    """The marker segment a joint's line is compared in (see :func:`line_errors`)."""
+    body = next(f for f in model.frame_names if joint in model.frame_joint_names(f))
+    parent, crossed = model.parent(body), False
+    while parent not in segments:
+        crossed |= any(model.joint(j).ndof for j in model.frame_joint_names(parent))
+        parent = model.parent(parent)
+    return body if crossed and body in segments else parent
+
+
 def line_errors(run, truth_model, truth: dict, layout_of: dict) -> dict[str, tuple[float, float]]:
-    """Joint → (axis error deg, line distance mm) in its parent segment (module docstring)."""
+    """Joint → (axis error deg, line distance mm) in its parent segment (module docstring).
+
+    A joint whose parent segment is reached through another moving joint (the finger's MCP
+    flexion, below the abduction) is compared in its child segment: its line in the parent
+    moves with that joint's angle, whose zero is a gauge, while in the child it is fixed.
+    """
     out = {}
     for joint in truth_model.joint_names:
         entries = []
         for model in (run.model, truth_model):
-            body = next(f for f in model.frame_names if joint in model.frame_joint_names(f))
-            parent = model.parent(body)
-            while parent not in truth["markers"]:
-                parent = model.parent(parent)
+            parent = _segment_of(model, joint, truth["markers"])
             with torch.no_grad():
                 q0 = model.qpos0()
                 frames = model.joint_frame_poses(q0)
@@ -183,14 +197,16 @@ def marker_floor(model, recording: kinid.Recording, truth: dict, exact_root: boo
     """The marker chain refined from the truth (see the module docstring).
 
     ``exact_root``: the root segment's poses are the true ones (through the fitted layout's
-    offset), not its markers' rigid fit: what the other markers give when the anchor is exact.
+    offset), taken as exact, not its markers' rigid fit refined with the angles: what the other
+    markers give when the anchor is known.
     """
     from kinid.geometry import np_matrix_to_quat, np_nearest_rotation
     from kinid.identify.chain import REGISTRATION, TrackedChain
     from kinid.identify.config import IdentifyConfig
     from kinid.identify.learning.dataset import PoseDataset
     from kinid.identify.markers import bind_markers
-    from kinid.identify.refinement.refine import RefineSettings, refine
+    from kinid.identify.refinement.refine import RefineSettings
+    from kinid.identify.refinement.root_pose import FrameUnknowns, RootMarkers, refine_frames
     from kinid.model.kinematic_model import BODY_TRANSFORMS
 
     bound = bind_markers(model, recording)
@@ -223,7 +239,8 @@ def marker_floor(model, recording: kinid.Recording, truth: dict, exact_root: boo
     batch = dataset.batch(dataset.train_frames)
     q_true = torch.as_tensor(truth["q"][dataset.train_frames], dtype=torch.float64)
     settings = RefineSettings(pos_scale=config.train.pos_scale, rot_scale=config.train.rot_scale)
-    refine(chain, params, batch, q_true, settings)
+    markers = None if exact_root else RootMarkers.of(bound, root)
+    refine_frames(FrameUnknowns(chain, markers), params, batch, q_true, settings)
     layout = {root: np.asarray(bound.meta["marker_anchor"]["layout"])}
     return _Floor(model, chain, bound), layout
 

@@ -390,7 +390,10 @@ def test_frames_the_refinement_took_back_are_reported_after_the_gauge_polish(mon
         calls.append(outcome.rescued_frames)
         return angles, outcome
 
-    monkeypatch.setattr(stage, "refine", losing_a_stretch)
+    monkeypatch.setattr(stage, "refine", losing_a_stretch)  # the closest-to-start polish
+    monkeypatch.setattr(  # the stage's first refinement, through refine_frames
+        importlib.import_module("kinid.identify.refinement.root_pose"), "refine", losing_a_stretch
+    )
     model = kinid.load_robot(REPO / "models" / "finger_4dof.urdf")
     recording, _, q = kinid.simulate(model, 250, noise_mm=0.1, noise_deg=0.05, seed=1)
     names, offset = model.joint_names, math.radians(2.0)

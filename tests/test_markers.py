@@ -14,10 +14,13 @@ from click.testing import CliRunner
 import kinid
 from kinid.cli.main import cli
 from kinid.errors import DataError, UnknownNameError
+from kinid.geometry import np_nearest_rotation
 from kinid.identify.config import IdentifyConfig
 from kinid.identify.markers import bind_markers, marker_layout
 from kinid.identify.stages.initial_guess import InitialGuessStage
 from kinid.identify.stages.prepare import PrepareStage
+from kinid.identify.stages.refine import frame_unknowns, refinement_report
+from kinid.model import kernel
 from kinid.recording.formats.c3d import read_c3d_markers
 
 REPO = Path(__file__).resolve().parents[1]
@@ -105,18 +108,39 @@ def test_the_marker_start_puts_the_knee_axis_on_the_markers_functional_axis(knee
     assert all(np.linalg.norm(p.matrix()[:3, 3]) > 0.005 for p in places)  # off the origin
 
 
-@pytest.mark.xfail(
-    reason="the root segment's rigid fit is taken as exact: its rotation noise (femur markers "
-    "at the hip, 0.43 m from the knee) is ~6 mm at the tibia markers, and the refinement, from "
-    "the start or from the truth alike, ends ~15° off"
-)
 @pytest.mark.slow
 def test_a_marker_only_knee_finds_the_axis(marker_run, knee_markers):
     _, truth = knee_markers
     layouts = {"femur": np.asarray(marker_run.recording.meta["marker_anchor"]["layout"])}
     errors = bench.line_errors(marker_run, kinid.load_robot(KNEE), truth, layouts)
     axis_deg, line_mm = errors["knee_flexion"]
-    assert axis_deg < 3.0 and line_mm < 5.0
+    assert axis_deg < 3.0 and line_mm < 5.0  # 15° off with the femur's rigid fit taken as exact
+
+
+@pytest.mark.slow
+def test_the_refined_root_poses_are_nearer_the_truth_than_their_rigid_fit(marker_run, knee_markers):
+    _, truth = knee_markers
+    outcome = marker_run.refinement
+    assert outcome.root is not None and outcome.root.shape == (len(outcome.frames), 6)
+    batch = marker_run.dataset.batch(outcome.frames)
+    fitted = kernel.homogeneous(batch.anchor).numpy()
+    refined = kernel.homogeneous(frame_unknowns(marker_run).anchor_poses(batch, outcome.root))
+    world = truth["world"]["femur"][np.asarray(outcome.frames)]
+    relative = np.linalg.inv(world) @ fitted  # the layout's frame on the femur, and the fit noise
+    offset = np.eye(4)
+    offset[:3, :3] = np_nearest_rotation(relative[:, :3, :3].mean(0))
+    offset[:3, 3] = relative[:, :3, 3].mean(0)
+    true = world @ offset
+
+    def rms_deg(poses: np.ndarray) -> float:
+        delta = np.swapaxes(poses[:, :3, :3], 1, 2) @ true[:, :3, :3]
+        cos = np.clip((np.trace(delta, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        return float(np.degrees(np.sqrt(np.mean(np.arccos(cos) ** 2))))
+
+    fit_error, refined_error = rms_deg(fitted), rms_deg(refined.numpy())
+    assert fit_error > 0.5 and refined_error < 0.3 * fit_error
+    moved = refinement_report(marker_run)["root_pose"]
+    assert moved["segment"] == "femur" and moved["rotation_rms_deg"] > 0.5 * fit_error
 
 
 def test_points_refused_on_the_command_line_write_nothing(knee_markers, tmp_path):

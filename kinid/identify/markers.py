@@ -12,8 +12,10 @@ every segment with markers needs at least 3 non-collinear markers over the recor
 layout on the segment, :func:`marker_layout`). The tracked root segment (one with no moving
 joint above it, :func:`kinid.identify.chain.find_anchor`) moves in the world, so its pose in each
 frame is the rigid fit of its markers' layout where at least 3 are visible: it anchors the chain
-(frames with fewer are not used), and its markers are not points. A recording whose root
-segment carries no markers is a registered chain (its root is taken to be still).
+(frames with fewer are not used), and its markers are not points of the chain. The refinement
+corrects that pose frame by frame with the angles, its markers then point residuals of their
+layout (:mod:`kinid.identify.refinement.root_pose`). A recording whose root segment carries no
+markers is a registered chain (its root is taken to be still).
 """
 
 from __future__ import annotations
@@ -29,7 +31,10 @@ from kinid.recording.formats.c3d_clusters import COLLINEAR_TOLERANCE, fit_cluste
 from kinid.recording.formats.c3d_markers import split_marker
 from kinid.recording.recording import Recording
 
-__all__ = ["MIN_MARKERS", "bind_markers", "marker_layout", "marker_frame"]
+__all__ = ["MARKER_ANCHOR", "MIN_MARKERS", "bind_markers", "marker_layout", "marker_frame"]
+
+MARKER_ANCHOR = "marker_anchor"
+"""Key of a bound recording's ``meta`` that describes its marker-anchored root segment."""
 
 MIN_MARKERS = 3
 """Non-collinear markers a segment needs over the recording when markers alone are measured."""
@@ -121,8 +126,9 @@ def bind_markers(model: KinematicModel, recording: Recording) -> Recording:
     Returns:
         The recording with markers renamed to their frames (``meta["markers"]``: marker →
         frame), and, when markers alone are measured, the root segment's fitted poses
-        (``meta["marker_anchor"]``: its segment, markers, fitted frames and the markers'
-        ``layout`` in the fitted frame, metres).
+        (``meta["marker_anchor"]``: its segment, markers, fitted frames, the markers'
+        ``layout`` in the fitted frame and their ``track``, ``(m, k, 3)`` world positions,
+        metres).
 
     Raises:
         UnknownNameError: A marker on a segment the model lacks (lists the model's bodies).
@@ -160,14 +166,17 @@ def bind_markers(model: KinematicModel, recording: Recording) -> Recording:
             segment = list(segments)[root]
             fitted = layouts[segment][1]
             poses[segment] = fitted
-            meta["marker_anchor"] = {
+            names = segments.pop(segment)
+            layout = layouts[segment][0]
+            track = np.stack([points.pop(name) for name in names], axis=1)
+            track[:, ~np.isfinite(layout).all(axis=1)] = np.nan  # no place in the layout
+            meta[MARKER_ANCHOR] = {
                 "segment": segment,
-                "markers": list(segments.pop(segment)),
+                "markers": list(names),
                 "frames": int(np.isfinite(fitted[:, 0, 0]).sum()),
-                "layout": np.nan_to_num(layouts[segment][0]).tolist(),
+                "layout": np.nan_to_num(layout).tolist(),
+                "track": track,
             }
-            for name in meta["marker_anchor"]["markers"]:
-                del points[name]
     renamed: dict[str, str] = {}
     for segment, names in segments.items():
         for name in names:

@@ -186,7 +186,7 @@ def refine(
         weights = weights_of(r)
         cost = float((weights.unsqueeze(-1) * r.square()).sum())
         cost_first = cost
-        dof = residual_dof(chain, batch, r, n_theta)
+        dof = residual_dof(chain, batch, r, n_theta, n_dof)
         damping = 1e-3
         current = None  # the normal equations at the current point, when computed
         eye_q = 1e-12 * torch.eye(n_dof, dtype=theta.dtype, device=theta.device)
@@ -309,7 +309,7 @@ def refine(
             param.copy_(value)
         outcome.cost_end = cost
         informative = batch.mask & (r.norm(dim=-1) > 1e-6)
-        outcome.dof = residual_dof(chain, batch, r, n_theta)
+        outcome.dof = residual_dof(chain, batch, r, n_theta, n_dof)
         if bool(informative.any()):
             outcome.downweighted = float((weights[informative] < 1.0).double().mean())
         outcome.weights = weights

@@ -108,6 +108,10 @@ class RefineOutcome:
     """``(m,)`` numpy indices of the frames refined (set by the run's refine stage), or None."""
     angles: Tensor | None = None
     """``(m, n_dof)`` refined coordinates of those frames (set by the run's refine stage)."""
+    root: Tensor | None = None
+    """``(m, 6)`` refined corrections of the root's pose in those frames, where the root is a
+    marker segment refined with the angles
+    (:func:`kinid.identify.refinement.root_pose.refine_frames`), else None."""
     dof: float = math.nan
     """Residual degrees of freedom (6 per informative pair, less the coordinates and the
     parameters): ``cost_end / dof`` is the residual variance, the unit of a Δχ²."""

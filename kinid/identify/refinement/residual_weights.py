@@ -41,10 +41,13 @@ def robust_weights(
     return weights * mask.to(residual.dtype)
 
 
-def residual_dof(chain, batch: Batch, residual: Tensor, n_theta: int) -> float:
+def residual_dof(
+    chain, batch: Batch, residual: Tensor, n_theta: int, frame_columns: int | None = None
+) -> float:
     """Residual degrees of freedom: measured numbers less the free coordinates and parameters.
 
-    6 per informative pose pair, 3 per point pair; a coordinate whose reading is in the batch is
+    6 per informative pose pair, 3 per point pair; ``frame_columns`` free unknowns per frame
+    (the model's coordinates when None), of which a coordinate whose reading is in the batch is
     not free.
     """
     informative = batch.mask & (residual.norm(dim=-1) > 1e-6)
@@ -52,7 +55,9 @@ def residual_dof(chain, batch: Batch, residual: Tensor, n_theta: int) -> float:
     for name in getattr(chain, "points", ()):
         per_pair[chain.bodies.index(name)] = 3.0
     measured = informative.to(torch.float64).cpu() @ per_pair
-    free = float(batch.world.shape[0] * getattr(chain.model, "n_dof", 0))
+    if frame_columns is None:
+        frame_columns = getattr(chain.model, "n_dof", 0)
+    free = float(batch.world.shape[0] * frame_columns)
     if batch.readings is not None and getattr(chain, "readings", None) is not None:
         free -= float((~torch.isnan(batch.readings)).sum())
     return max(float(measured.sum()) - free - n_theta, 1.0)

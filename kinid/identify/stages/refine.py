@@ -11,6 +11,7 @@ import torch
 from kinid.identify.learning.dataset import evenly_spaced
 from kinid.identify.learning.training import encode_frames
 from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
+from kinid.identify.refinement.root_pose import FrameUnknowns, RootMarkers, refine_frames
 from kinid.identify.stages.base import world_from_model
 from kinid.identify.time_offsets import CONVERGED_S, MAX_PASSES, fold_step
 from kinid.identify.uncertainty.standard_errors import joint_std
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
 __all__ = [
     "REJECT_OUTLIERS",
     "RefineStage",
+    "frame_unknowns",
     "refine_settings",
     "refined_joint_std",
     "refinement_report",
@@ -41,7 +43,9 @@ class RefineStage:
 
     At most :attr:`kinid.identify.config.IdentifyConfig.refine_frames` training frames (evenly
     spaced in time) take part; the standard errors of the reported joints are computed at the
-    optimum. Skipped with ``refine=False`` or nothing to learn.
+    optimum. A root segment measured by markers has its pose refined with the angles
+    (:mod:`kinid.identify.refinement.root_pose`). Skipped with ``refine=False`` or nothing to
+    learn.
     """
 
     name = "refine"
@@ -58,7 +62,8 @@ class RefineStage:
         start, _ = encode_frames(run.encoder, chain, dataset, frames)
         settings = refine_settings(run)
         before = _start_values(run)
-        angles, run.refinement = refine(chain, run.geometry, batch, start, settings)
+        unknowns = frame_unknowns(run)
+        angles, run.refinement = refine_frames(unknowns, run.geometry, batch, start, settings)
         if chain.readings is not None:
             angles = _closest_to_start(run, batch, angles, before, settings)
         if chain.readings is not None and chain.readings.streams:
@@ -67,6 +72,11 @@ class RefineStage:
         with torch.no_grad():  # the measured columns: their readings at the refined offsets
             run.refinement.angles = chain.joint_values(angles, batch.readings)
         run.joint_std = refined_joint_std(run, run.refinement)
+
+
+def frame_unknowns(run: IdentifyRun) -> FrameUnknowns:
+    """What the refinement solves per frame of ``run`` (its root's pose too, for marker roots)."""
+    return FrameUnknowns(run.chain, RootMarkers.of(run.recording, run.chain.anchor_name))
 
 
 def _flat(params: list[torch.nn.Parameter]) -> torch.Tensor:
@@ -213,4 +223,22 @@ def refinement_report(run: IdentifyRun) -> dict | None:
             "per_body": {bodies[b]: int(low[:, b].sum()) for b in range(len(bodies))},
             "frames": [int(f) for f in np.asarray(outcome.frames)[low.any(axis=1)][:200]],
         }
+    if outcome.root is not None:
+        out["root_pose"] = _root_pose(run, outcome.root)
     return out
+
+
+def _root_pose(run: IdentifyRun, root: torch.Tensor) -> dict:
+    """``root_pose``: how far the refinement moved the root from its markers' rigid fit (RMS).
+
+    The rotation and the translation of the correction, at the markers' centroid.
+    """
+    root = root.detach().double().cpu()
+    angles = 2.0 * torch.atan(0.5 * root[:, :3].norm(dim=1))  # the rotation of (1, ω/2)
+    return {
+        "segment": run.chain.anchor_name,
+        "rule": "the root's pose in each refined frame: its markers' rigid fit, corrected with "
+        "the angles (its markers are residuals)",
+        "rotation_rms_deg": float(np.degrees(angles.square().mean().sqrt())),
+        "translation_rms_mm": 1e3 * float(root[:, 3:].square().sum(1).mean().sqrt()),
+    }

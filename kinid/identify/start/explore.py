@@ -45,7 +45,7 @@ from kinid.identify.learning.dataset import evenly_spaced
 from kinid.identify.metrics import pose_residual
 from kinid.identify.refinement.refine import RefineOutcome, RefineSettings, refine
 from kinid.identify.stages.base import world_from_model
-from kinid.identify.stages.refine import refine_settings, refined_joint_std
+from kinid.identify.stages.refine import frame_unknowns, refine_settings, refined_joint_std
 from kinid.identify.start.restarts import angles_by_ik, restart, starts
 from kinid.identify.uncertainty.joint_geometry import joint_geometry
 from kinid.tools.evaluate import compare_joints
@@ -104,23 +104,29 @@ def _settings(run: IdentifyRun, **changes) -> RefineSettings:
     return replace(refine_settings(run), progress=None, **changes)
 
 
-def _squared_norms(run: IdentifyRun, angles, batch) -> torch.Tensor:
-    """``(m, n)`` squared scaled residual norm of each (frame, body) pair at ``angles``."""
+def _squared_norms(run: IdentifyRun, unknowns, batch, chain=None) -> torch.Tensor:
+    """``(m, n)`` squared scaled residual norm of each (frame, body) pair at ``unknowns``.
+
+    ``chain`` is the module the refinement solves and ``unknowns`` its frames' unknowns
+    (:class:`kinid.identify.refinement.root_pose.FrameUnknowns`); None: the run's chain, whose
+    unknowns are the angles.
+    """
     train = run.config.train
+    chain = run.chain if chain is None else chain
     with torch.no_grad():
-        pred = run.chain(angles.to(batch.world), batch.anchor, batch.readings)
+        pred = chain(unknowns.to(batch.world), batch.anchor, batch.readings)
         r = pose_residual(pred, batch.world, batch.mask, train.pos_scale, train.rot_scale)
     return r.square().sum(-1)
 
 
-def _comparable_cost(run: IdentifyRun, angles, batch, cap: float) -> float:
+def _comparable_cost(run: IdentifyRun, angles, batch, cap: float, chain=None) -> float:
     """The chain's fit to ``batch`` at ``angles``: squared residual norms capped at ``cap²``.
 
     Robust costs are not comparable between optima (a wrong one can leave out what it cannot
     fit); capped at the same value for all, leaving a pair out is no cheaper than fitting it
     badly.
     """
-    return float(_squared_norms(run, angles, batch).clamp(max=cap * cap).sum())
+    return float(_squared_norms(run, angles, batch, chain).clamp(max=cap * cap).sum())
 
 
 def _cap(squared: torch.Tensor, mask: torch.Tensor) -> float:
@@ -200,16 +206,19 @@ def explore(run: IdentifyRun) -> dict | None:
         return None
     began = time.perf_counter()
     chain, device = run.chain, run.model.device
+    # what the refinement solves: with a marker root, its pose per frame too
+    unknowns = frame_unknowns(run)
+    solved, own_unknowns = unknowns.chain, unknowns.unknowns(main.angles, main.root)
     frames = np.asarray(main.frames)
     kept = _state(chain)
-    batch = run.dataset.batch(frames, device)
-    own_squared = _squared_norms(run, main.angles, batch)
+    batch = unknowns.batch(run.dataset.batch(frames, device))
+    own_squared = _squared_norms(run, own_unknowns, batch, solved)
     cap = _cap(own_squared, batch.mask)
     screen = evenly_spaced(frames, SCREEN_FRAMES)
     rows = torch.as_tensor(np.searchsorted(frames, screen))
-    screen_batch = run.dataset.batch(screen, device)
+    screen_batch = unknowns.batch(run.dataset.batch(screen, device))
     screening = _settings(run, max_iterations=SCREEN_ITERATIONS)
-    own_cost = _comparable_cost(run, main.angles[rows], screen_batch, cap)
+    own_cost = _comparable_cost(run, own_unknowns[rows], screen_batch, cap, solved)
     own_geometry = _geometry(run)
     screen_variance = main.cost_end / main.dof
     std = copy.deepcopy(run.joint_std or {})
@@ -217,13 +226,13 @@ def explore(run: IdentifyRun) -> dict | None:
     promising = []
     for start in candidates:
         placed = restart(run, kept, start)
-        q = angles_by_ik(run, placed, main.angles[rows], screen, screen_batch)
-        at_start = _comparable_cost(run, q, screen_batch, cap)
+        q = angles_by_ik(run, placed, own_unknowns[rows], screen, screen_batch, solved)
+        at_start = _comparable_cost(run, q, screen_batch, cap, solved)
         if at_start > START_FACTOR * own_cost:  # too far for the screening's few steps
             tried.append({"start": start.label, "start_cost": at_start, "outcome": "worse"})
             continue
-        q, screened = refine(chain, run.geometry, screen_batch, q, screening)
-        cost = _comparable_cost(run, q, screen_batch, cap)
+        q, screened = refine(solved, run.geometry, screen_batch, q, screening)
+        cost = _comparable_cost(run, q, screen_batch, cap, solved)
         delta = (cost - own_cost) / screen_variance
         here = _geometry(run)
         seen = [(own_cost, own_geometry)] + [(c, g) for *_, c, g in promising]
@@ -251,10 +260,10 @@ def explore(run: IdentifyRun) -> dict | None:
     optima = [_Optimum(DEFAULT_LABEL, kept, main, float(own_squared.clamp(max=cap * cap).sum()))]
     for start, placed, state, *_ in promising:
         chain.load_state_dict(state)
-        q = angles_by_ik(run, placed, main.angles, frames, batch)
-        refined, outcome = refine(chain, run.geometry, batch, q, _settings(run))
-        outcome.frames, outcome.angles = frames, refined
-        cost = _comparable_cost(run, refined, batch, cap)
+        q = angles_by_ik(run, placed, own_unknowns, frames, batch, solved)
+        refined, outcome = refine(solved, run.geometry, batch, q, _settings(run))
+        cost = _comparable_cost(run, refined, batch, cap, solved)
+        outcome.frames, outcome.angles = frames, unknowns.finish(refined, outcome)
         optima.append(_Optimum(start.label, _state(chain), outcome, cost))
     geometry = {optimum.label: _geometry_at(run, optimum.state) for optimum in optima}
     best, own = min(optima, key=lambda o: o.cost), optima[0]

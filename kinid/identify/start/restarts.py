@@ -146,10 +146,20 @@ def restart(run: IdentifyRun, kept: dict, start: Start) -> dict:
     return {"pairs": guess.get("pairs", {}), "angles": angles, "columns": columns}
 
 
-def angles_by_ik(run: IdentifyRun, placed: dict, base, frames, batch) -> torch.Tensor:
-    """The frames' angles at the chain's geometry by IK, from :func:`_start_angles`."""
+def angles_by_ik(run: IdentifyRun, placed: dict, base, frames, batch, chain=None) -> torch.Tensor:
+    """The frames' angles at the chain's geometry by IK, from :func:`_start_angles`.
+
+    ``chain``: the module the refinement solves (the run's chain when None); ``base`` and the
+    result are its frames' unknowns (:class:`kinid.identify.refinement.root_pose.FrameUnknowns`:
+    the angles first).
+    """
     q0 = _start_angles(run, placed, base, frames).to(batch.world)
     train = run.config.train
     return solve_ik(
-        run.chain, batch, q0, IK_ITERATIONS, pos_scale=train.pos_scale, rot_scale=train.rot_scale
+        run.chain if chain is None else chain,
+        batch,
+        q0,
+        IK_ITERATIONS,
+        pos_scale=train.pos_scale,
+        rot_scale=train.rot_scale,
     )
