@@ -21,6 +21,7 @@ from kinid.model import kernel
 from kinid.model.building import JointSlot, build_tree, model_spec
 from kinid.model.frame_names import resolve_frame_name
 from kinid.model.joint_type import AXES, POSITIONS, JointType
+from kinid.model.outline import mimic_leader
 from kinid.model.rigid import RigidTransform
 from kinid.model.spec import FrameSpec, ModelSpec
 
@@ -154,13 +155,7 @@ class KinematicModel(torch.nn.Module):
     def mimic_of(self, name: str) -> tuple[str, float, float] | None:
         """``(leader, multiplier, offset)`` when joint ``name`` mimics another joint, else None."""
         index = self._joint_index[self.joint(name).name]
-        for slots in self._frame_joints:
-            for slot in slots:
-                if slot.module_index == index and slot.mimic is not None:
-                    leader, gain, offset = slot.mimic
-                    owner = next(n for n, c in self._joint_columns.items() if leader in c)
-                    return owner, gain, offset
-        return None
+        return mimic_leader(index, self._frame_joints, self._joint_columns)
 
     def parent(self, frame: str) -> str | None:
         """Name of a frame's parent (None at the world)."""

@@ -17,7 +17,7 @@ from typing import Any
 from kinid.errors import ModelStructureError
 from kinid.model.spec import FrameSpec, JointSpec, ModelSpec
 
-__all__ = ["JointSlot", "Outline", "outline", "check_limits"]
+__all__ = ["JointSlot", "Outline", "outline", "check_limits", "mimic_leader"]
 
 
 @dataclass(frozen=True)
@@ -78,14 +78,24 @@ class Outline:
 
     def mimic_of(self, name: str) -> tuple[str, float, float] | None:
         """``(leader, multiplier, offset)`` when joint ``name`` mimics another joint, else None."""
-        index = self.joint_index[name]
-        for slots in self.frame_joints:
-            for slot in slots:
-                if slot.module_index == index and slot.mimic is not None:
-                    leader, gain, offset = slot.mimic
-                    owner = next(n for n, c in self.joint_columns.items() if leader in c)
-                    return owner, gain, offset
-        return None
+        return mimic_leader(self.joint_index[name], self.frame_joints, self.joint_columns)
+
+
+def mimic_leader(index: int, frame_joints, joint_columns) -> tuple[str, float, float] | None:
+    """``(leader joint, multiplier, offset)`` when the joint module ``index`` is a mimic.
+
+    Args:
+        index: The joint module's index.
+        frame_joints: Per frame, its :class:`JointSlot` s.
+        joint_columns: Joint name → the q columns it owns.
+    """
+    for slots in frame_joints:
+        for slot in slots:
+            if slot.module_index == index and slot.mimic is not None:
+                leader, gain, offset = slot.mimic
+                owner = next(n for n, c in joint_columns.items() if leader in c)
+                return owner, gain, offset
+    return None
 
 
 def outline(spec: ModelSpec, registry) -> Outline:
