@@ -18,7 +18,7 @@ Cases (issue 27's table):
 - ``first``: the demo as a user's first run after ``pip install`` (kinid's bytecode removed,
   matplotlib's font cache in a new empty folder), beside the warm ``demo``;
 - ``light``: the commands that need no tensors (``--version``, ``--help``, ``plugins``,
-  ``data models/hand_demo.npz``), the median of ``--repeats`` runs each.
+  ``data models/hand_demo.npz``, ``show models/hand.urdf``), the median of ``--repeats`` runs each.
 
 Each run is ``kinid identify`` in a subprocess (what a user gets), one at a time, with kinid's
 bytecode cached (as after a first run); its stage timings come from ``report.json``. With
@@ -56,6 +56,7 @@ LIGHT = {
     "--help": ["--help"],
     "plugins": ["plugins"],
     "data": ["data", str(REPO / "models" / "hand_demo.npz")],
+    "show": ["show", str(REPO / "models" / "hand.urdf")],
 }
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
