@@ -107,6 +107,7 @@ def test_offsets_are_recovered_where_the_geometry_is_known() -> None:
         assert error < 4 * entry["offset_std_deg"] and error < 0.02, (name, error, entry)
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_partial_readings_leave_the_rest_to_the_encoder() -> None:
     """A finger with two of its four joints read: the read columns of the angles are the
     readings plus their offsets; the others are the encoder's, and the model fits the data."""

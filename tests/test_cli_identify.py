@@ -160,6 +160,7 @@ def test_default_out_is_numbered_under_kinid_runs(sim, tmp_path, monkeypatch):
     )
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_same_seed_repeats_and_another_seed_differs(sim, run_dir, tmp_path):
     data = sim / "data.npz"
     again = _identify(data, tmp_path / "again", "--quiet", "--seed", "0")
@@ -353,6 +354,7 @@ def test_bad_input_fails_with_one_line_and_writes_nothing(case, arrays, tmp_path
 # --- inputs that need a flag ------------------------------------------------------------------
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_force_replaces_a_non_empty_out_dir(sim, tmp_path):
     out = tmp_path / "out"
     out.mkdir()

@@ -114,6 +114,7 @@ def test_an_ambiguous_optimum_widens_the_std_and_names_the_cause():
     assert np.isfinite(entry["axis_in_child_deg"])
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_the_terminal_says_what_the_exploration_found(swapped_knee):
     out = swapped_knee / "terminal"
     args = ["identify", "--robot", str(swapped_knee / "swapped.xml"), "--data"]
@@ -125,6 +126,7 @@ def test_the_terminal_says_what_the_exploration_found(swapped_knee):
     assert "Δχ²" in line and "explore" in done.output  # and its stage time
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_a_run_stopped_before_the_exploration_resumes_to_the_same_result(swapped_knee):
     """The exploration restarts from ``start_state``, which the checkpoint keeps."""
     import kinid

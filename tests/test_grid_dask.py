@@ -58,6 +58,7 @@ def _report(task) -> dict:
     return json.loads((Path(task.out) / "report.json").read_text())
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_pool_and_local_cluster_give_the_same_runs_and_a_failure_stays_in_its_task(tmp_path, take):
     missing = take.parent.parent / "Z" / "take1.npz"  # same stem: labels A-take1, Z-take1
 

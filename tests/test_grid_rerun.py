@@ -33,6 +33,7 @@ def _mtimes(tasks) -> list[int]:
     return [(Path(t.out) / "report.json").stat().st_mtime_ns for t in tasks]
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_a_rerun_runs_only_the_failed_and_missing_runs(take):
     threads = ThreadPoolExecutor(1)  # in-process: the rerun logic is the subject, not the pool
     late = take.parent.parent / "B" / "take1.npz"  # not there yet: its runs fail

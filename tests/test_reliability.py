@@ -472,6 +472,7 @@ def test_plot_refuses_a_damaged_report_in_one_line(
 # --- progress on long stages ------------------------------------------------------------------
 
 
+@pytest.mark.slow  # moved out of the fast suite: its CPU budget
 def test_a_silent_stage_names_itself_and_keeps_saying_it_works(capsys, monkeypatch) -> None:
     import time
 
