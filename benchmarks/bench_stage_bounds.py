@@ -26,8 +26,8 @@ the same work); the counting mode slows it but does not change what it computes.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -41,7 +41,10 @@ from kinid.identify.config import IdentifyConfig
 
 REPO = Path(__file__).resolve().parents[1]
 HAND = REPO.parent / "shared" / "data" / "hand_testbench"
-MACHINE_SPEED = REPO.parent / "shared" / "bench" / "machine_speed.py"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_speed import reference_seconds  # noqa: E402
+
 CASES = {
     "demo": (REPO / "models" / "hand.urdf", REPO / "models" / "hand_demo.npz", {"reg": "vae"}),
     "hand": (HAND / "hand_init.xml", HAND / "poses.npz", {}),
@@ -120,19 +123,11 @@ def machine_rates(dtype: torch.dtype) -> dict[str, float]:
     return {"op_s": op_s, "flop_rate": flop_rate}
 
 
-def reference_seconds() -> float:
-    """``reference_s`` of ``machine_speed.py`` (about 20 s)."""
-    done = subprocess.run(
-        [sys.executable, str(MACHINE_SPEED)], capture_output=True, text=True, check=True
-    )
-    return float(done.stdout.strip().rsplit("=", 1)[1])
-
-
 def stage_bounds(case: str) -> dict:
     """Measured time, op count, FLOPs and floors of each stage of ``case``."""
     from kinid.identify.run import DEFAULT_STAGES
 
-    identify = __import__("kinid.identify.run", fromlist=["identify"]).identify
+    identify = importlib.import_module("kinid.identify.run").identify
     model_path, data_path, options = CASES[case]
     recording = kinid.read_recording(data_path)
     config = IdentifyConfig.from_options(options)

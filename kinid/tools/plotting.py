@@ -249,7 +249,7 @@ def _measured_near(model, poses: dict, is_tracker) -> dict:
             children.setdefault(parent, []).append(name)
     out = {}
     for body in model.frame_names:
-        joints = [j for j in model.frame_joint_names(body)]
+        joints = model.frame_joint_names(body)
         if not joints:
             continue
         level, found = [body], []
